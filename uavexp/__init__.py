@@ -1,0 +1,20 @@
+"""uavexp: energy-aware UAV navigation with deep reinforcement learning.
+
+Importing the package registers the Gymnasium env ``uavexp/UAVNav-v0`` (and its
+batched ``vector_entry_point``).
+"""
+
+import gymnasium as gym
+
+from uavexp.envs import ENV_ID
+
+__version__ = "0.1.0"
+
+if ENV_ID not in gym.registry:
+    gym.register(
+        id=ENV_ID,
+        entry_point="uavexp.envs.uav_env:UAVNavEnv",
+        vector_entry_point="uavexp.envs.vector_env:UAVNavVectorEnv",
+    )
+
+__all__ = ["ENV_ID", "__version__"]

@@ -1,0 +1,338 @@
+"""Plain dataclass configs for the simulation, validated on construction.
+
+The same dataclasses are the schemas of the Hydra config groups ``world``,
+``energy``, ``reward`` and ``selector``; this module imports neither Hydra nor
+Gymnasium. Every field is checked in ``__post_init__``, so an invalid config
+cannot exist: a bad value raises :class:`ValueError` naming the field and what
+would be valid.
+
+Example:
+    >>> cfg = make_config(n_obstacles=10, battery_preset="lipo4s", reward="shaped")
+    >>> cfg.world.n_obstacles, cfg.energy.battery_preset, cfg.reward.terms["success"]
+    (10, 'lipo4s', 100.0)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+#: The largest share of the ground that ``n_obstacles`` boxes of the minimum
+#: footprint may cover; above it non-overlapping placement can jam.
+MAX_GROUND_FILL = 0.3
+
+OBSERVATIONS = ("default", "paper")
+BATTERY_PRESETS = ("paper", "lipo4s", "literal")
+METRICS = ("euclidean", "manhattan")
+REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step")
+
+#: Named reward presets: term -> weight (see :mod:`uavexp.sim.reward`).
+REWARD_PRESETS: dict[str, dict[str, float]] = {
+    # eq. (10) literally: -lambda*d_goal + sum(s_i - r_FOV) while flying, -R_C on collision.
+    "paper": {"distance": 1.0 / 40.0, "proximity": 1.0, "collision": 100.0},
+    # Potential-based progress shaping, success bonus, penalties for crashing and empty battery.
+    "shaped": {"progress": 0.1, "success": 100.0, "collision": 100.0, "empty_battery": 100.0},
+    # The shaped reward plus a small step cost and a scaled proximity term.
+    "shaped_safe": {
+        "progress": 0.1,
+        "success": 100.0,
+        "collision": 100.0,
+        "empty_battery": 100.0,
+        "proximity": 1.0 / 1600.0,
+        "step": 0.01,
+    },
+    # The paper's reward with a success bonus: does the bonus alone stop the crashing?
+    "paper_bonus": {"distance": 1.0 / 40.0, "proximity": 1.0, "collision": 100.0, "success": 100.0},
+}
+
+
+def _fail(name: str, value: Any, valid: str) -> None:
+    raise ValueError(f"invalid {name}={value!r}: {valid}")
+
+
+def _number(name: str, value: Any, *, integer: bool = False) -> float:
+    kinds = (int,) if integer else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kinds):
+        # numpy scalars are accepted too
+        try:
+            import numpy as np
+
+            if isinstance(value, np.integer if integer else (np.integer, np.floating)):
+                return value.item()
+        except ImportError:  # pragma: no cover
+            pass
+        _fail(name, value, "expected an integer" if integer else "expected a number")
+    if not math.isfinite(value):
+        _fail(name, value, "expected a finite number")
+    return value
+
+
+def _positive(name: str, value: Any, *, integer: bool = False, zero: bool = False) -> None:
+    v = _number(name, value, integer=integer)
+    if v < 0 or (v == 0 and not zero):
+        _fail(name, value, "must be >= 0" if zero else "must be > 0")
+
+
+def _choice(name: str, value: Any, options: tuple[str, ...]) -> None:
+    if value not in options:
+        _fail(name, value, f"valid values are {', '.join(options)}")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Airspace, obstacles, UAV kinematics, sensors, episode length (paper Sec. II, Table I)."""
+
+    size_m: float = 1000.0
+    h_min_m: float = 0.0
+    h_max_m: float = 160.0
+    n_obstacles: int = 5
+    obstacle_size_min_m: float = 20.0
+    obstacle_size_max_m: float = 150.0
+    obstacle_height_min_m: float = 20.0
+    obstacle_height_max_m: float = 160.0
+    goal_radius_m: float = 10.0
+    speed_mps: float = 10.0
+    dt_s: float = 1.0
+    n_rays: int = 16
+    r_fov_m: float = 100.0
+    #: None: enough steps for 3 world diagonals of flight.
+    max_steps: int | None = None
+    #: "default": sensors, relative target and CS, battery, task flag, altitude; "paper": the first three.
+    observation: str = "default"
+
+    def __post_init__(self) -> None:
+        for name in (
+            "size_m",
+            "h_max_m",
+            "obstacle_size_min_m",
+            "obstacle_size_max_m",
+            "obstacle_height_min_m",
+            "obstacle_height_max_m",
+            "goal_radius_m",
+            "speed_mps",
+            "dt_s",
+            "r_fov_m",
+        ):
+            _positive(f"world.{name}", getattr(self, name))
+        _positive("world.h_min_m", self.h_min_m, zero=True)
+        _positive("world.n_obstacles", self.n_obstacles, integer=True, zero=True)
+        _positive("world.n_rays", self.n_rays, integer=True)
+        if self.max_steps is not None:
+            _positive("world.max_steps", self.max_steps, integer=True)
+        _choice("world.observation", self.observation, OBSERVATIONS)
+        if self.h_max_m <= self.h_min_m:
+            _fail("world.h_max_m", self.h_max_m, f"must be > world.h_min_m={self.h_min_m}")
+        if self.obstacle_size_max_m < self.obstacle_size_min_m:
+            _fail(
+                "world.obstacle_size_max_m",
+                self.obstacle_size_max_m,
+                f"the size range is empty: must be >= world.obstacle_size_min_m={self.obstacle_size_min_m}",
+            )
+        if self.obstacle_size_max_m > self.size_m:
+            _fail("world.obstacle_size_max_m", self.obstacle_size_max_m, f"must be <= world.size_m={self.size_m}")
+        if self.obstacle_height_max_m < self.obstacle_height_min_m:
+            _fail(
+                "world.obstacle_height_max_m",
+                self.obstacle_height_max_m,
+                f"the height range is empty: must be >= world.obstacle_height_min_m={self.obstacle_height_min_m}",
+            )
+        fit = int(MAX_GROUND_FILL * self.size_m**2 / self.obstacle_size_min_m**2)
+        if self.n_obstacles > fit:
+            _fail(
+                "world.n_obstacles",
+                self.n_obstacles,
+                f"more obstacles than fit: at most {fit} boxes of the minimum footprint "
+                f"{self.obstacle_size_min_m} m fit in a {self.size_m} m world "
+                f"({MAX_GROUND_FILL:.0%} of the ground)",
+            )
+
+    @property
+    def stride_m(self) -> float:
+        """Length of one move: V̄·Δt."""
+        return self.speed_mps * self.dt_s
+
+    @property
+    def episode_steps(self) -> int:
+        """The step limit: ``max_steps`` or enough for 3 world diagonals."""
+        if self.max_steps is not None:
+            return int(self.max_steps)
+        diagonal = math.sqrt(2 * self.size_m**2 + (self.h_max_m - self.h_min_m) ** 2)
+        return math.ceil(3 * diagonal / self.stride_m)
+
+
+@dataclass(frozen=True)
+class EnergyConfig:
+    """Zeng et al. (2019) rotary-wing power model and the battery (NOTES.md, 'Energy model')."""
+
+    #: "paper": a full battery flies 3 km at V̄; "lipo4s": 14.8 V; "literal": mAh read as joules.
+    battery_preset: str = "paper"
+    capacity_mah: float = 4000.0
+    #: Overrides the preset's voltage when set.
+    voltage_v: float | None = None
+    p0_w: float = 79.86
+    pi_w: float = 88.63
+    u_tip_mps: float = 120.0
+    v0_mps: float = 4.03
+    d0: float = 0.6
+    rho_kgpm3: float = 1.225
+    solidity: float = 0.05
+    rotor_area_m2: float = 0.503
+    #: Add W·v_climb on up moves (nothing regained on descent).
+    climb_power: bool = False
+    weight_n: float = 20.0
+    #: None: charging is instant; else the battery gains this power while at the CS.
+    charge_power_w: float | None = None
+
+    def __post_init__(self) -> None:
+        _choice("energy.battery_preset", self.battery_preset, BATTERY_PRESETS)
+        for name in (
+            "capacity_mah",
+            "p0_w",
+            "pi_w",
+            "u_tip_mps",
+            "v0_mps",
+            "d0",
+            "rho_kgpm3",
+            "solidity",
+            "rotor_area_m2",
+            "weight_n",
+        ):
+            _positive(f"energy.{name}", getattr(self, name))
+        if self.voltage_v is not None:
+            _positive("energy.voltage_v", self.voltage_v)
+        if self.charge_power_w is not None:
+            _positive("energy.charge_power_w", self.charge_power_w)
+        if not isinstance(self.climb_power, bool):
+            _fail("energy.climb_power", self.climb_power, "expected true or false")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The reward as a weighted sum of named terms (see :mod:`uavexp.sim.reward`)."""
+
+    terms: dict[str, float] = field(default_factory=lambda: dict(REWARD_PRESETS["paper"]))
+    #: Discount γ of the potential-based progress term γΦ(s') − Φ(s).
+    progress_gamma: float = 0.99
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.terms, Mapping):
+            _fail("reward.terms", self.terms, f"expected a mapping of {', '.join(REWARD_TERMS)}")
+        for name, weight in self.terms.items():
+            _choice("reward.terms", name, REWARD_TERMS)
+            _number(f"reward.terms.{name}", weight)
+        g = _number("reward.progress_gamma", self.progress_gamma)
+        if not 0 < g <= 1:
+            _fail("reward.progress_gamma", g, "must be in (0, 1]")
+        object.__setattr__(self, "terms", {k: float(v) for k, v in self.terms.items()})
+
+    @classmethod
+    def preset(cls, name: str) -> RewardConfig:
+        """A named preset: ``paper`` (eq. 10), ``shaped``, ``shaped_safe``, ``paper_bonus``."""
+        _choice("reward", name, tuple(REWARD_PRESETS))
+        return cls(terms=dict(REWARD_PRESETS[name]))
+
+
+@dataclass(frozen=True)
+class SelectorConfig:
+    """The task selector of eq. (9): go to the target iff d_b(b_u) > d_t(1 + δ[no LOS]) + d_CS."""
+
+    delta: float = 0.5
+    #: Distance metric of d_t and d_CS: "euclidean" (the paper) or "manhattan" (L1).
+    metric: str = "euclidean"
+    #: Charge -> target only after charging (no flip-flop near the boundary).
+    latch: bool = True
+
+    def __post_init__(self) -> None:
+        _positive("selector.delta", self.delta, zero=True)
+        _choice("selector.metric", self.metric, METRICS)
+        if not isinstance(self.latch, bool):
+            _fail("selector.latch", self.latch, "expected true or false")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything the simulation needs."""
+
+    world: WorldConfig = field(default_factory=WorldConfig)
+    energy: EnergyConfig = field(default_factory=EnergyConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    selector: SelectorConfig = field(default_factory=SelectorConfig)
+
+    def __post_init__(self) -> None:
+        for name, cls in _GROUPS.items():
+            if not isinstance(getattr(self, name), cls):
+                _fail(name, getattr(self, name), f"expected a {cls.__name__}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain nested dict, e.g. for logging or ``make_config(**cfg.to_dict())``."""
+        return dataclasses.asdict(self)
+
+
+_GROUPS: dict[str, type] = {
+    "world": WorldConfig,
+    "energy": EnergyConfig,
+    "reward": RewardConfig,
+    "selector": SelectorConfig,
+}
+
+#: Flat keyword -> group, for every leaf field (names are unique across groups).
+_FLAT: dict[str, str] = {f.name: group for group, cls in _GROUPS.items() for f in dataclasses.fields(cls)}
+
+
+def _group(name: str, value: Any) -> Any:
+    cls = _GROUPS[name]
+    if isinstance(value, cls):
+        return value
+    if name == "reward" and isinstance(value, str):
+        return RewardConfig.preset(value)
+    if isinstance(value, Mapping):
+        value = dict(value)
+        if name == "reward" and "terms" not in value and "progress_gamma" not in value:
+            value = {"terms": value}  # a bare mapping of term -> weight
+        known = {f.name for f in dataclasses.fields(cls)}
+        for key in value:
+            if key not in known:
+                _fail(f"{name}.{key}", value[key], f"unknown key; valid keys are {', '.join(sorted(known))}")
+        return cls(**value)
+    _fail(name, value, f"expected a {cls.__name__} or a mapping")
+    raise AssertionError  # unreachable
+
+
+def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: Any) -> SimConfig:
+    """Build a :class:`SimConfig` from a config object, group values and flat keywords.
+
+    ``config`` is a SimConfig or a nested mapping. Group keywords (``world``,
+    ``energy``, ``reward``, ``selector``) take a dataclass or a mapping; ``reward``
+    also takes a preset name or a mapping of term -> weight. Any leaf field
+    (``n_obstacles``, ``battery_preset``, ``metric``, ...) may be given flat and
+    overrides the group value. Unknown keywords raise ValueError.
+    """
+    if config is None:
+        base = SimConfig()
+    elif isinstance(config, SimConfig):
+        base = config
+    elif isinstance(config, Mapping):
+        for key in config:
+            if key not in _GROUPS:
+                _fail(f"config.{key}", config[key], f"unknown group; valid groups are {', '.join(_GROUPS)}")
+        base = SimConfig(**{k: _group(k, v) for k, v in config.items()})
+    else:
+        _fail("config", config, "expected a SimConfig or a mapping")
+        raise AssertionError  # unreachable
+    groups = {name: getattr(base, name) for name in _GROUPS}
+    flat: dict[str, dict[str, Any]] = {name: {} for name in _GROUPS}
+    for key, value in kwargs.items():
+        if key in _GROUPS:
+            groups[key] = _group(key, value)
+        elif key in _FLAT:
+            flat[_FLAT[key]][key] = value
+        else:
+            valid = sorted([*_GROUPS, *_FLAT])
+            _fail(key, value, f"unknown setting; valid keywords are {', '.join(valid)}")
+    for name, updates in flat.items():
+        if updates:
+            groups[name] = dataclasses.replace(groups[name], **updates)
+    return SimConfig(**groups)

@@ -1,0 +1,335 @@
+"""The simulation core: B worlds stepped together in numpy.
+
+One step, in order (NOTES.md, 'One step, in order'): drain the action's energy
+(clamped at 0) → move, clipped to the airspace → collision of the move's
+segment → success within the goal radius of the target → low battery (empty
+and not at the CS) → charging at the CS → task selector with its latch →
+step limit (truncation, outcome "stuck").
+
+Each world has its own random generator, so world i of a batch seeded
+``s + i`` evolves exactly like a single world seeded ``s + i``.
+
+Example:
+    >>> import numpy as np
+    >>> from uavexp.sim.config import make_config
+    >>> sim = BatchSim(make_config(n_obstacles=5), num_worlds=4)
+    >>> obs = sim.reset_worlds(range(4), rngs=[np.random.default_rng(i) for i in range(4)])
+    >>> obs.shape
+    (4, 25)
+    >>> res = sim.step(np.full(4, HOVER))
+    >>> res.obs.shape, res.reward.shape
+    ((4, 25), (4,))
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavexp.sim.config import SimConfig
+from uavexp.sim.energy import EnergyModel
+from uavexp.sim.geometry import PAD_HEIGHT, ray_directions, ray_distances, segment_hits_boxes
+from uavexp.sim.reward import RewardFunction, StepEvents
+from uavexp.sim.world import Scenario, sample_scenario
+
+#: Action index -> unit move: 0 up (+z), 1 down (−z), 2 forward (+x), 3 backward (−x),
+#: 4 left (+y), 5 right (−y), 6 hover.
+MOVES = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 0]], dtype=float)
+ACTION_NAMES = ("up", "down", "forward", "backward", "left", "right", "hover")
+UP, HOVER = 0, 6
+N_ACTIONS = len(MOVES)
+
+#: Outcome codes: index into this tuple.
+OUTCOMES = (None, "success", "collision", "low_battery", "stuck")
+RUNNING, SUCCESS, COLLISION, LOW_BATTERY, STUCK = range(5)
+
+
+def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
+    """Named blocks of the observation vector, in order: (name, length)."""
+    layout = [("sensors", n_rays), ("target_rel", 3), ("cs_rel", 3)]
+    if observation == "default":
+        layout += [("battery", 1), ("task", 1), ("altitude", 1)]
+    return layout
+
+
+@dataclass
+class StepResult:
+    """The outcome of one batched step; ``outcome`` holds codes into :data:`OUTCOMES`."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    outcome: np.ndarray
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Row norms of (B, 3); cheaper than np.linalg.norm at small B."""
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+class BatchSim:
+    """State and dynamics of ``num_worlds`` independent worlds."""
+
+    def __init__(self, config: SimConfig, num_worlds: int) -> None:
+        if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
+            raise ValueError(f"invalid num_worlds={num_worlds!r}: must be an integer >= 1")
+        self.config = config
+        w = config.world
+        self.world = w
+        self.num_worlds = b = int(num_worlds)
+        self.energy = EnergyModel.from_config(config.energy, w.speed_mps, w.dt_s)
+        self.reward_fn = RewardFunction(config.reward)
+        self.max_steps = w.episode_steps
+        self.directions = ray_directions(w.n_rays)
+        self.low = np.array([0.0, 0.0, w.h_min_m])
+        self.high = np.array([w.size_m, w.size_m, w.h_max_m])
+        self.layout = observation_layout(w.observation, w.n_rays)
+        self.obs_dim = sum(n for _, n in self.layout)
+        self._manhattan = config.selector.metric == "manhattan"
+
+        #: (5, N, B) column layout of :mod:`uavexp.sim.geometry`.
+        self.boxes = np.zeros((5, w.n_obstacles, b))
+        self.boxes[4] = PAD_HEIGHT
+        self.pos = np.zeros((b, 3))
+        self.target = np.zeros((b, 3))
+        self.cs = np.zeros((b, 3))
+        self.battery_j = np.zeros(b)
+        self.energy_used_j = np.zeros(b)
+        self.distance_m = np.zeros(b)
+        self.steps = np.zeros(b, dtype=np.int64)
+        self.charges = np.zeros(b, dtype=np.int64)
+        self.task_target = np.ones(b, dtype=bool)
+        self.in_cs = np.zeros(b, dtype=bool)
+        self.outcome = np.zeros(b, dtype=np.int8)
+        self.rngs: list[np.random.Generator | None] = [None] * b
+        #: Distance to the current task's goal, for the progress term.
+        self._d_goal = np.zeros(b)
+        # Per-action tables: move vector (stride included) and energy.
+        self._moves = MOVES * w.stride_m
+        self._drain = np.where(np.arange(N_ACTIONS) == HOVER, self.energy.hover_energy_j, self.energy.move_energy_j)
+        self._drain[UP] += self.energy.climb_extra_w * self.energy.dt_s
+        self._range_per_joule = float(self.energy.reachable_distance_m(1.0))
+
+    # ----------------------------------------------------------------- bounds
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Low and high bounds (float32) of every observation entry."""
+        w = self.world
+        dz = (w.h_max_m - w.h_min_m) / w.size_m
+        parts = {
+            "sensors": ([0.0] * w.n_rays, [1.0] * w.n_rays),
+            "target_rel": ([-1.0, -1.0, -dz], [1.0, 1.0, dz]),
+            "cs_rel": ([-1.0, -1.0, -dz], [1.0, 1.0, dz]),
+            "battery": ([0.0], [1.0]),
+            "task": ([0.0], [1.0]),
+            "altitude": ([0.0], [1.0]),
+        }
+        low = np.concatenate([parts[name][0] for name, _ in self.layout])
+        high = np.concatenate([parts[name][1] for name, _ in self.layout])
+        return low.astype(np.float32), high.astype(np.float32)
+
+    # ------------------------------------------------------------------ reset
+    def _fit_obstacles(self, n: int) -> None:
+        if n > self.boxes.shape[1]:
+            grown = np.zeros((5, n, self.num_worlds))
+            grown[4] = PAD_HEIGHT
+            grown[:, : self.boxes.shape[1]] = self.boxes
+            self.boxes = grown
+
+    def reset_worlds(
+        self,
+        idx: Iterable[int],
+        rngs: Sequence[np.random.Generator] | None = None,
+        scenarios: Sequence[Scenario | None] | None = None,
+    ) -> np.ndarray:
+        """Start new episodes in worlds ``idx``; returns their observations.
+
+        ``rngs`` replaces those worlds' generators (seeding); otherwise each
+        world keeps drawing from its own. ``scenarios`` places explicit worlds
+        (None entries are sampled).
+        """
+        idx = np.asarray(list(idx), dtype=np.int64)
+        for k, i in enumerate(idx):
+            if rngs is not None:
+                self.rngs[i] = rngs[k]
+            rng = self.rngs[i]
+            if rng is None:
+                rng = self.rngs[i] = np.random.default_rng()
+            scenario = scenarios[k] if scenarios is not None else None
+            if scenario is None:
+                scenario = sample_scenario(rng, self.world)
+            boxes = scenario.boxes
+            self._fit_obstacles(len(boxes))
+            self.boxes[:, :, i] = 0.0
+            self.boxes[4, :, i] = PAD_HEIGHT
+            self.boxes[:, : len(boxes), i] = boxes.T
+            self.pos[i] = scenario.start
+            self.target[i] = scenario.target
+            self.cs[i] = scenario.charging_station
+            cap = self.energy.capacity_j
+            if scenario.battery is None:
+                # b_min solves d_b(b_min) = d_CS (Sec. III-C); at most a full battery.
+                d_cs = float(np.linalg.norm(scenario.start - scenario.charging_station))
+                b_min = min(float(self.energy.energy_for_distance_j(d_cs)), cap)
+                self.battery_j[i] = rng.uniform(b_min, cap)
+            else:
+                self.battery_j[i] = scenario.battery * cap
+        self.energy_used_j[idx] = 0.0
+        self.distance_m[idx] = 0.0
+        self.steps[idx] = 0
+        self.charges[idx] = 0
+        self.outcome[idx] = RUNNING
+        self.in_cs[idx] = _norm(self.pos[idx] - self.cs[idx]) <= self.world.goal_radius_m
+        self.task_target[idx] = task = self._task_rule(idx)
+        goal = np.where(task[:, None], self.target[idx], self.cs[idx])
+        self._d_goal[idx] = _norm(goal - self.pos[idx])
+        sensors = ray_distances(self.pos[idx], self.directions, self.boxes[:, :, idx], self.world.r_fov_m)
+        return self._observe(idx, sensors)
+
+    # --------------------------------------------------------------- selector
+    def _task_rule(
+        self, sel: np.ndarray | slice, d_t: np.ndarray | None = None, d_cs: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Eq. (9): True (target) iff d_b(b_u) > d_t·(1 + δ·[target not in LOS]) + d_CS.
+
+        ``d_t`` and ``d_cs`` are the Euclidean distances when the caller has them.
+        """
+        pos, target = self.pos[sel], self.target[sel]
+        if self._manhattan:
+            d_t = np.abs(target - pos).sum(axis=1)
+            d_cs = np.abs(self.cs[sel] - pos).sum(axis=1)
+        else:
+            if d_t is None:
+                d_t = _norm(target - pos)
+            if d_cs is None:
+                d_cs = _norm(self.cs[sel] - pos)
+        blocked = segment_hits_boxes(pos, target, self.boxes[:, :, sel]).any(axis=0)
+        need = d_t * (1.0 + self.config.selector.delta * blocked) + d_cs
+        return self.battery_j[sel] * self._range_per_joule > need
+
+    # ------------------------------------------------------------ observation
+    def _observe(self, sel: np.ndarray | slice, sensors_m: np.ndarray) -> np.ndarray:
+        w = self.world
+        pos = self.pos[sel]
+        obs = np.empty((pos.shape[0], self.obs_dim), dtype=np.float32)
+        r = w.n_rays
+        np.multiply(sensors_m, 1.0 / w.r_fov_m, out=obs[:, :r], casting="unsafe")
+        np.multiply(self.target[sel] - pos, 1.0 / w.size_m, out=obs[:, r : r + 3], casting="unsafe")
+        np.multiply(self.cs[sel] - pos, 1.0 / w.size_m, out=obs[:, r + 3 : r + 6], casting="unsafe")
+        if w.observation == "default":
+            obs[:, r + 6] = self.battery_j[sel] * (1.0 / self.energy.capacity_j)
+            obs[:, r + 7] = self.task_target[sel]
+            obs[:, r + 8] = pos[:, 2] * (1.0 / w.h_max_m)
+        return obs
+
+    def observe(self) -> np.ndarray:
+        """Observations of all worlds, (B, obs_dim) float32."""
+        return self._observe(slice(None), ray_distances(self.pos, self.directions, self.boxes, self.world.r_fov_m))
+
+    # ------------------------------------------------------------------- step
+    def _check_actions(self, actions: np.ndarray) -> np.ndarray:
+        a = np.asarray(actions)
+        if a.shape != (self.num_worlds,) or a.dtype.kind not in "iu":
+            try:
+                a = a.astype(np.int64, casting="same_kind").reshape(self.num_worlds)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"invalid actions {actions!r}: expected {self.num_worlds} integers in [0, {N_ACTIONS - 1}]"
+                ) from None
+        if a.min() < 0 or a.max() >= N_ACTIONS:
+            raise ValueError(f"invalid actions {a.tolist()}: each must be in [0, {N_ACTIONS - 1}]")
+        return a
+
+    def step(self, actions: np.ndarray) -> StepResult:
+        """Advance every world by one action; worlds that end are left for the caller to reset."""
+        a = self._check_actions(actions)
+        w, e = self.world, self.energy
+        radius = w.goal_radius_m
+
+        # 1. energy of the action (any move, even one clipped at the boundary; hover)
+        drain = self._drain[a]
+        self.battery_j = np.maximum(self.battery_j - drain, 0.0)
+        self.energy_used_j += drain
+
+        # 2. move, clipped to the airspace; 3. collision of the whole segment
+        old = self.pos
+        task_before = self.task_target
+        new = np.minimum(np.maximum(old + self._moves[a], self.low), self.high)
+        self.distance_m += np.abs(new - old).sum(axis=1)
+        collided = segment_hits_boxes(old, new, self.boxes).any(axis=0)
+        self.pos = new
+
+        # 4. success, 5. low battery, 6. charging
+        d_t = _norm(self.target - new)
+        d_cs = _norm(self.cs - new)
+        success = (d_t <= radius) & ~collided
+        in_cs = d_cs <= radius
+        low_battery = (self.battery_j <= 0.0) & ~(in_cs | collided | success)
+        terminated = collided | success | low_battery
+        charging = in_cs & ~terminated
+        if e.charge_power_w is None:
+            self.battery_j = np.where(charging, e.capacity_j, self.battery_j)
+        else:
+            self.battery_j = np.minimum(self.battery_j + charging * (e.charge_power_w * e.dt_s), e.capacity_j)
+        self.charges += charging > self.in_cs
+        self.in_cs = in_cs
+
+        # 7. task selector with its latch: charge -> target only after charging
+        rule = self._task_rule(slice(None), d_t, d_cs)
+        self.task_target = (rule & (task_before | charging)) if self.config.selector.latch else rule
+
+        # 8. step limit
+        self.steps += 1
+        truncated = (self.steps >= self.max_steps) & ~terminated
+        self.outcome = outcome = (
+            success * SUCCESS + collided * COLLISION + low_battery * LOW_BATTERY + truncated * STUCK
+        ).astype(np.int8)
+
+        sensors = ray_distances(new, self.directions, self.boxes, w.r_fov_m)
+        events = StepEvents(
+            d_goal_before=self._d_goal,
+            d_goal_after=np.where(task_before, d_t, d_cs),
+            sensors_m=sensors,
+            r_fov_m=w.r_fov_m,
+            collided=collided,
+            success=success,
+            low_battery=low_battery,
+        )
+        reward = self.reward_fn(events)
+        self._d_goal = np.where(self.task_target, d_t, d_cs)
+        return StepResult(
+            obs=self._observe(slice(None), sensors),
+            reward=reward,
+            terminated=terminated,
+            truncated=truncated,
+            outcome=outcome,
+        )
+
+    # ------------------------------------------------------------------- info
+    def info(self, i: int) -> dict:
+        """The per-step ``info`` dict of world ``i`` (the public contract)."""
+        return {
+            "outcome": OUTCOMES[int(self.outcome[i])],
+            "battery": float(self.battery_j[i] / self.energy.capacity_j),
+            "energy_used_j": float(self.energy_used_j[i]),
+            "distance_m": float(self.distance_m[i]),
+            "task": "target" if self.task_target[i] else "charge",
+            "charges": int(self.charges[i]),
+            "position": self.pos[i].tolist(),
+        }
+
+    def scenario(self, i: int) -> Scenario:
+        """The current world ``i`` as a :class:`Scenario` (battery as it is now)."""
+        boxes = self.boxes[:, :, i].T[self.boxes[4, :, i] > PAD_HEIGHT]
+        obstacles = boxes.copy()
+        obstacles[:, 2] = boxes[:, 2] - boxes[:, 0]
+        obstacles[:, 3] = boxes[:, 3] - boxes[:, 1]
+        return Scenario(
+            obstacles=obstacles,
+            start=self.pos[i].copy(),
+            target=self.target[i].copy(),
+            charging_station=self.cs[i].copy(),
+            battery=float(self.battery_j[i] / self.energy.capacity_j),
+        )

@@ -1,0 +1,100 @@
+"""The rotary-wing propulsion power model (Zeng, Xu, Zhang 2019) and the battery.
+
+This is the only place the physics of energy lives; the simulation core, the
+task selector and the planners all call it.
+
+Example:
+    >>> from uavexp.sim.config import EnergyConfig
+    >>> round(float(rotor_power(0.0, EnergyConfig())), 2), round(float(rotor_power(10.0, EnergyConfig())), 2)
+    (168.49, 126.03)
+    >>> model = EnergyModel.from_config(EnergyConfig(), speed_mps=10.0)
+    >>> round(model.reachable_distance_m(model.capacity_j))
+    3000
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from uavexp.sim.config import EnergyConfig
+
+#: Flight range of a full battery at V̄ under the ``paper`` preset (NOTES.md).
+PAPER_RANGE_M = 3000.0
+LIPO4S_VOLTAGE_V = 14.8
+#: Seconds per hour: capacity [mAh] / 1000 * V * 3600 = joules.
+_S_PER_H = 3600.0
+
+
+def rotor_power(speed: ArrayLike, cfg: EnergyConfig) -> np.ndarray:
+    """Propulsion power P(V) in watts at horizontal speed ``speed`` (m/s).
+
+    P(V) = P0(1 + 3V²/U_tip²) + Pi(sqrt(1 + V⁴/(4v0⁴)) − V²/(2v0²))^½ + ½ d0 ρ s A V³
+    """
+    v = np.asarray(speed, dtype=float)
+    blade = cfg.p0_w * (1.0 + 3.0 * v**2 / cfg.u_tip_mps**2)
+    induced = cfg.pi_w * np.sqrt(np.sqrt(1.0 + v**4 / (4.0 * cfg.v0_mps**4)) - v**2 / (2.0 * cfg.v0_mps**2))
+    parasite = 0.5 * cfg.d0 * cfg.rho_kgpm3 * cfg.solidity * cfg.rotor_area_m2 * v**3
+    return blade + induced + parasite
+
+
+def battery_voltage_v(cfg: EnergyConfig, speed_mps: float) -> float:
+    """The voltage the battery preset implies (``voltage_v`` overrides it)."""
+    if cfg.voltage_v is not None:
+        return float(cfg.voltage_v)
+    amp_hours = cfg.capacity_mah / 1000.0
+    if cfg.battery_preset == "paper":
+        energy_j = PAPER_RANGE_M / speed_mps * float(rotor_power(speed_mps, cfg))
+        return energy_j / (amp_hours * _S_PER_H)
+    if cfg.battery_preset == "lipo4s":
+        return LIPO4S_VOLTAGE_V
+    if cfg.battery_preset == "literal":
+        # b = 4000 "mAh" read as 4000 J.
+        return cfg.capacity_mah / (amp_hours * _S_PER_H)
+    raise ValueError(f"invalid energy.battery_preset={cfg.battery_preset!r}")
+
+
+@dataclass(frozen=True)
+class EnergyModel:
+    """Per-step energy of each action, battery capacity and reachable distance."""
+
+    capacity_j: float
+    speed_mps: float
+    dt_s: float
+    move_power_w: float
+    hover_power_w: float
+    climb_extra_w: float
+    charge_power_w: float | None
+
+    @classmethod
+    def from_config(cls, cfg: EnergyConfig, speed_mps: float, dt_s: float = 1.0) -> EnergyModel:
+        capacity = cfg.capacity_mah / 1000.0 * battery_voltage_v(cfg, speed_mps) * _S_PER_H
+        return cls(
+            capacity_j=capacity,
+            speed_mps=speed_mps,
+            dt_s=dt_s,
+            move_power_w=float(rotor_power(speed_mps, cfg)),
+            hover_power_w=float(rotor_power(0.0, cfg)),
+            climb_extra_w=cfg.weight_n * speed_mps if cfg.climb_power else 0.0,
+            charge_power_w=cfg.charge_power_w,
+        )
+
+    @property
+    def move_energy_j(self) -> float:
+        """Energy of one move: P(V̄)·Δt."""
+        return self.move_power_w * self.dt_s
+
+    @property
+    def hover_energy_j(self) -> float:
+        """Energy of one hover step: P(0)·Δt."""
+        return self.hover_power_w * self.dt_s
+
+    def reachable_distance_m(self, battery_j: ArrayLike) -> np.ndarray:
+        """Eq. (2): d_b(b_u) = b_u / P(V̄) · V̄."""
+        return np.asarray(battery_j, dtype=float) / self.move_power_w * self.speed_mps
+
+    def energy_for_distance_j(self, distance_m: ArrayLike) -> np.ndarray:
+        """The inverse of eq. (2): the energy to fly ``distance_m`` at V̄."""
+        return np.asarray(distance_m, dtype=float) / self.speed_mps * self.move_power_w

@@ -1,0 +1,115 @@
+"""Batched geometry: segment-versus-box collision, horizontal ray sensors, points in boxes.
+
+Boxes stand on the ground. A batch of boxes is stored column-wise, an array of
+shape (5, N, B): ``x_min, y_min, x_max, y_max, height``, each a contiguous
+(N, B) array, so that the batch is the fast axis and reductions over boxes run
+over the outer axis (numpy is several times faster that way). A box is closed except for its roof: a UAV
+exactly at roof height flies over it. Padding entries (worlds with fewer
+boxes) have ``height = PAD_HEIGHT``, below the ground, so they never collide
+or block.
+
+Example:
+    >>> import numpy as np
+    >>> wall = columns(np.array([[[100.0, 0.0, 104.0, 1000.0, 50.0]]]))  # 4 m thick, 50 m tall
+    >>> p0, p1 = np.array([[95.0, 10.0, 20.0]]), np.array([[105.0, 10.0, 20.0]])
+    >>> bool(segment_hits_boxes(p0, p1, wall)[0, 0])
+    True
+    >>> bool(segment_hits_boxes(p0 + [0, 0, 40], p1 + [0, 0, 40], wall)[0, 0])  # over the roof
+    False
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+PAD_HEIGHT = -1.0
+#: Replaces an exact 0 direction component: its slab becomes (-huge, +huge)
+#: when the origin is inside it and empty otherwise, with no inf·0 = NaN.
+_TINY = 1e-300
+#: Footprints are widened by this much in the slab tests, so that a segment or
+#: ray lying exactly on a face (a 0 direction component) still counts as
+#: touching the closed box.
+EPS = 1e-9
+
+
+def to_boxes(obstacles: np.ndarray) -> np.ndarray:
+    """Convert ``[x_min, y_min, length_x, width_y, height]`` rows into ``[x_min, y_min, x_max, y_max, height]``."""
+    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 5)
+    boxes = obstacles.copy()
+    boxes[:, 2] = obstacles[:, 0] + obstacles[:, 2]
+    boxes[:, 3] = obstacles[:, 1] + obstacles[:, 3]
+    return boxes
+
+
+def columns(boxes: np.ndarray) -> np.ndarray:
+    """(B, N, 5) box rows -> the (5, N, B) column layout the functions here take."""
+    return np.ascontiguousarray(np.transpose(np.asarray(boxes, dtype=float), (2, 1, 0)))
+
+
+def points_in_boxes(points: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """(B, 3) points versus (5, N, B) boxes -> (N, B): inside the closed footprint and below the roof."""
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    return (x >= cols[0]) & (x <= cols[2]) & (y >= cols[1]) & (y <= cols[3]) & (z < cols[4])
+
+
+def segment_hits_boxes(p0: np.ndarray, p1: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Whether each segment p0[b]→p1[b] touches each box: (B, 3), (B, 3), (5, N, B) -> (N, B).
+
+    A slab test in the ground plane gives the part t ∈ [t_enter, t_exit] ⊂ [0, 1]
+    of the segment above the closed footprint; the segment hits the box if it
+    is below the roof somewhere on that part (z is linear in t: check the ends).
+    """
+    d = p1 - p0
+    inv = 1.0 / np.where(d == 0.0, _TINY, d)
+    ox, oy, oz = p0[:, 0], p0[:, 1], p0[:, 2]
+    ix, iy = inv[:, 0], inv[:, 1]
+    x0 = (cols[0] - (ox + EPS)) * ix
+    x1 = (cols[2] - (ox - EPS)) * ix
+    y0 = (cols[1] - (oy + EPS)) * iy
+    y1 = (cols[3] - (oy - EPS)) * iy
+    t_enter = np.maximum(np.maximum(np.minimum(x0, x1), np.minimum(y0, y1)), 0.0)
+    t_exit = np.minimum(np.minimum(np.maximum(x0, x1), np.maximum(y0, y1)), 1.0)
+    dz = d[:, 2]
+    z_low = oz + np.minimum(np.minimum(t_enter, 1.0) * dz, np.maximum(t_exit, 0.0) * dz)
+    return (t_enter <= t_exit) & (z_low < cols[4])
+
+
+def ray_directions(n_rays: int) -> np.ndarray:
+    """(R, 2) unit vectors; ray i points at i·360°/R counter-clockwise from +x."""
+    angles = np.arange(n_rays) * (2.0 * np.pi / n_rays)
+    return np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+
+
+def ray_distances(origins: np.ndarray, directions: np.ndarray, cols: np.ndarray, r_max: float) -> np.ndarray:
+    """Horizontal range readings: (B, 3) origins, (R, 2) directions, (5, N, B) boxes -> (B, R).
+
+    Each reading is the distance along the ray, at the origin's altitude, to the
+    nearest box taller than the origin, capped at ``r_max``. When R is even, ray
+    i + R/2 is ray i reversed, and its slab interval is the negated interval of
+    ray i: the slab arithmetic runs for half of the rays only.
+    """
+    n_rays = directions.shape[0]
+    n, b = cols.shape[1], cols.shape[2]
+    if n == 0:
+        return np.full((b, n_rays), float(r_max))
+    half = n_rays // 2 if n_rays % 2 == 0 else n_rays
+    inv = 1.0 / np.where(directions[:half] == 0.0, _TINY, directions[:half])  # (H, 2)
+    ix, iy = inv[:, 0, None], inv[:, 1, None]
+    ox, oy = origins[:, 0], origins[:, 1]
+    x0 = (cols[0] - (ox + EPS))[:, None, :] * ix  # (N, H, B)
+    x1 = (cols[2] - (ox - EPS))[:, None, :] * ix
+    y0 = (cols[1] - (oy + EPS))[:, None, :] * iy
+    y1 = (cols[3] - (oy - EPS))[:, None, :] * iy
+    near = np.maximum(np.minimum(x0, x1), np.minimum(y0, y1))
+    far = np.minimum(np.maximum(x0, x1), np.maximum(y0, y1))
+    shorter = (cols[4] <= origins[:, 2])[:, None, :]  # (N, 1, B): cannot block
+    # Forward ray: entry at max(near, 0), a hit if far >= that.
+    fwd = np.maximum(near, 0.0)
+    np.copyto(fwd, r_max, where=(far < fwd) | shorter)
+    out = fwd.min(axis=0)
+    if half != n_rays:
+        # Reversed ray: near' = -far, far' = -near.
+        bwd = np.maximum(-far, 0.0)
+        np.copyto(bwd, r_max, where=(-near < bwd) | shorter)
+        out = np.concatenate([out, bwd.min(axis=0)], axis=0)
+    return np.minimum(out, r_max).T
