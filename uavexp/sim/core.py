@@ -190,11 +190,16 @@ class BatchSim:
 
     # --------------------------------------------------------------- selector
     def _task_rule(
-        self, sel: np.ndarray | slice, d_t: np.ndarray | None = None, d_cs: np.ndarray | None = None
+        self,
+        sel: np.ndarray | slice,
+        d_t: np.ndarray | None = None,
+        d_cs: np.ndarray | None = None,
+        blocked: np.ndarray | None = None,
     ) -> np.ndarray:
         """Eq. (9): True (target) iff d_b(b_u) > d_t·(1 + δ·[target not in LOS]) + d_CS.
 
-        ``d_t`` and ``d_cs`` are the Euclidean distances when the caller has them.
+        ``d_t``, ``d_cs`` (Euclidean) and ``blocked`` (no line of sight) are
+        passed in when the caller has computed them already.
         """
         pos, target = self.pos[sel], self.target[sel]
         if self._manhattan:
@@ -205,7 +210,8 @@ class BatchSim:
                 d_t = _norm(target - pos)
             if d_cs is None:
                 d_cs = _norm(self.cs[sel] - pos)
-        blocked = segment_hits_boxes(pos, target, self.boxes[:, :, sel]).any(axis=0)
+        if blocked is None:
+            blocked = segment_hits_boxes(pos, target, self.boxes[:, :, sel]).any(axis=0)
         need = d_t * (1.0 + self.config.selector.delta * blocked) + d_cs
         return self.battery_j[sel] * self._range_per_joule > need
 
@@ -258,7 +264,9 @@ class BatchSim:
         task_before = self.task_target
         new = np.minimum(np.maximum(old + self._moves[a], self.low), self.high)
         self.distance_m += np.abs(new - old).sum(axis=1)
-        collided = segment_hits_boxes(old, new, self.boxes).any(axis=0)
+        # One batched test for the move (old -> new) and the line of sight (new -> target).
+        hits = segment_hits_boxes(np.stack([old, new]), np.stack([new, self.target]), self.boxes).any(axis=0)
+        collided, blocked = hits[0], hits[1]
         self.pos = new
 
         # 4. success, 5. low battery, 6. charging
@@ -277,7 +285,7 @@ class BatchSim:
         self.in_cs = in_cs
 
         # 7. task selector with its latch: charge -> target only after charging
-        rule = self._task_rule(slice(None), d_t, d_cs)
+        rule = self._task_rule(slice(None), d_t, d_cs, blocked)
         self.task_target = (rule & (task_before | charging)) if self.config.selector.latch else rule
 
         # 8. step limit

@@ -55,21 +55,24 @@ def points_in_boxes(points: np.ndarray, cols: np.ndarray) -> np.ndarray:
 def segment_hits_boxes(p0: np.ndarray, p1: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Whether each segment p0[b]→p1[b] touches each box: (B, 3), (B, 3), (5, N, B) -> (N, B).
 
+    Several segments per world at once: (K, B, 3) endpoints give (N, K, B).
     A slab test in the ground plane gives the part t ∈ [t_enter, t_exit] ⊂ [0, 1]
     of the segment above the closed footprint; the segment hits the box if it
     is below the roof somewhere on that part (z is linear in t: check the ends).
     """
+    if p0.ndim == 3:
+        cols = cols[:, :, None, :]
     d = p1 - p0
     inv = 1.0 / np.where(d == 0.0, _TINY, d)
-    ox, oy, oz = p0[:, 0], p0[:, 1], p0[:, 2]
-    ix, iy = inv[:, 0], inv[:, 1]
+    ox, oy, oz = p0[..., 0], p0[..., 1], p0[..., 2]
+    ix, iy = inv[..., 0], inv[..., 1]
     x0 = (cols[0] - (ox + EPS)) * ix
     x1 = (cols[2] - (ox - EPS)) * ix
     y0 = (cols[1] - (oy + EPS)) * iy
     y1 = (cols[3] - (oy - EPS)) * iy
     t_enter = np.maximum(np.maximum(np.minimum(x0, x1), np.minimum(y0, y1)), 0.0)
     t_exit = np.minimum(np.minimum(np.maximum(x0, x1), np.maximum(y0, y1)), 1.0)
-    dz = d[:, 2]
+    dz = d[..., 2]
     z_low = oz + np.minimum(np.minimum(t_enter, 1.0) * dz, np.maximum(t_exit, 0.0) * dz)
     return (t_enter <= t_exit) & (z_low < cols[4])
 
