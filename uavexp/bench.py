@@ -89,7 +89,8 @@ def format_env_table(rows: list[dict[str, float]], num_envs: int) -> str:
 def machine() -> str:
     import os
 
-    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
+    cpu = platform.processor() or platform.machine()
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
