@@ -1,0 +1,3 @@
+# Stable-Baselines3's A2C with its defaults.
+name: a2c
+kwargs: {}

@@ -1,0 +1,7 @@
+timesteps: 300000
+n_envs: 16
+eval_freq: 50000
+eval_episodes: 200
+checkpoint_freq: 50000
+torch_threads: null
+progress_bar: true

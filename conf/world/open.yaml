@@ -1,0 +1,2 @@
+# The paper's world without obstacles.
+n_obstacles: 0

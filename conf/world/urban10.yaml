@@ -1,0 +1,2 @@
+# The paper's hardest test world.
+n_obstacles: 10

@@ -1,0 +1,347 @@
+"""Command-line apps (the only module that touches Hydra): ``uavexp-train``, ``uavexp-eval``, ``uavexp-report``.
+
+Before Hydra runs anything, every job of the command line (each combination
+of a ``-m`` sweep) is composed and checked; a bad override, type or value
+exits with status 2 and one line naming the key, and no run is created.
+
+Examples:
+    uavexp-train                                   # PPO, shaped reward, 5 obstacles; eval on 0/5/10 x 1000
+    uavexp-train train.timesteps=50000 reward=paper world=urban10
+    uavexp-train -m reward=paper,shaped seed=0,1,2 hydra/launcher=joblib
+    uavexp-train +experiment=paper_table2
+    uavexp-eval run=<mlflow run id>        uavexp-eval model=outputs/.../model.zip        uavexp-eval policy=random
+    uavexp-report experiment=reward_ablation
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import hydra
+import mlflow
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.utils import JobReturn
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+from uavexp import tracking
+from uavexp.config import ExperimentConfig, register_configs, to_typed
+
+CONFIG_MODULE = "uavexp.conf"
+_VALUE_FLAGS = {"--cfg", "-c", "--config-name", "-cn", "--config-path", "-cp", "--config-dir", "-cd", "--package", "-p"}
+_NO_CHECK_FLAGS = {"--help", "-h", "--hydra-help", "--info", "-i", "--shell-completion", "-sc", "--version"}
+_MAX_CHECKED_JOBS = 256
+
+register_configs()
+
+
+class UserError(Exception):
+    """A problem with the user's input: reported in one line, exit status 2."""
+
+
+def _one_line(exc: BaseException) -> str:
+    parts = [str(exc)]
+    if exc.__cause__ is not None and str(exc.__cause__) not in parts[0]:
+        parts.append(str(exc.__cause__))
+    text = " ".join(line.strip() for p in parts for line in p.splitlines() if line.strip())
+    return text.replace("Set the environment variable HYDRA_FULL_ERROR=1 for a complete stack trace.", "").strip()
+
+
+def die(prog: str, message: str, code: int = 2) -> None:
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    sys.exit(code)
+
+
+def split_argv(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Hydra flags and overrides of a command line."""
+    flags, overrides = [], []
+    it = iter(argv)
+    for arg in it:
+        if arg.startswith("-"):
+            flags.append(arg)
+            if arg in _VALUE_FLAGS:
+                flags.append(next(it, ""))
+        else:
+            overrides.append(arg)
+    return flags, overrides
+
+
+def expand_sweep(overrides: list[str]) -> list[list[str]]:
+    """The jobs of a sweep: the cartesian product of its comma-separated overrides."""
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    lists = []
+    for o in parsed:
+        key = o.get_key_element()
+        if o.is_sweep_override():
+            if not o.is_discrete_sweep():
+                lists.append([f"{key}={o.get_value_element_as_str()}"])  # range/interval: left to the sweeper
+                continue
+            lists.append([f"{key}={v}" for v in o.sweep_string_iterator()])
+        else:
+            lists.append([f"{key}={o.get_value_element_as_str()}"])
+    return [list(job) for job in itertools.islice(itertools.product(*lists), _MAX_CHECKED_JOBS)]
+
+
+def compose(config_name: str, overrides: list[str]) -> DictConfig:
+    """Compose a config with Hydra's compose API (also for notebooks and tests)."""
+    GlobalHydra.instance().clear()
+    with hydra.initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
+        return hydra.compose(config_name=config_name, overrides=overrides)
+
+
+def check_command_line(prog: str, config_name: str, argv: Sequence[str]) -> None:
+    """Compose and type-check every job of the command line; exit 2 with one line on the first error."""
+    flags, overrides = split_argv(argv)
+    if any(f in _NO_CHECK_FLAGS for f in flags):
+        return
+    multirun = "-m" in flags or "--multirun" in flags
+    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
+    try:
+        jobs = expand_sweep(overrides) if multirun else [overrides]
+        for job in jobs:
+            to_typed(compose(config_name, job))
+    except Exception as e:  # composition, parse and validation errors of every kind
+        die(prog, _one_line(e))
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def _parallel_jobs() -> int:
+    hc = HydraConfig.get()
+    if hc.mode is None or hc.mode.name != "MULTIRUN":
+        return 1
+    n = hc.launcher.get("n_jobs") if "launcher" in hc else None
+    if n is None:
+        return 1
+    return os.cpu_count() or 1 if int(n) < 0 else int(n)
+
+
+def _job_config_yaml(dcfg: DictConfig) -> str:
+    plain = OmegaConf.to_container(dcfg, resolve=True)
+    assert isinstance(plain, dict)
+    plain.pop("hydra", None)
+    return OmegaConf.to_yaml(plain)
+
+
+def run_name(cfg: ExperimentConfig, prefix: str | None = None) -> str:
+    """``ppo-shaped-urban5-s0``: algorithm, reward, world and seed, from the chosen groups."""
+    if cfg.tracking.run_name:
+        return cfg.tracking.run_name
+    choices = HydraConfig.get().runtime.choices if HydraConfig.initialized() else {}
+    parts = [
+        prefix or cfg.algo.name,
+        choices.get("reward") or "reward",
+        choices.get("world") or "world",
+        f"s{cfg.seed}",
+    ]
+    return "-".join(str(p) for p in parts)
+
+
+def _start_run(client: Any, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, name: str) -> Any:
+    exp_id = tracking.experiment_id(client, cfg.tracking.experiment)
+    hc = HydraConfig.get()
+    parent = os.environ.get(tracking.PARENT_ENV) if hc.mode is not None and hc.mode.name == "MULTIRUN" else None
+    tags = {
+        **tracking.provenance_tags(),
+        "uavexp.kind": kind,
+        "uavexp.study": cfg.tracking.experiment,
+        "uavexp.overrides": " ".join(hc.overrides.task),
+        "uavexp.output_dir": hc.runtime.output_dir,
+        **{f"uavexp.choice.{k}": str(v) for k, v in hc.runtime.choices.items() if not k.startswith("hydra")},
+    }
+    if parent:
+        tags["uavexp.sweep_parent"] = parent
+    run = mlflow.start_run(experiment_id=exp_id, run_name=name, parent_run_id=parent, tags=tags)
+    params = tracking.flatten(dataclasses.asdict(cfg))
+    items = list(params.items())
+    for i in range(0, len(items), 100):
+        mlflow.log_params(dict(items[i : i + 100]))
+    mlflow.log_text(_job_config_yaml(dcfg), "config.yaml")
+    mlflow.log_text("\n".join(hc.overrides.task) + "\n", "overrides.txt")
+    return run
+
+
+def _guarded(prog: str, body: Callable[[], Any]) -> Any:
+    """Run ``body``: user errors in one line (exit 2), interruption marks the run KILLED (exit 130)."""
+    try:
+        return body()
+    except (UserError, ValueError) as e:
+        if mlflow.active_run() is not None:
+            mlflow.end_run("FAILED")
+        die(prog, _one_line(e))
+    except KeyboardInterrupt:
+        if mlflow.active_run() is not None:
+            run_id = mlflow.active_run().info.run_id
+            mlflow.end_run("KILLED")
+            print(
+                f"{prog}: interrupted; run {run_id} marked KILLED, checkpoint kept; "
+                f"continue with: uavexp-train resume={run_id}",
+                file=sys.stderr,
+            )
+        sys.exit(130)
+    except BaseException:
+        if mlflow.active_run() is not None:
+            mlflow.end_run("FAILED")
+        raise
+    return None
+
+
+# ------------------------------------------------------------------------------------------ train
+def _train_job(dcfg: DictConfig) -> float:
+    from uavexp.train import train
+
+    cfg = to_typed(dcfg)
+    client = tracking.connect(cfg.tracking.uri)
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.resume:
+        try:
+            old = client.get_run(cfg.resume)
+        except Exception:
+            raise UserError(f"invalid resume={cfg.resume!r}: no such run in {client.tracking_uri}") from None
+        with tempfile.TemporaryDirectory() as tmp:
+            path = mlflow.artifacts.download_artifacts(run_id=cfg.resume, artifact_path="config.yaml", dst_path=tmp)
+            stored = to_typed(OmegaConf.merge(OmegaConf.structured(ExperimentConfig), OmegaConf.load(path)))
+        cfg = dataclasses.replace(
+            stored, tracking=dataclasses.replace(stored.tracking, uri=cfg.tracking.uri), resume=cfg.resume
+        )
+        mlflow.start_run(run_id=old.info.run_id)
+        mlflow.set_tag("uavexp.resumed_in", str(out_dir))
+        run_id = old.info.run_id
+    else:
+        _start_run(client, cfg, dcfg, "train", run_name(cfg))
+        run_id = None
+    mlflow.set_tag("uavexp.checkpoint_dir", str(out_dir / "checkpoints"))
+    _, summary = train(cfg, out_dir, run_id, _parallel_jobs())
+    from uavexp.evaluate import format_table
+
+    active = mlflow.active_run()
+    mlflow.end_run("FINISHED")
+    print(format_table(summary))
+    print(f"MLflow run {active.info.run_id} in {client.tracking_uri}")
+    return float(summary["completion_rate"].mean())
+
+
+@hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name="config", version_base="1.3")
+def _train_main(dcfg: DictConfig) -> float:
+    return _guarded("uavexp-train", lambda: _train_job(dcfg))
+
+
+def train_main() -> None:
+    check_command_line("uavexp-train", "config", sys.argv[1:])
+    _train_main()
+
+
+# ------------------------------------------------------------------------------------------- eval
+def _eval_job(dcfg: DictConfig) -> float:
+    from uavexp.agents import ClimbCruisePolicy, RandomPolicy
+    from uavexp.agents.learned import load_model
+    from uavexp.evaluate import format_table
+    from uavexp.train import evaluate_and_log, sim_config
+
+    cfg = to_typed(dcfg)
+    client = tracking.connect(cfg.tracking.uri)
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    tmp = tempfile.TemporaryDirectory()
+    source: str
+    if cfg.policy == "random":
+        policy, source = RandomPolicy(cfg.seed), "random"
+    elif cfg.policy == "heuristic":
+        policy, source = ClimbCruisePolicy(sim_config(cfg)), "heuristic"
+    elif cfg.model is not None:
+        policy, source = load_model(cfg.model, algo=cfg.algo.name), Path(cfg.model).stem
+    elif cfg.run is not None:
+        try:
+            client.get_run(cfg.run)
+            model_path = mlflow.artifacts.download_artifacts(
+                run_id=cfg.run, artifact_path="model/model.zip", dst_path=tmp.name
+            )
+            conf_path = mlflow.artifacts.download_artifacts(
+                run_id=cfg.run, artifact_path="config.yaml", dst_path=tmp.name
+            )
+        except Exception:
+            raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
+        stored = to_typed(OmegaConf.merge(OmegaConf.structured(ExperimentConfig), OmegaConf.load(conf_path)))
+        # Evaluate in the env the model was trained for, with this command's evaluation protocol.
+        cfg = dataclasses.replace(
+            cfg,
+            world=stored.world,
+            energy=stored.energy,
+            reward=stored.reward,
+            selector=stored.selector,
+            algo=stored.algo,
+        )
+        policy, source = load_model(model_path, algo=stored.algo.name), f"run-{cfg.run[:8]}"
+    else:
+        raise UserError("nothing to evaluate: give model=PATH.zip, run=<MLflow run id> or policy=random|heuristic")
+    _start_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
+    if cfg.run:
+        mlflow.set_tag("uavexp.evaluated_run", cfg.run)
+    summary = evaluate_and_log(policy, cfg, out_dir / "eval")
+    active = mlflow.active_run()
+    mlflow.end_run("FINISHED")
+    tmp.cleanup()
+    print(format_table(summary))
+    print(f"MLflow run {active.info.run_id} in {client.tracking_uri}")
+    return float(summary["completion_rate"].mean())
+
+
+@hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name="config", version_base="1.3")
+def _eval_main(dcfg: DictConfig) -> float:
+    return _guarded("uavexp-eval", lambda: _eval_job(dcfg))
+
+
+def eval_main() -> None:
+    check_command_line("uavexp-eval", "config", sys.argv[1:])
+    _eval_main()
+
+
+# ----------------------------------------------------------------------------------------- report
+def report_main(argv: Sequence[str] | None = None) -> None:
+    from uavexp.report import main
+
+    sys.exit(main(sys.argv[1:] if argv is None else list(argv)))
+
+
+# ------------------------------------------------------------------------------------------ sweep
+class SweepCallback(Callback):
+    """A multirun gets one parent MLflow run; its jobs find it through the environment."""
+
+    def __init__(self) -> None:
+        self.parent: str | None = None
+        self.client: Any = None
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        cfg = to_typed(config)
+        self.client = tracking.connect(cfg.tracking.uri)
+        exp_id = tracking.experiment_id(self.client, cfg.tracking.experiment)
+        overrides = " ".join(config.hydra.overrides.task)
+        run = self.client.create_run(
+            exp_id,
+            run_name=f"sweep-{Path(str(config.hydra.sweep.dir)).name}",
+            tags={
+                **tracking.provenance_tags(),
+                "uavexp.kind": "sweep",
+                "uavexp.study": cfg.tracking.experiment,
+                "uavexp.overrides": overrides,
+                "uavexp.sweep_dir": str(config.hydra.sweep.dir),
+            },
+        )
+        self.parent = run.info.run_id
+        os.environ[tracking.PARENT_ENV] = self.parent
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        if self.parent is not None:
+            self.client.set_terminated(self.parent, "FINISHED")
+            os.environ.pop(tracking.PARENT_ENV, None)
+
+    def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
+        pass

@@ -1,0 +1,236 @@
+"""Typed schemas of the Hydra config groups, registered in Hydra's ConfigStore.
+
+The groups ``world``, ``energy``, ``reward`` and ``selector`` use the
+simulation's own dataclasses (:mod:`uavexp.sim.config`); this module adds
+``algo``, ``train``, ``eval`` and ``tracking`` and the top-level
+:class:`ExperimentConfig`. Composition checks keys and types; :func:`to_typed`
+then builds the dataclasses, whose ``__post_init__`` checks every value for
+meaning, so a bad value fails before anything runs.
+
+Example:
+    >>> from omegaconf import OmegaConf
+    >>> cfg = to_typed(OmegaConf.structured(ExperimentConfig))
+    >>> cfg.eval.obstacles, cfg.algo.name
+    ([0, 5, 10], 'ppo')
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from uavexp.sim.config import MAX_GROUND_FILL, EnergyConfig, RewardConfig, SelectorConfig, WorldConfig
+
+ALGOS = ("ppo", "a2c", "dqn")
+
+
+def _fail(name: str, value: Any, valid: str) -> None:
+    raise ValueError(f"invalid {name}={value!r}: {valid}")
+
+
+def _int_at_least(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        _fail(name, value, f"must be an integer >= {low}")
+
+
+@dataclass
+class AlgoConfig:
+    """An SB3 algorithm: ``name`` and keyword arguments for its constructor (SB3 defaults when empty)."""
+
+    name: str = "ppo"
+    policy: str = "MlpPolicy"
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.name not in ALGOS:
+            _fail("algo.name", self.name, f"valid values are {', '.join(ALGOS)}")
+        if self.policy != "MlpPolicy":
+            _fail("algo.policy", self.policy, "valid values are MlpPolicy")
+        cls = algo_class(self.name)
+        params = inspect.signature(cls.__init__).parameters
+        reserved = {"self", "policy", "env", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
+        valid = sorted(set(params) - reserved)
+        for key in self.kwargs:
+            if key not in valid:
+                _fail(
+                    f"algo.kwargs.{key}", self.kwargs[key], f"not a {cls.__name__} argument; valid: {', '.join(valid)}"
+                )
+        for key in ("learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm"):
+            v = self.kwargs.get(key)
+            if v is not None and (
+                isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 or not math.isfinite(v)
+            ):
+                _fail(f"algo.kwargs.{key}", v, "must be a finite number >= 0")
+        for key in ("n_steps", "batch_size", "n_epochs", "buffer_size"):
+            v = self.kwargs.get(key)
+            if v is not None:
+                _int_at_least(f"algo.kwargs.{key}", v, 1)
+        g = self.kwargs.get("gamma")
+        if g is not None and g > 1:
+            _fail("algo.kwargs.gamma", g, "must be in [0, 1]")
+
+
+def algo_class(name: str) -> type:
+    """The SB3 class of an algorithm name."""
+    from stable_baselines3 import A2C, DQN, PPO
+
+    return {"ppo": PPO, "a2c": A2C, "dqn": DQN}[name]
+
+
+@dataclass
+class TrainConfig:
+    """Training budget, environments, periodic evaluation and checkpoints."""
+
+    timesteps: int = 300_000
+    n_envs: int = 16
+    #: Env steps between periodic evaluations (0: none).
+    eval_freq: int = 50_000
+    eval_episodes: int = 200
+    #: Env steps between checkpoints (0: only the final one).
+    checkpoint_freq: int = 50_000
+    #: None: the cores divided among the jobs that run in parallel.
+    torch_threads: int | None = None
+    progress_bar: bool = True
+
+    def __post_init__(self) -> None:
+        _int_at_least("train.timesteps", self.timesteps, 1)
+        _int_at_least("train.n_envs", self.n_envs, 1)
+        _int_at_least("train.eval_freq", self.eval_freq, 0)
+        _int_at_least("train.eval_episodes", self.eval_episodes, 1)
+        _int_at_least("train.checkpoint_freq", self.checkpoint_freq, 0)
+        if self.torch_threads is not None:
+            _int_at_least("train.torch_threads", self.torch_threads, 1)
+
+
+@dataclass
+class EvalConfig:
+    """The evaluation protocol (Sec. IV): ``episodes`` random worlds for each obstacle count."""
+
+    obstacles: list[int] = field(default_factory=lambda: [0, 5, 10])
+    episodes: int = 1000
+    #: Episode k of every obstacle count is seeded ``seed + k``; training seeds stay below it.
+    seed: int = 1_000_000
+    deterministic: bool = True
+    #: Worlds evaluated together in one batch.
+    batch_size: int = 500
+    #: Episodes drawn as trajectory figures (Fig. 5).
+    trajectories: int = 4
+
+    def __post_init__(self) -> None:
+        if not self.obstacles:
+            _fail("eval.obstacles", self.obstacles, "must list at least one obstacle count")
+        for n in self.obstacles:
+            _int_at_least("eval.obstacles", n, 0)
+        _int_at_least("eval.episodes", self.episodes, 1)
+        _int_at_least("eval.seed", self.seed, 0)
+        _int_at_least("eval.batch_size", self.batch_size, 1)
+        _int_at_least("eval.trajectories", self.trajectories, 0)
+
+
+@dataclass
+class TrackingConfig:
+    """Where runs go: ``uri`` None means ``sqlite:///<project root>/outputs/mlflow.db``."""
+
+    uri: str | None = None
+    #: MLflow experiment (one per study).
+    experiment: str = "uavexp"
+    run_name: str | None = None
+    log_model: bool = True
+
+    def __post_init__(self) -> None:
+        if self.uri is not None:
+            schemes = ("sqlite:///", "http://", "https://", "file:", "postgresql", "mysql", "databricks")
+            if not isinstance(self.uri, str) or not self.uri.startswith(schemes):
+                _fail(
+                    "tracking.uri",
+                    self.uri,
+                    f"expected an MLflow tracking URI starting with one of {', '.join(schemes)}",
+                )
+        if not isinstance(self.experiment, str) or not self.experiment.strip():
+            _fail("tracking.experiment", self.experiment, "must be a non-empty name")
+
+
+@dataclass
+class ExperimentConfig:
+    """The whole experiment, as composed from ``conf/``."""
+
+    seed: int = 0
+    world: WorldConfig = field(default_factory=WorldConfig)
+    energy: EnergyConfig = field(default_factory=EnergyConfig)
+    #: No terms by default, so that a ``reward`` group file sets its terms rather than merging into eq. 10's.
+    reward: RewardConfig = field(default_factory=lambda: RewardConfig(terms={}))
+    selector: SelectorConfig = field(default_factory=SelectorConfig)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    #: uavexp-eval: a model zip, an MLflow run id, or a baseline policy (random, heuristic).
+    model: str | None = None
+    run: str | None = None
+    policy: str | None = None
+    #: uavexp-train: continue this MLflow run from its last checkpoint.
+    resume: str | None = None
+
+    def __post_init__(self) -> None:
+        _int_at_least("seed", self.seed, 0)
+        if self.seed * 10_000 + self.train.n_envs >= self.eval.seed:
+            _fail(
+                "seed", self.seed, f"training seeds (seed*10000 + env index) must stay below eval.seed={self.eval.seed}"
+            )
+        fit = int(MAX_GROUND_FILL * self.world.size_m**2 / self.world.obstacle_size_min_m**2)
+        for n in self.eval.obstacles:
+            if n > fit:
+                _fail("eval.obstacles", n, f"more obstacles than fit in this world (at most {fit})")
+        if self.policy is not None and self.policy not in BASELINES:
+            _fail("policy", self.policy, f"valid values are {', '.join(BASELINES)}")
+        given = [k for k in ("model", "run", "policy") if getattr(self, k) is not None]
+        if len(given) > 1:
+            _fail(given[1], getattr(self, given[1]), f"give only one of model, run, policy (got {', '.join(given)})")
+
+
+BASELINES = ("random", "heuristic")
+
+
+def schema(obj: Any) -> DictConfig:
+    """A structured node of a dataclass (or instance), writable although the sim's dataclasses are frozen."""
+    node = OmegaConf.structured(obj)
+
+    def unfreeze(n: Any) -> None:
+        n._set_flag("readonly", None)
+        if isinstance(n, DictConfig):
+            for key in n:
+                child = n._get_node(key)
+                if child is not None:
+                    unfreeze(child)
+
+    unfreeze(node)
+    return node
+
+
+def register_configs() -> None:
+    """Register the schema ``base_config`` that the main config starts from."""
+    ConfigStore.instance().store(name="base_config", node=schema(ExperimentConfig))
+
+
+def to_typed(cfg: DictConfig) -> ExperimentConfig:
+    """Build the dataclasses (checking every value); ValueError names the bad key."""
+    plain = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    assert isinstance(plain, dict)
+    plain.pop("hydra", None)
+    groups = {
+        "world": WorldConfig,
+        "energy": EnergyConfig,
+        "reward": RewardConfig,
+        "selector": SelectorConfig,
+        "algo": AlgoConfig,
+        "train": TrainConfig,
+        "eval": EvalConfig,
+        "tracking": TrackingConfig,
+    }
+    built = {name: cls(**plain.pop(name, {})) for name, cls in groups.items()}
+    return ExperimentConfig(**plain, **built)

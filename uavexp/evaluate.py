@@ -1,0 +1,192 @@
+"""Batched evaluation: episodes -> one record each -> completion and failure rates with intervals.
+
+Episode k of an obstacle count is the world a single env builds with
+``reset(seed=seed + k)``, so results do not depend on how episodes are
+batched. Worlds run ``batch_size`` at a time; a finished slot takes the next
+episode.
+
+Example:
+    >>> from uavexp.agents import ClimbCruisePolicy
+    >>> from uavexp.sim import make_config
+    >>> cfg = make_config(n_obstacles=0)
+    >>> df = run_episodes(ClimbCruisePolicy(cfg), cfg, n_obstacles=0, seeds=range(20))
+    >>> len(df), set(df["outcome"]) <= set(OUTCOME_NAMES)
+    (20, True)
+    >>> lo, hi = wilson_interval(90, 100)
+    >>> round(lo, 3), round(hi, 3)
+    (0.826, 0.945)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+from gymnasium.utils import seeding
+
+from uavexp.sim.config import SimConfig
+from uavexp.sim.core import HOVER, OUTCOMES, BatchSim
+
+OUTCOME_NAMES = tuple(o for o in OUTCOMES if o is not None)
+#: Table II of the paper, in percent: completion, collision, low battery, others (stuck).
+PAPER_TABLE2 = {
+    0: {"completion": 93.8, "collision": 0.0, "low_battery": 2.6, "stuck": 3.6},
+    5: {"completion": 91.8, "collision": 2.4, "low_battery": 3.0, "stuck": 2.8},
+    10: {"completion": 88.2, "collision": 3.4, "low_battery": 3.5, "stuck": 4.9},
+}
+RATE_NAMES = {"completion": "success", "collision": "collision", "low_battery": "low_battery", "stuck": "stuck"}
+
+
+class Policy(Protocol):
+    def predict(
+        self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]: ...
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95% by default)."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z**2 / n
+    centre = (p + z**2 / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def run_episodes(
+    policy: Policy,
+    config: SimConfig,
+    n_obstacles: int,
+    seeds: Iterable[int],
+    batch_size: int = 500,
+    deterministic: bool = True,
+    max_batch_steps: int | None = None,
+) -> pd.DataFrame:
+    """Run one episode per seed with ``n_obstacles`` obstacles; one record (row) per episode."""
+    seeds = [int(s) for s in seeds]
+    cfg = dataclasses.replace(config, world=dataclasses.replace(config.world, n_obstacles=n_obstacles))
+    b = max(1, min(batch_size, len(seeds)))
+    sim = BatchSim(cfg, num_worlds=b)
+    queue = list(reversed(seeds))
+    slot_seed = np.full(b, -1, dtype=np.int64)
+    start: dict[str, np.ndarray] = {k: np.zeros(b) for k in ("battery", "d_start_target", "d_start_cs", "d_cs_target")}
+    records: list[dict[str, Any]] = []
+
+    def fill(slots: np.ndarray) -> np.ndarray:
+        take = [s for s in slots if queue]
+        if take:
+            episode_seeds = [queue.pop() for _ in take]
+            obs_rows = sim.reset_worlds(take, rngs=[seeding.np_random(s)[0] for s in episode_seeds])
+            slot_seed[take] = episode_seeds
+            start["battery"][take] = sim.battery_j[take] / sim.energy.capacity_j
+            start["d_start_target"][take] = np.linalg.norm(sim.target[take] - sim.pos[take], axis=1)
+            start["d_start_cs"][take] = np.linalg.norm(sim.cs[take] - sim.pos[take], axis=1)
+            start["d_cs_target"][take] = np.linalg.norm(sim.target[take] - sim.cs[take], axis=1)
+            obs[take] = obs_rows
+        idle = [s for s in slots if s not in take]
+        slot_seed[idle] = -1
+        return obs
+
+    obs = np.zeros((b, sim.obs_dim), dtype=np.float32)
+    obs = fill(np.arange(b))
+    limit = max_batch_steps or (len(seeds) // b + 2) * (sim.max_steps + 1)
+    for _ in range(limit):
+        active = slot_seed >= 0
+        if not active.any():
+            break
+        actions, _ = policy.predict(obs, deterministic=deterministic)
+        actions = np.where(active, np.asarray(actions).reshape(b), HOVER)
+        res = sim.step(actions)
+        obs = res.obs
+        done = np.flatnonzero((res.terminated | res.truncated) & active)
+        for i in done:
+            records.append(
+                {
+                    "episode_seed": int(slot_seed[i]),
+                    "obstacles": n_obstacles,
+                    "outcome": OUTCOMES[int(res.outcome[i])],
+                    "steps": int(sim.steps[i]),
+                    "path_length_m": float(sim.distance_m[i]),
+                    "energy_used_j": float(sim.energy_used_j[i]),
+                    "charges": int(sim.charges[i]),
+                    "initial_battery": float(start["battery"][i]),
+                    "d_start_target_m": float(start["d_start_target"][i]),
+                    "d_start_cs_m": float(start["d_start_cs"][i]),
+                    "d_cs_target_m": float(start["d_cs_target"][i]),
+                }
+            )
+        if done.size:
+            obs = fill(done)
+    else:
+        raise RuntimeError("evaluation did not finish; an episode exceeded its step limit")
+    return pd.DataFrame.from_records(records).sort_values("episode_seed", kind="stable").reset_index(drop=True)
+
+
+def evaluate(
+    policy: Policy,
+    config: SimConfig,
+    obstacles: Sequence[int],
+    episodes: int,
+    seed: int,
+    batch_size: int = 500,
+    deterministic: bool = True,
+) -> pd.DataFrame:
+    """The paper's protocol: ``episodes`` episodes (seeds ``seed + k``) for each obstacle count."""
+    frames = [
+        run_episodes(policy, config, n, range(seed, seed + episodes), batch_size, deterministic) for n in obstacles
+    ]
+    return pd.concat(frames, ignore_index=True)
+
+
+def summarize(records: pd.DataFrame) -> pd.DataFrame:
+    """Per obstacle count: episodes, and each rate (fraction) with its Wilson 95% bounds."""
+    rows = []
+    for n, group in records.groupby("obstacles", sort=True):
+        row: dict[str, Any] = {"obstacles": int(n), "episodes": len(group)}
+        for rate, outcome in RATE_NAMES.items():
+            k = int((group["outcome"] == outcome).sum())
+            lo, hi = wilson_interval(k, len(group))
+            row[f"{rate}_rate"] = k / len(group)
+            row[f"{rate}_rate_lo"] = lo
+            row[f"{rate}_rate_hi"] = hi
+        row["mean_path_length_m"] = float(group["path_length_m"].mean())
+        row["mean_energy_used_kj"] = float(group["energy_used_j"].mean() / 1000)
+        row["mean_charges"] = float(group["charges"].mean())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def metrics(summary: pd.DataFrame) -> dict[str, float]:
+    """MLflow metrics: ``eval/obstacles_{N}/{rate}_rate`` and ``..._lo`` / ``..._hi``, fractions."""
+    out: dict[str, float] = {}
+    for _, row in summary.iterrows():
+        prefix = f"eval/obstacles_{int(row['obstacles'])}"
+        for rate in RATE_NAMES:
+            for suffix in ("", "_lo", "_hi"):
+                out[f"{prefix}/{rate}_rate{suffix}"] = float(row[f"{rate}_rate{suffix}"])
+        out[f"{prefix}/mean_path_length_m"] = float(row["mean_path_length_m"])
+    out["eval/mean_completion_rate"] = float(summary["completion_rate"].mean())
+    return out
+
+
+def format_table(summary: pd.DataFrame, paper: bool = True) -> str:
+    """Markdown breakdown table (percent, Wilson 95% intervals), with the paper's Table II beside it."""
+    head = "| obstacles | episodes | completion % | collision % | low battery % | stuck % |"
+    if paper:
+        head += " paper: completion / collision / low battery / stuck % |"
+    lines = [head, "|" + "---:|" * (head.count("|") - 1)]
+    for _, row in summary.iterrows():
+        cells = [str(int(row["obstacles"])), str(int(row["episodes"]))]
+        for rate in RATE_NAMES:
+            value, lo, hi = (100 * row[f"{rate}_rate{s}"] for s in ("", "_lo", "_hi"))
+            cells.append(f"{value:.1f} [{lo:.1f}, {hi:.1f}]")
+        if paper:
+            ref = PAPER_TABLE2.get(int(row["obstacles"]))
+            cells.append(" / ".join(f"{ref[k]:.1f}" for k in RATE_NAMES) if ref else "–")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,173 @@
+"""The one module that talks to MLflow: store, experiments, runs, params, metrics, artifacts.
+
+The default store is ``sqlite:///<project root>/outputs/mlflow.db`` (an
+absolute URI, whatever the working directory), with artifacts beside it in
+``outputs/mlartifacts``. ``tracking.uri`` takes any MLflow URI, a tracking
+server included.
+
+Example:
+    >>> flatten({"world": {"n_obstacles": 5}, "eval": {"obstacles": [0, 5]}})
+    {'world.n_obstacles': '5', 'eval.obstacles': '[0, 5]'}
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import urllib.error
+import urllib.request
+from collections.abc import Mapping
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import mlflow
+import numpy as np
+from mlflow.tracking import MlflowClient
+from stable_baselines3.common.logger import KVWriter
+
+#: Set in the environment of a multirun's jobs: the MLflow run id of the sweep's parent run.
+PARENT_ENV = "UAVEXP_PARENT_RUN_ID"
+PACKAGES = ("uavexp", "numpy", "gymnasium", "stable-baselines3", "torch", "hydra-core", "omegaconf", "mlflow")
+
+
+def project_root() -> Path:
+    """``$UAVEXP_ROOT``, else the source checkout holding the package, else the working directory."""
+    env = os.environ.get("UAVEXP_ROOT")
+    if env:
+        return Path(env).resolve()
+    checkout = Path(__file__).resolve().parent.parent
+    if (checkout / "pyproject.toml").is_file() and (checkout / "uavexp").is_dir():
+        return checkout
+    return Path.cwd().resolve()
+
+
+def default_uri() -> str:
+    return f"sqlite:///{project_root() / 'outputs' / 'mlflow.db'}"
+
+
+def resolve_uri(uri: str | None) -> str:
+    return default_uri() if uri is None else uri
+
+
+def _artifact_root(uri: str) -> str | None:
+    """Artifacts beside a SQLite store; the server's own choice otherwise."""
+    if uri.startswith("sqlite:///"):
+        db = Path(uri[len("sqlite:///") :])
+        return (db.parent / "mlartifacts").resolve().as_uri()
+    return None
+
+
+def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
+    """Point MLflow at ``uri`` and check, in seconds, that the store is usable.
+
+    Raises ValueError naming ``tracking.uri`` when the directory of a SQLite
+    store cannot be written or a server does not answer.
+    """
+    uri = resolve_uri(uri)
+    if uri.startswith("sqlite:///"):
+        db = Path(uri[len("sqlite:///") :])
+        try:
+            db.parent.mkdir(parents=True, exist_ok=True)
+            probe = db.parent / f".write-probe-{os.getpid()}"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as e:
+            raise ValueError(f"invalid tracking.uri={uri!r}: cannot write {db.parent} ({e.strerror})") from None
+    elif uri.startswith(("http://", "https://")):
+        try:
+            with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout_s) as response:
+                response.read()
+        except (urllib.error.URLError, OSError) as e:
+            raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers ({e})") from None
+    mlflow.set_tracking_uri(uri)
+    return MlflowClient(uri)
+
+
+def experiment_id(client: MlflowClient, name: str) -> str:
+    """The id of experiment ``name``, created (with artifacts beside a SQLite store) if missing."""
+    exp = client.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    try:
+        return client.create_experiment(name, artifact_location=_artifact_root(client.tracking_uri))
+    except mlflow.exceptions.MlflowException:
+        # Another job created it meanwhile.
+        exp = client.get_experiment_by_name(name)
+        if exp is None:
+            raise
+        return exp.experiment_id
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Nested config -> ``{"group.key": "value"}`` with stable names, for MLflow params."""
+    out: dict[str, str] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            out.update(flatten(value, f"{name}."))
+        elif isinstance(value, (list, tuple, Mapping)):
+            out[name] = json.dumps(value) if isinstance(value, Mapping) else str(list(value))
+        else:
+            out[name] = str(value)
+    return out
+
+
+def git_commit() -> str | None:
+    try:
+        root = Path(__file__).resolve().parent.parent
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5, check=True
+        )
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, timeout=5)
+        return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def versions() -> dict[str, str]:
+    found = {"python": sys.version.split()[0]}
+    for name in PACKAGES:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return found
+
+
+def provenance_tags() -> dict[str, str]:
+    tags = {f"version.{k}": v for k, v in versions().items()}
+    commit = git_commit()
+    if commit:
+        tags["mlflow.source.git.commit"] = commit
+    return tags
+
+
+class MLflowOutputFormat(KVWriter):
+    """An SB3 logger output that sends every numeric value to the active MLflow run.
+
+    It also keeps the history of ``keep`` keys (for the training-curve figures).
+    """
+
+    def __init__(self, keep: tuple[str, ...] = ("rollout/ep_rew_mean", "rollout/ep_len_mean")) -> None:
+        self.keep = keep
+        self.history: dict[str, list[tuple[int, float]]] = {k: [] for k in keep}
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        metrics = {}
+        for key, value in key_values.items():
+            excluded = key_excluded.get(key) or ()
+            if isinstance(value, np.generic):
+                value = value.item()
+            if "mlflow" in excluded or isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            metrics[key] = float(value)
+            if key in self.history:
+                self.history[key].append((step, float(value)))
+        if metrics:
+            mlflow.log_metrics(metrics, step=step)
+
+    def close(self) -> None:
+        pass
