@@ -34,7 +34,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from uavexp import tracking
-from uavexp.config import ExperimentConfig, register_configs, to_typed
+from uavexp.config import ExperimentConfig, load_typed, register_configs, to_typed
 
 CONFIG_MODULE = "uavexp.conf"
 _VALUE_FLAGS = {"--cfg", "-c", "--config-name", "-cn", "--config-path", "-cp", "--config-dir", "-cd", "--package", "-p"}
@@ -209,7 +209,7 @@ def _train_job(dcfg: DictConfig) -> float:
             raise UserError(f"invalid resume={cfg.resume!r}: no such run in {client.tracking_uri}") from None
         with tempfile.TemporaryDirectory() as tmp:
             path = mlflow.artifacts.download_artifacts(run_id=cfg.resume, artifact_path="config.yaml", dst_path=tmp)
-            stored = to_typed(OmegaConf.merge(OmegaConf.structured(ExperimentConfig), OmegaConf.load(path)))
+            stored = load_typed(path)
         cfg = dataclasses.replace(
             stored, tracking=dataclasses.replace(stored.tracking, uri=cfg.tracking.uri), resume=cfg.resume
         )
@@ -269,7 +269,7 @@ def _eval_job(dcfg: DictConfig) -> float:
             )
         except Exception:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
-        stored = to_typed(OmegaConf.merge(OmegaConf.structured(ExperimentConfig), OmegaConf.load(conf_path)))
+        stored = load_typed(conf_path)
         # Evaluate in the env the model was trained for, with this command's evaluation protocol.
         cfg = dataclasses.replace(
             cfg,

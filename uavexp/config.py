@@ -19,6 +19,7 @@ from __future__ import annotations
 import inspect
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -219,9 +220,16 @@ def register_configs() -> None:
 
 def to_typed(cfg: DictConfig) -> ExperimentConfig:
     """Build the dataclasses (checking every value); ValueError names the bad key."""
-    plain = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
-    assert isinstance(plain, dict)
-    plain.pop("hydra", None)
+    plain: dict[str, Any] = {}
+    for key in cfg:
+        if key == "hydra":  # Hydra's own node; parts of it are unresolvable outside a job
+            continue
+        node = cfg._get_node(key)
+        plain[str(key)] = (
+            OmegaConf.to_container(node, resolve=True, throw_on_missing=True)
+            if OmegaConf.is_config(node) and not isinstance(node._value(), (int, float, str, bool, type(None)))
+            else cfg[key]
+        )
     groups = {
         "world": WorldConfig,
         "energy": EnergyConfig,
@@ -232,5 +240,13 @@ def to_typed(cfg: DictConfig) -> ExperimentConfig:
         "eval": EvalConfig,
         "tracking": TrackingConfig,
     }
-    built = {name: cls(**plain.pop(name, {})) for name, cls in groups.items()}
-    return ExperimentConfig(**plain, **built)
+    try:
+        built = {name: cls(**plain.pop(name, {})) for name, cls in groups.items()}
+        return ExperimentConfig(**plain, **built)
+    except TypeError as e:  # an unknown key in an unstructured config
+        raise ValueError(f"invalid config: {e}") from None
+
+
+def load_typed(path: str | Path) -> ExperimentConfig:
+    """A run's stored ``config.yaml`` as a checked :class:`ExperimentConfig`."""
+    return to_typed(OmegaConf.merge(schema(ExperimentConfig), OmegaConf.load(path)))

@@ -78,7 +78,7 @@ def run_episodes(
     records: list[dict[str, Any]] = []
 
     def fill(slots: np.ndarray) -> np.ndarray:
-        take = [s for s in slots if queue]
+        take = [int(s) for s in slots[: len(queue)]]
         if take:
             episode_seeds = [queue.pop() for _ in take]
             obs_rows = sim.reset_worlds(take, rngs=[seeding.np_random(s)[0] for s in episode_seeds])
@@ -88,8 +88,7 @@ def run_episodes(
             start["d_start_cs"][take] = np.linalg.norm(sim.cs[take] - sim.pos[take], axis=1)
             start["d_cs_target"][take] = np.linalg.norm(sim.target[take] - sim.cs[take], axis=1)
             obs[take] = obs_rows
-        idle = [s for s in slots if s not in take]
-        slot_seed[idle] = -1
+        slot_seed[slots[len(take) :]] = -1
         return obs
 
     obs = np.zeros((b, sim.obs_dim), dtype=np.float32)

@@ -12,13 +12,15 @@ Example:
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import subprocess
 import sys
 import urllib.error
 import urllib.request
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -83,7 +85,21 @@ def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
         except (urllib.error.URLError, OSError) as e:
             raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers ({e})") from None
     mlflow.set_tracking_uri(uri)
+    if uri.startswith("sqlite:///"):
+        # The first client creates the tables; parallel jobs must not migrate one new file at once.
+        with _file_lock(Path(uri[len("sqlite:///") :]).with_suffix(".lock")):
+            return MlflowClient(uri)
     return MlflowClient(uri)
+
+
+@contextmanager
+def _file_lock(path: Path) -> Iterator[None]:
+    with open(path, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def experiment_id(client: MlflowClient, name: str) -> str:

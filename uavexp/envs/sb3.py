@@ -46,8 +46,15 @@ class UAVNavVecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         rngs = seed_generators(seeds, self.num_envs) if (seeds is not None or self.sim.rngs[0] is None) else None
-        options = self._options[0] if self._options and all(o == self._options[0] for o in self._options) else None
-        obs = self.sim.reset_worlds(range(self.num_envs), rngs=rngs, scenarios=parse_scenarios(options, self.sim))
+        scenarios = None
+        if any(self._options):
+            for o in self._options:
+                unknown = set(o or {}) - {"scenario"}
+                if unknown:
+                    raise ValueError(f"invalid reset option(s) {sorted(unknown)}: the valid option is 'scenario'")
+            # One scenario per world (None: sampled), as SB3's set_options gives them.
+            scenarios = parse_scenarios({"scenarios": [(o or {}).get("scenario") for o in self._options]}, self.sim)
+        obs = self.sim.reset_worlds(range(self.num_envs), rngs=rngs, scenarios=scenarios)
         self._reset_seeds()
         self._reset_options()
         return obs

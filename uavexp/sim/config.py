@@ -24,7 +24,7 @@ from typing import Any
 #: footprint may cover; above it non-overlapping placement can jam.
 MAX_GROUND_FILL = 0.3
 
-OBSERVATIONS = ("default", "paper")
+OBSERVATIONS = ("default", "paper", "extended")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
 METRICS = ("euclidean", "manhattan")
 REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step")
@@ -54,18 +54,18 @@ def _fail(name: str, value: Any, valid: str) -> None:
 
 
 def _number(name: str, value: Any, *, integer: bool = False) -> float:
+    import numpy as np
+
+    if isinstance(value, np.integer if integer else (np.integer, np.floating)):
+        value = value.item()  # numpy scalars are accepted, then checked like Python numbers
     kinds = (int,) if integer else (int, float)
     if isinstance(value, bool) or not isinstance(value, kinds):
-        # numpy scalars are accepted too
-        try:
-            import numpy as np
-
-            if isinstance(value, np.integer if integer else (np.integer, np.floating)):
-                return value.item()
-        except ImportError:  # pragma: no cover
-            pass
         _fail(name, value, "expected an integer" if integer else "expected a number")
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:
+        finite = False
+    if not finite:
         _fail(name, value, "expected a finite number")
     return value
 
@@ -100,8 +100,10 @@ class WorldConfig:
     r_fov_m: float = 100.0
     #: None: enough steps for 3 world diagonals of flight.
     max_steps: int | None = None
-    #: "default": sensors, relative target and CS, battery, task flag, altitude; "paper": the first three.
+    #: "default": sensors, relative target and CS, battery, task flag, altitude; "paper": the first three;
+    #: "extended": default plus the current goal's offset at near-field scale (clipped at ``near_field_m``).
     observation: str = "default"
+    near_field_m: float = 100.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -115,6 +117,7 @@ class WorldConfig:
             "speed_mps",
             "dt_s",
             "r_fov_m",
+            "near_field_m",
         ):
             _positive(f"world.{name}", getattr(self, name))
         _positive("world.h_min_m", self.h_min_m, zero=True)
@@ -214,8 +217,9 @@ class RewardConfig:
     """The reward as a weighted sum of named terms (see :mod:`uavexp.sim.reward`)."""
 
     terms: dict[str, float] = field(default_factory=lambda: dict(REWARD_PRESETS["paper"]))
-    #: Discount γ of the potential-based progress term γΦ(s') − Φ(s).
-    progress_gamma: float = 0.99
+    #: Discount γ of the potential-based progress term γΦ(s') − Φ(s). With Φ = −d_goal ≤ 0, a γ < 1
+    #: pays (1 − γ)·d_goal per step for hovering, so the default 1 pays for progress only.
+    progress_gamma: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.terms, Mapping):

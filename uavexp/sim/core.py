@@ -49,8 +49,10 @@ RUNNING, SUCCESS, COLLISION, LOW_BATTERY, STUCK = range(5)
 def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
     """Named blocks of the observation vector, in order: (name, length)."""
     layout = [("sensors", n_rays), ("target_rel", 3), ("cs_rel", 3)]
-    if observation == "default":
+    if observation in ("default", "extended"):
         layout += [("battery", 1), ("task", 1), ("altitude", 1)]
+    if observation == "extended":
+        layout += [("goal_near", 3)]
     return layout
 
 
@@ -125,6 +127,7 @@ class BatchSim:
             "battery": ([0.0], [1.0]),
             "task": ([0.0], [1.0]),
             "altitude": ([0.0], [1.0]),
+            "goal_near": ([-1.0] * 3, [1.0] * 3),
         }
         low = np.concatenate([parts[name][0] for name, _ in self.layout])
         high = np.concatenate([parts[name][1] for name, _ in self.layout])
@@ -224,10 +227,15 @@ class BatchSim:
         np.multiply(sensors_m, 1.0 / w.r_fov_m, out=obs[:, :r], casting="unsafe")
         np.multiply(self.target[sel] - pos, 1.0 / w.size_m, out=obs[:, r : r + 3], casting="unsafe")
         np.multiply(self.cs[sel] - pos, 1.0 / w.size_m, out=obs[:, r + 3 : r + 6], casting="unsafe")
-        if w.observation == "default":
+        if w.observation != "paper":
             obs[:, r + 6] = self.battery_j[sel] * (1.0 / self.energy.capacity_j)
             obs[:, r + 7] = self.task_target[sel]
             obs[:, r + 8] = pos[:, 2] * (1.0 / w.h_max_m)
+        if w.observation == "extended":
+            # The current goal's offset resolved at metre scale near it: the last strides need it.
+            task = self.task_target[sel]
+            goal = np.where(task[:, None], self.target[sel], self.cs[sel])
+            np.clip((goal - pos) * (1.0 / w.near_field_m), -1.0, 1.0, out=obs[:, r + 9 : r + 12], casting="unsafe")
         return obs
 
     def observe(self) -> np.ndarray:

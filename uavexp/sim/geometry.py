@@ -115,4 +115,5 @@ def ray_distances(origins: np.ndarray, directions: np.ndarray, cols: np.ndarray,
         bwd = np.maximum(-far, 0.0)
         np.copyto(bwd, r_max, where=(-near < bwd) | shorter)
         out = np.concatenate([out, bwd.min(axis=0)], axis=0)
-    return np.minimum(out, r_max).T
+    # Row-major (B, R), so that sums over a world's rays add in the same order whatever B is.
+    return np.ascontiguousarray(np.minimum(out, r_max).T)

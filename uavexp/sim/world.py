@@ -15,13 +15,14 @@ Example:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from uavexp.sim.config import WorldConfig
+from uavexp.sim.config import MAX_GROUND_FILL, WorldConfig
 from uavexp.sim.geometry import columns, points_in_boxes, to_boxes
 
 SCENARIO_KEYS = ("start", "target", "charging_station", "obstacles", "battery")
@@ -66,6 +67,10 @@ def sample_obstacles(rng: np.random.Generator, world: WorldConfig, n: int) -> np
     config's fill limit.
     """
     w, s_min, s_max = world.size_m, world.obstacle_size_min_m, world.obstacle_size_max_m
+    if n > 0:
+        # Many boxes: cap their size so that n of them fill at most the config's share of the ground
+        # (random placement jams otherwise). Leaves the paper's worlds (n <= 10) unchanged.
+        s_max = min(s_max, max(s_min, w * math.sqrt(MAX_GROUND_FILL / n)))
     h_min, h_max = world.obstacle_height_min_m, world.obstacle_height_max_m
     kept = np.zeros((0, 5))
     for round_ in range(_PLACEMENT_TRIES):
@@ -135,7 +140,7 @@ def sample_scenario(rng: np.random.Generator, world: WorldConfig, n_obstacles: i
 def _point(name: str, value: Any, world: WorldConfig) -> np.ndarray:
     try:
         p = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"scenario.{name}={value!r}: expected [x, y, z] in metres") from None
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"scenario.{name}={value!r}: expected [x, y, z], three finite numbers in metres")
@@ -150,14 +155,18 @@ def _point(name: str, value: Any, world: WorldConfig) -> np.ndarray:
 
 
 def _obstacles(value: Any, world: WorldConfig) -> np.ndarray:
-    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+    if (
+        isinstance(value, (str, bytes, Mapping))
+        or not isinstance(value, (Sequence, np.ndarray))
+        or (isinstance(value, np.ndarray) and value.ndim == 0)
+    ):
         raise ValueError(f"scenario.obstacles={value!r}: expected a list of [x_min, y_min, length_x, width_y, height]")
     rows = []
     for i, row in enumerate(value):
         name = f"scenario.obstacles[{i}]"
         try:
             r = np.asarray(row, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"{name}={row!r}: expected [x_min, y_min, length_x, width_y, height]") from None
         if r.shape != (5,) or not np.all(np.isfinite(r)):
             raise ValueError(f"{name}={row!r}: expected five finite numbers [x_min, y_min, length_x, width_y, height]")
@@ -198,6 +207,10 @@ def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
     battery = spec["battery"]
     if isinstance(battery, bool) or not isinstance(battery, (int, float, np.integer, np.floating)):
         raise ValueError(f"scenario.battery={battery!r}: expected a fraction of capacity in [0, 1]")
-    if not 0.0 <= float(battery) <= 1.0:
+    try:
+        fraction = float(battery)
+    except OverflowError:
+        fraction = math.inf
+    if not 0.0 <= fraction <= 1.0:
         raise ValueError(f"scenario.battery={battery!r}: must be a fraction of capacity in [0, 1]")
-    return Scenario(obstacles=obstacles, battery=float(battery), **points)
+    return Scenario(obstacles=obstacles, battery=fraction, **points)

@@ -1,0 +1,566 @@
+"""The simulation core: one step in order, collisions, charging, the task selector, sensors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import (
+    BACKWARD,
+    DOWN,
+    FORWARD,
+    HOVER,
+    LEFT,
+    P_HOVER_W,
+    P_MOVE_W,
+    PAPER_CAPACITY_J,
+    RIGHT,
+    UP,
+    as_boxes,
+    assert_sensors_match_reference,
+    make_env,
+    reset_to,
+)
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from uavexp.sim.config import WorldConfig, make_config
+from uavexp.sim.core import ACTION_NAMES, MOVES, N_ACTIONS, OUTCOMES, BatchSim, observation_layout
+from uavexp.sim.world import Scenario, sample_scenario
+
+WALL = [100.0, 0.0, 4.0, 1000.0, 50.0]  # x in [100, 104], full width, 50 m tall
+
+
+def test_action_table_is_the_contract():
+    assert N_ACTIONS == 7
+    assert ACTION_NAMES == ("up", "down", "forward", "backward", "left", "right", "hover")
+    np.testing.assert_array_equal(
+        MOVES, [[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 0]]
+    )
+    assert OUTCOMES == (None, "success", "collision", "low_battery", "stuck")
+
+
+@pytest.mark.parametrize(
+    ("action", "delta"),
+    [(UP, (0, 0, 10)), (DOWN, (0, 0, -10)), (FORWARD, (10, 0, 0)), (BACKWARD, (-10, 0, 0)),
+     (LEFT, (0, 10, 0)), (RIGHT, (0, -10, 0)), (HOVER, (0, 0, 0))],
+)  # fmt: skip
+def test_each_action_moves_one_stride(env, action, delta):
+    reset_to(env)
+    _, _, term, trunc, info = env.step(action)
+    assert not term and not trunc and info["outcome"] is None
+    np.testing.assert_allclose(info["position"], np.add([500.0, 500.0, 80.0], delta))
+    assert info["distance_m"] == (0.0 if action == HOVER else 10.0)
+
+
+# ---------------------------------------------------------------- collisions
+
+
+def test_move_through_a_thin_wall_is_a_collision(env):
+    reset_to(env, start=[95.0, 500.0, 20.0], obstacles=[WALL])
+    _, _, term, trunc, info = env.step(FORWARD)  # 95 -> 105: both ends outside the 4 m wall
+    assert term and not trunc
+    assert info["outcome"] == "collision"
+
+
+def test_move_ending_on_a_face_is_a_collision(env):
+    reset_to(env, start=[90.0, 500.0, 20.0], obstacles=[WALL])
+    _, _, term, _, info = env.step(FORWARD)  # ends at x = 100, on the closed face
+    assert term and info["outcome"] == "collision"
+
+
+def test_move_over_a_lower_obstacle_is_not_a_collision(env):
+    reset_to(env, start=[95.0, 500.0, 60.0], obstacles=[WALL])
+    _, _, term, _, info = env.step(FORWARD)
+    assert not term and info["outcome"] is None
+    assert info["position"] == [105.0, 500.0, 60.0]
+
+
+def test_move_at_exactly_roof_height_flies_over(env):
+    reset_to(env, start=[95.0, 500.0, 50.0], obstacles=[WALL])
+    _, _, term, _, info = env.step(FORWARD)
+    assert not term and info["position"] == [105.0, 500.0, 50.0]
+    _, _, term, _, info = env.step(BACKWARD)
+    assert not term and info["position"] == [95.0, 500.0, 50.0]
+
+
+def test_landing_on_the_roof_is_not_a_collision_but_going_lower_is(env):
+    reset_to(env, start=[102.0, 500.0, 60.0], obstacles=[WALL])
+    _, _, term, _, info = env.step(DOWN)  # ends exactly at the roof, z = 50
+    assert not term and info["position"] == [102.0, 500.0, 50.0]
+    _, _, term, _, info = env.step(HOVER)  # sitting on the roof
+    assert not term
+    _, _, term, _, info = env.step(LEFT)  # moving along the roof
+    assert not term and info["position"] == [102.0, 510.0, 50.0]
+    _, _, term, _, info = env.step(DOWN)
+    assert term and info["outcome"] == "collision"
+
+
+def test_wall_blocks_sideways_moves_below_the_roof(env):
+    # a box north of the UAV: the left (+y) move crosses its 4 m thick southern part
+    reset_to(env, start=[300.0, 95.0, 20.0], obstacles=[[250.0, 100.0, 100.0, 4.0, 30.0]])
+    _, _, term, _, info = env.step(LEFT)
+    assert term and info["outcome"] == "collision"
+
+
+def test_collision_overrides_success(env):
+    # target right behind a thin wall, within one stride: the crash comes first
+    reset_to(env, start=[95.0, 500.0, 20.0], target=[106.0, 500.0, 20.0], obstacles=[WALL])
+    _, _, term, _, info = env.step(FORWARD)
+    assert term and info["outcome"] == "collision"
+
+
+def test_explicit_scenario_with_more_obstacles_than_the_config(env):
+    env = make_env(n_obstacles=0)
+    obstacles = [[300.0 + 30 * k, 0.0, 4.0, 1000.0, 50.0] for k in range(8)] + [WALL]
+    reset_to(env, start=[95.0, 500.0, 20.0], obstacles=obstacles)
+    _, _, term, _, info = env.step(FORWARD)
+    assert term and info["outcome"] == "collision"
+    # and back to a random world with no obstacles
+    env.reset(seed=1)
+    assert len(env.sim.scenario(0).obstacles) == 0
+
+
+# ------------------------------------------------------------------ airspace
+
+
+@pytest.mark.parametrize(
+    ("start", "action", "end", "moved"),
+    [
+        ([995.0, 500.0, 80.0], FORWARD, [1000.0, 500.0, 80.0], 5.0),
+        ([1000.0, 500.0, 80.0], FORWARD, [1000.0, 500.0, 80.0], 0.0),
+        ([3.0, 500.0, 80.0], BACKWARD, [0.0, 500.0, 80.0], 3.0),
+        ([500.0, 996.0, 80.0], LEFT, [500.0, 1000.0, 80.0], 4.0),
+        ([500.0, 0.0, 80.0], RIGHT, [500.0, 0.0, 80.0], 0.0),
+        ([500.0, 500.0, 155.0], UP, [500.0, 500.0, 160.0], 5.0),
+        ([500.0, 500.0, 160.0], UP, [500.0, 500.0, 160.0], 0.0),
+        ([500.0, 500.0, 0.0], DOWN, [500.0, 500.0, 0.0], 0.0),
+    ],
+)
+def test_airspace_clipping_still_drains_move_energy(env, start, action, end, moved):
+    _, info0 = reset_to(env, start=start)
+    _, _, term, trunc, info = env.step(action)
+    assert not term and not trunc and info["outcome"] is None
+    assert info["position"] == end
+    assert info["distance_m"] == pytest.approx(moved)
+    assert info["energy_used_j"] == pytest.approx(P_MOVE_W, rel=1e-9)
+    assert info0["battery"] - info["battery"] == pytest.approx(P_MOVE_W / PAPER_CAPACITY_J, rel=1e-9)
+
+
+def test_clipping_respects_a_custom_airspace():
+    env = make_env(size_m=200.0, h_min_m=20.0, h_max_m=60.0, obstacle_size_max_m=100.0, n_obstacles=0)
+    env.reset(
+        options={
+            "scenario": {
+                "start": [195.0, 100.0, 25.0],
+                "target": [10.0, 10.0, 50.0],
+                "charging_station": [100.0, 10.0, 50.0],
+                "obstacles": [],
+                "battery": 1.0,
+            }
+        }
+    )
+    assert env.step(FORWARD)[4]["position"] == [200.0, 100.0, 25.0]
+    assert env.step(DOWN)[4]["position"] == [200.0, 100.0, 20.0]
+    for _ in range(5):
+        info = env.step(UP)[4]
+    assert info["position"] == [200.0, 100.0, 60.0]
+
+
+# ------------------------------------------------------- success, battery, charging
+
+
+def test_success_within_goal_radius(env):
+    reset_to(env, start=[880.0, 900.0, 80.0], battery=1.0)
+    _, _, term, _, info = env.step(FORWARD)  # exactly 10 m from the target
+    assert term and info["outcome"] == "success"
+
+
+def test_no_success_just_outside_goal_radius(env):
+    reset_to(env, start=[879.0, 900.0, 80.0], battery=1.0)
+    _, _, term, _, info = env.step(FORWARD)  # 11 m
+    assert not term
+    _, _, term, _, info = env.step(FORWARD)  # 1 m
+    assert term and info["outcome"] == "success"
+
+
+def test_success_with_an_empty_battery(env):
+    _, info = reset_to(env, start=[885.0, 900.0, 80.0], battery=0.001)
+    _, _, term, _, info = env.step(FORWARD)
+    assert info["battery"] == 0.0
+    assert term and info["outcome"] == "success"
+
+
+def test_success_whatever_the_task_flag(env):
+    _, info = reset_to(env, start=[885.0, 900.0, 80.0], battery=0.0)
+    assert info["task"] == "charge"
+    _, _, term, _, info = env.step(FORWARD)
+    assert term and info["outcome"] == "success"
+
+
+def test_low_battery_away_from_the_cs(env):
+    reset_to(env, battery=0.0)
+    _, _, term, trunc, info = env.step(HOVER)
+    assert term and not trunc and info["outcome"] == "low_battery" and info["battery"] == 0.0
+
+
+def test_empty_battery_at_the_cs_is_charged_not_a_failure(env):
+    _, info = reset_to(env, start=[85.0, 100.0, 80.0], battery=50.0 / PAPER_CAPACITY_J)
+    assert info["charges"] == 0
+    _, _, term, _, info = env.step(FORWARD)  # arrives 5 m from the CS with an empty battery
+    assert not term and info["outcome"] is None
+    assert info["battery"] == 1.0 and info["charges"] == 1
+
+
+def test_charging_restores_full_battery_every_step_in_range(env):
+    _, info = reset_to(env, start=[80.0, 100.0, 80.0], battery=0.3)
+    _, _, _, _, info = env.step(FORWARD)  # exactly 10 m: in range
+    assert info["battery"] == 1.0 and info["charges"] == 1
+    _, _, _, _, info = env.step(HOVER)
+    assert info["battery"] == 1.0 and info["charges"] == 1  # still there: not a new arrival
+    _, _, _, _, info = env.step(FORWARD)  # at the CS
+    assert info["battery"] == 1.0 and info["charges"] == 1
+    _, _, _, _, info = env.step(FORWARD)  # 10 m past: still in range
+    assert info["battery"] == 1.0 and info["charges"] == 1
+    _, _, _, _, info = env.step(FORWARD)  # 20 m: out of range, draining again
+    assert info["battery"] == pytest.approx(1.0 - P_MOVE_W / PAPER_CAPACITY_J)
+    assert info["charges"] == 1
+    _, _, _, _, info = env.step(BACKWARD)  # back in: a second arrival
+    assert info["battery"] == 1.0 and info["charges"] == 2
+    assert info["energy_used_j"] == pytest.approx(5 * P_MOVE_W + P_HOVER_W)
+
+
+def test_starting_at_the_cs_is_not_an_arrival(env):
+    _, info = reset_to(env, start=[105.0, 100.0, 80.0], battery=0.3)
+    assert info["charges"] == 0 and info["battery"] == pytest.approx(0.3)
+    _, _, _, _, info = env.step(HOVER)
+    assert info["battery"] == 1.0 and info["charges"] == 0
+
+
+def test_gradual_charging_option():
+    env = make_env(charge_power_w=1000.0)
+    _, info = reset_to(env, start=[90.0, 100.0, 80.0], battery=0.5)
+    _, _, _, _, info = env.step(FORWARD)
+    expected = 0.5 - P_MOVE_W / PAPER_CAPACITY_J + 1000.0 / PAPER_CAPACITY_J
+    assert info["battery"] == pytest.approx(expected, rel=1e-9)
+    for _ in range(200):
+        _, _, _, _, info = env.step(HOVER)
+    assert info["battery"] == 1.0
+
+
+# --------------------------------------------------------------- task selector
+
+# start (500, 500, 50), target 400 m east, CS 400 m west: d_t + d_CS = 800 m; a full battery flies 3000 m.
+SEL = {
+    "start": [500.0, 500.0, 50.0],
+    "target": [900.0, 500.0, 50.0],
+    "charging_station": [100.0, 500.0, 50.0],
+    "obstacles": [],
+}
+
+
+@pytest.mark.parametrize(
+    ("battery", "task"), [(0.25, "charge"), (0.8 / 3, "charge"), (0.27, "target"), (1.0, "target")]
+)
+def test_selector_at_reset(env, battery, task):
+    # range 3000 * battery against need 800 m (strict inequality at 0.8/3)
+    _, info = env.reset(options={"scenario": {**SEL, "battery": battery}})
+    assert info["task"] == task
+    obs = env.reset(options={"scenario": {**SEL, "battery": battery}})[0]
+    assert obs[23] == (1.0 if task == "target" else 0.0)
+
+
+def test_selector_penalises_no_line_of_sight(env):
+    blocker = [600.0, 450.0, 20.0, 100.0, 100.0]  # taller than the UAV, between UAV and target
+    low = [600.0, 450.0, 20.0, 100.0, 40.0]  # lower than the UAV: no effect on LOS
+    # 950 m of range: > 800 m with line of sight, < 400 * 1.5 + 400 = 1000 m without
+    battery = 950.0 / 3000.0
+    assert env.reset(options={"scenario": {**SEL, "battery": battery}})[1]["task"] == "target"
+    assert env.reset(options={"scenario": {**SEL, "battery": battery, "obstacles": [low]}})[1]["task"] == "target"
+    assert env.reset(options={"scenario": {**SEL, "battery": battery, "obstacles": [blocker]}})[1]["task"] == "charge"
+    battery = 1050.0 / 3000.0
+    assert env.reset(options={"scenario": {**SEL, "battery": battery, "obstacles": [blocker]}})[1]["task"] == "target"
+
+
+def test_selector_delta_option():
+    blocker = [600.0, 450.0, 20.0, 100.0, 100.0]
+    env = make_env(delta=0.0)
+    spec = {**SEL, "battery": 950.0 / 3000.0, "obstacles": [blocker]}
+    assert env.reset(options={"scenario": spec})[1]["task"] == "target"
+    env = make_env(delta=1.0)
+    spec = {**SEL, "battery": 1150.0 / 3000.0, "obstacles": [blocker]}
+    assert env.reset(options={"scenario": spec})[1]["task"] == "charge"  # needs 1200 m
+
+
+def test_manhattan_metric_is_more_cautious():
+    spec = {
+        "start": [500.0, 500.0, 50.0],
+        "target": [800.0, 800.0, 50.0],  # euclidean 424.3 m, manhattan 600 m
+        "charging_station": [500.0, 200.0, 50.0],  # 300 m either way
+        "obstacles": [],
+        "battery": 810.0 / 3000.0,  # 810 m of range: > 724.3, < 900
+    }
+    assert make_env().reset(options={"scenario": spec})[1]["task"] == "target"
+    assert make_env(metric="manhattan").reset(options={"scenario": spec})[1]["task"] == "charge"
+    assert make_env(selector={"metric": "euclidean"}).reset(options={"scenario": spec})[1]["task"] == "target"
+
+
+_xyz = st.tuples(st.floats(0.0, 1000.0), st.floats(0.0, 1000.0), st.floats(0.0, 160.0))
+
+
+@settings(max_examples=100, deadline=None)
+@given(_xyz, _xyz, _xyz, st.floats(0.0, 1.0), st.sampled_from(["euclidean", "manhattan"]))
+def test_selector_rule_without_obstacles(start, target, cs, battery, metric):
+    env = _SELECTOR_ENVS[metric]
+    spec = {"start": list(start), "target": list(target), "charging_station": list(cs), "obstacles": [],
+            "battery": battery}  # fmt: skip
+    _, info = env.reset(options={"scenario": spec})
+    dist = math.dist if metric == "euclidean" else (lambda a, b: sum(abs(x - y) for x, y in zip(a, b, strict=True)))
+    need = dist(start, target) + dist(start, cs)
+    reach = 3000.0 * battery
+    assume(abs(reach - need) > 1e-6)
+    assert info["task"] == ("target" if reach > need else "charge")
+
+
+_SELECTOR_ENVS = {m: make_env(metric=m) for m in ("euclidean", "manhattan")}
+
+
+def _latch_scenario(margin_m: float) -> dict:
+    # target and CS both east: each forward move cuts d_t + d_CS by 20 m but costs only 10 m of range
+    return {
+        "start": [500.0, 500.0, 50.0],
+        "target": [900.0, 500.0, 50.0],
+        "charging_station": [600.0, 500.0, 50.0],
+        "obstacles": [],
+        "battery": (500.0 - margin_m) / 3000.0,
+    }
+
+
+def test_latch_keeps_charge_until_charged():
+    env = make_env()
+    _, info = env.reset(options={"scenario": _latch_scenario(5.0)})
+    assert info["task"] == "charge"
+    # after one move the rule alone says target (range 485 m > need 480 m); the latch holds charge
+    for step in range(8):
+        _, _, term, _, info = env.step(FORWARD)
+        assert not term
+        assert info["task"] == "charge", step
+        assert info["charges"] == 0
+    _, _, term, _, info = env.step(FORWARD)  # x = 590: within 10 m of the CS
+    assert not term and info["charges"] == 1 and info["battery"] == 1.0
+    assert info["task"] == "target"
+
+
+def test_without_latch_the_rule_flips_back_at_once():
+    env = make_env(latch=False)
+    _, info = env.reset(options={"scenario": _latch_scenario(5.0)})
+    assert info["task"] == "charge"
+    _, _, _, _, info = env.step(FORWARD)
+    assert info["task"] == "target"
+
+
+def test_target_to_charge_switches_at_any_step():
+    env = make_env()
+    # range 810 m, need 800 m: target; hovering costs range without changing the need
+    _, info = env.reset(options={"scenario": {**SEL, "battery": 810.0 / 3000.0}})
+    assert info["task"] == "target"
+    tasks = []
+    for _ in range(3):
+        tasks.append(env.step(HOVER)[4]["task"])
+    # one hover costs P(0)/P(10) * 10 m = 13.4 m of range: 810 - 13.4 < 800
+    assert tasks == ["charge", "charge", "charge"]
+
+
+def test_charging_does_not_force_target_when_the_rule_says_charge():
+    # 'literal' battery: a full charge flies 317 m, the target is 400 m away
+    spec = {
+        "start": [95.0, 500.0, 50.0],
+        "target": [500.0, 500.0, 50.0],
+        "charging_station": [110.0, 500.0, 50.0],
+        "obstacles": [],
+        "battery": 0.1,
+    }
+    env = make_env(battery_preset="literal")
+    _, info = env.reset(options={"scenario": spec})
+    assert info["task"] == "charge"
+    _, _, term, _, info = env.step(FORWARD)
+    assert not term
+    assert info["battery"] == 1.0 and info["charges"] == 1
+    assert info["task"] == "charge"  # full, but the target is still out of reach
+
+
+# ---------------------------------------------------------------- step limit
+
+
+def test_step_limit_truncates_as_stuck():
+    env = make_env(max_steps=5)
+    reset_to(env, battery=1.0)
+    for _ in range(4):
+        _, _, term, trunc, info = env.step(HOVER)
+        assert not term and not trunc and info["outcome"] is None
+    _, _, term, trunc, info = env.step(HOVER)
+    assert trunc and not term and info["outcome"] == "stuck"
+
+
+def test_terminal_event_on_the_last_step_is_not_stuck():
+    env = make_env(max_steps=1)
+    reset_to(env, start=[95.0, 500.0, 20.0], obstacles=[WALL])
+    _, _, term, trunc, info = env.step(FORWARD)
+    assert term and not trunc and info["outcome"] == "collision"
+
+
+def test_default_step_limit():
+    sim = BatchSim(make_config(), 1)
+    assert sim.max_steps == math.ceil(3 * math.sqrt(2 * 1000**2 + 160**2) / 10)
+
+
+# ----------------------------------------------------------- observation layout
+
+
+def test_observation_layouts():
+    assert observation_layout("default", 16) == [
+        ("sensors", 16), ("target_rel", 3), ("cs_rel", 3), ("battery", 1), ("task", 1), ("altitude", 1),
+    ]  # fmt: skip
+    assert observation_layout("paper", 16) == [("sensors", 16), ("target_rel", 3), ("cs_rel", 3)]
+
+
+def test_default_observation_values(env):
+    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 0.25, "obstacles": []}})
+    assert obs.dtype == np.float32 and obs.shape == (25,)
+    np.testing.assert_array_equal(obs[:16], np.ones(16, dtype=np.float32))
+    np.testing.assert_allclose(obs[16:19], [0.4, 0.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(obs[19:22], [-0.4, 0.0, 0.0], rtol=1e-6)
+    assert obs[22] == pytest.approx(0.25) and obs[23] == 0.0 and obs[24] == pytest.approx(50.0 / 160.0)
+
+
+def test_paper_observation_values():
+    env = make_env(observation="paper")
+    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 0.25}})
+    assert obs.shape == (22,)
+    np.testing.assert_allclose(obs[16:22], [0.4, 0.0, 0.0, -0.4, 0.0, 0.0], rtol=1e-6)
+
+
+def test_custom_ray_count_and_fov():
+    env = make_env(n_rays=8, r_fov_m=50.0)
+    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 1.0, "obstacles": [[520.0, 400.0, 40.0, 200.0, 100.0]]}})
+    assert obs.shape == (17,)
+    np.testing.assert_allclose(obs[0] * 50.0, 20.0, rtol=1e-6)
+    np.testing.assert_allclose(obs[1] * 50.0, 20.0 * math.sqrt(2.0), rtol=1e-6)
+    assert obs[2] == 1.0 and obs[4] == 1.0
+
+
+# ------------------------------------------------------------------ sensors
+
+
+def _sensor_worlds(rng, world, n_worlds):
+    scenarios = []
+    for _ in range(n_worlds):
+        w = WorldConfig(**{**world.__dict__, "n_obstacles": int(rng.integers(0, 16))})
+        s = sample_scenario(rng, w)
+        scenarios.append(Scenario(s.obstacles, s.start, s.target, s.charging_station, battery=1.0))
+    return scenarios
+
+
+@pytest.mark.parametrize(
+    ("world", "n_worlds"),
+    [
+        (WorldConfig(n_obstacles=15), 200),
+        (WorldConfig(size_m=300.0, n_obstacles=15, obstacle_size_min_m=10.0, obstacle_size_max_m=60.0), 150),
+    ],
+    ids=["paper-world", "dense-world"],
+)
+def test_sensors_equal_brute_force_ray_marching(world, n_worlds):
+    rng = np.random.default_rng(12345)
+    scenarios = _sensor_worlds(rng, world, n_worlds)
+    sim = BatchSim(make_config(world=world), num_worlds=n_worlds)
+    obs = sim.reset_worlds(range(n_worlds), rngs=[np.random.default_rng(i) for i in range(n_worlds)],
+                           scenarios=scenarios)  # fmt: skip
+    grazing = hits = 0
+    for i, s in enumerate(scenarios):
+        sensors = obs[i, :16].astype(float) * 100.0
+        grazing += assert_sensors_match_reference(sensors, as_boxes(s.obstacles), s.start)
+        hits += int((sensors < 100.0).sum())
+    assert hits > 50  # many rays saw an obstacle
+    assert grazing <= 0.01 * 16 * n_worlds
+    # after a step the sensors follow the UAV
+    res = sim.step(rng.integers(0, 7, n_worlds))
+    for i, s in enumerate(scenarios):
+        if res.outcome[i] == 0:
+            assert_sensors_match_reference(res.obs[i, :16].astype(float) * 100.0, as_boxes(s.obstacles), sim.pos[i])
+
+
+# ------------------------------------------------------------ batch semantics
+
+
+def test_batch_worlds_evolve_like_single_worlds():
+    cfg = make_config(n_obstacles=10, max_steps=60, battery_preset="literal")
+    n = 6
+    batch = BatchSim(cfg, n)
+    singles = [BatchSim(cfg, 1) for _ in range(n)]
+    ob = batch.reset_worlds(range(n), rngs=[np.random.default_rng(i) for i in range(n)])
+    for i, s in enumerate(singles):
+        np.testing.assert_array_equal(s.reset_worlds([0], rngs=[np.random.default_rng(i)])[0], ob[i])
+    rng = np.random.default_rng(0)
+    alive = np.ones(n, dtype=bool)
+    for _ in range(60):
+        a = rng.integers(0, 7, n)
+        res = batch.step(a)
+        for i, s in enumerate(singles):
+            if not alive[i]:
+                continue
+            r = s.step(a[i : i + 1])
+            np.testing.assert_array_equal(r.obs[0], res.obs[i])
+            assert r.reward[0] == res.reward[i]
+            assert r.outcome[0] == res.outcome[i]
+            assert s.info(0) == batch.info(i)
+        alive &= res.outcome == 0
+        if not alive.any():
+            break
+    assert not alive.all()
+
+
+def test_step_rejects_bad_actions():
+    sim = BatchSim(make_config(), 2)
+    sim.reset_worlds(range(2), rngs=[np.random.default_rng(0), np.random.default_rng(1)])
+    for bad in ([0], [0, 7], [-1, 0], [0.5, 1.0], "ab", [1, 2, 3]):
+        with pytest.raises(ValueError, match="action"):
+            sim.step(np.array(bad))
+    sim.step(np.array([6, 6], dtype=np.int8))  # any integer dtype
+
+
+def test_env_step_rejects_bad_actions(env):
+    env.reset(seed=0)
+    for bad in (7, -1, 2.5):
+        with pytest.raises(ValueError):
+            env.step(bad)
+
+
+def test_scenario_round_trip(env):
+    env.reset(seed=3)
+    s = env.sim.scenario(0)
+    info = env.sim.info(0)
+    assert s.obstacles.shape == (5, 5)
+    assert s.battery == pytest.approx(info["battery"])
+    obs2, _ = make_env().reset(
+        options={
+            "scenario": {
+                "start": s.start.tolist(),
+                "target": s.target.tolist(),
+                "charging_station": s.charging_station.tolist(),
+                "obstacles": s.obstacles.tolist(),
+                "battery": s.battery,
+            }
+        }
+    )
+    np.testing.assert_allclose(obs2, env.sim.observe()[0], atol=1e-6)
+
+
+def test_random_initial_battery_is_between_b_min_and_full():
+    env = make_env()
+    for seed in range(30):
+        _, info = env.reset(seed=seed)
+        s = env.sim.scenario(0)
+        d_cs = float(np.linalg.norm(s.start - s.charging_station))
+        b_min = min(d_cs / 3000.0, 1.0)
+        assert b_min - 1e-12 <= info["battery"] <= 1.0

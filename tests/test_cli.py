@@ -1,0 +1,234 @@
+"""The console scripts end to end, against real SQLite MLflow stores in temporary directories."""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from mlflow.tracking import MlflowClient
+from runner_helpers import BIN, QUICK, artifact_paths, env, run_cli, runs_of, uri_of
+
+from uavexp.agents.learned import load_model
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, str]:
+    """One tiny training run: (working dir, store URI, run id)."""
+    tmp = tmp_path_factory.mktemp("train")
+    uri = uri_of(tmp)
+    proc = run_cli("uavexp-train", [*QUICK, f"tracking.uri={uri}"], tmp)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    runs = runs_of(uri)
+    assert len(runs) == 1
+    return tmp, uri, runs[0].info.run_id
+
+
+def test_train_end_to_end_logs_metrics_params_and_artifacts(trained):
+    tmp, uri, run_id = trained
+    client = MlflowClient(uri)
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED"
+    assert run.info.run_name == "ppo-shaped-urban5-s0"
+    m = run.data.metrics
+    for n in (0, 5, 10):
+        rates = [m[f"eval/obstacles_{n}/{r}_rate"] for r in ("completion", "collision", "low_battery", "stuck")]
+        assert all(0.0 <= r <= 1.0 for r in rates)
+        assert math.isclose(sum(rates), 1.0, abs_tol=1e-9)
+        for r in ("completion", "collision", "low_battery", "stuck"):
+            lo, hi = m[f"eval/obstacles_{n}/{r}_rate_lo"], m[f"eval/obstacles_{n}/{r}_rate_hi"]
+            assert 0.0 <= lo <= m[f"eval/obstacles_{n}/{r}_rate"] <= hi <= 1.0
+    # SB3's training metrics arrive through the MLflow output format, with their history.
+    history = client.get_metric_history(run_id, "train/value_loss")
+    assert len(history) >= 1 and all(math.isfinite(h.value) for h in history)
+    assert client.get_metric_history(run_id, "time/fps")
+    p = run.data.params
+    assert p["world.n_obstacles"] == "5" and p["train.timesteps"] == "4096" and p["eval.episodes"] == "12"
+    assert p["algo.name"] == "ppo" and p["reward.terms.success"] == "100.0"
+    tags = run.data.tags
+    assert "mlflow.source.git.commit" in tags and "version.stable-baselines3" in tags
+    arts = artifact_paths(client, run_id)
+    for a in (
+        "config.yaml",
+        "overrides.txt",
+        "model/model.zip",
+        "checkpoints/last.zip",
+        "eval/episodes.csv",
+        "eval/breakdown.csv",
+        "eval/breakdown.md",
+        "figures/trajectories.png",
+        "figures/training_curves.png",
+    ):
+        assert a in arts, f"{a} missing from {sorted(arts)}"
+    local = Path(client.download_artifacts(run_id, "eval/episodes.csv", str(tmp)))
+    import pandas as pd
+
+    records = pd.read_csv(local)
+    assert len(records) == 36 and set(records["obstacles"]) == {0, 5, 10}
+    assert set(records["outcome"]) <= {"success", "collision", "low_battery", "stuck"}
+    assert (
+        records.groupby("obstacles")["episode_seed"]
+        .apply(lambda s: sorted(s) == list(range(1_000_000, 1_000_012)))
+        .all()
+    )
+
+
+def test_train_prints_the_breakdown_table(tmp_path):
+    uri = uri_of(tmp_path)
+    proc = run_cli(
+        "uavexp-train", [*QUICK, "train.timesteps=1024", "eval.trajectories=0", f"tracking.uri={uri}"], tmp_path
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "| obstacles | episodes | completion %" in proc.stdout
+    assert "93.8 / 0.0 / 2.6 / 3.6" in proc.stdout  # the paper's row beside ours
+
+
+def test_eval_of_a_run_a_model_and_a_baseline(trained, tmp_path):
+    tmp, uri, run_id = trained
+    for arg in (f"run={run_id}", f"model={next(Path(tmp).rglob('model.zip'))}", "policy=random", "policy=heuristic"):
+        proc = run_cli("uavexp-eval", [arg, "eval.episodes=10", "eval.trajectories=1", f"tracking.uri={uri}"], tmp_path)
+        assert proc.returncode == 0, (arg, proc.stderr[-2000:])
+        assert "| 10 | 10 |" in proc.stdout
+    kinds = [r.data.tags.get("uavexp.kind") for r in runs_of(uri)]
+    assert kinds.count("eval") == 4
+
+
+def test_eval_of_a_run_matches_its_training_evaluation(trained, tmp_path):
+    """Same model, same episode seeds: byte-identical episode records."""
+    _, uri, run_id = trained
+    proc = run_cli(
+        "uavexp-eval",
+        [f"run={run_id}", "eval=quick", "eval.episodes=12", "eval.trajectories=0", f"tracking.uri={uri}"],
+        tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    client = MlflowClient(uri)
+    eval_run = next(
+        r
+        for r in runs_of(uri)
+        if r.data.tags.get("uavexp.evaluated_run") == run_id and r.data.params.get("eval.trajectories") == "0"
+    )
+    a = Path(client.download_artifacts(run_id, "eval/episodes.csv", str(tmp_path / "a"))).read_bytes()
+    b = Path(client.download_artifacts(eval_run.info.run_id, "eval/episodes.csv", str(tmp_path / "b"))).read_bytes()
+    assert a == b
+
+
+def test_report_writes_table_csv_and_figure(trained, tmp_path):
+    tmp, uri, _ = trained
+    proc = run_cli("uavexp-report", ["experiment=uavexp", f"tracking.uri={uri}", f"out={tmp_path}"], tmp)
+    assert proc.returncode == 0, proc.stderr
+    md = (tmp_path / "report.md").read_text()
+    assert "| all runs | 5 | 1 |" in md and "91.8" in md
+    assert (tmp_path / "report.csv").stat().st_size > 0 and (tmp_path / "completion.png").stat().st_size > 0
+    bad = run_cli("uavexp-report", ["experiment=nope", f"tracking.uri={uri}"], tmp)
+    assert bad.returncode == 2 and "experiment='nope'" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_multirun_with_joblib_gives_one_parent_and_two_children(tmp_path):
+    uri = uri_of(tmp_path)
+    proc = run_cli(
+        "uavexp-train",
+        [
+            "-m",
+            *QUICK,
+            "train.timesteps=1024",
+            "eval.episodes=5",
+            "eval.trajectories=0",
+            "seed=0,1",
+            "hydra/launcher=joblib",
+            "hydra.launcher.n_jobs=2",
+            f"tracking.uri={uri}",
+        ],
+        tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    runs = runs_of(uri)
+    parents = [r for r in runs if r.data.tags.get("uavexp.kind") == "sweep"]
+    children = [r for r in runs if r.data.tags.get("uavexp.kind") == "train"]
+    assert len(parents) == 1 and len(children) == 2
+    assert {c.data.tags["mlflow.parentRunId"] for c in children} == {parents[0].info.run_id}
+    assert all(r.info.status == "FINISHED" for r in runs)
+    assert sorted(c.info.run_name for c in children) == ["ppo-shaped-urban5-s0", "ppo-shaped-urban5-s1"]
+    assert all("eval/obstacles_10/completion_rate" in c.data.metrics for c in children)
+    # two parallel jobs on 2 cores: one torch thread each
+    assert {c.data.params["train.torch_threads_used"] for c in children} == {
+        str(max(1, (__import__("os").cpu_count() or 1) // 2))
+    }
+
+
+@pytest.mark.parametrize(
+    ("args", "key"),
+    [
+        (["trian.timesteps=5"], "trian"),  # unknown key
+        (["train.timesteps=lots"], "train.timesteps"),  # wrong type
+        (["world.n_obstacles=-1"], "world.n_obstacles"),  # out of range
+        (["eval.episodes=0"], "eval.episodes"),
+        (["reward=nope"], "reward"),  # unknown group option
+        (["algo.kwargs.n_stepz=5"], "n_stepz"),  # not an SB3 argument
+        (["-m", "seed=0,1", "train.n_envs=0"], "train.n_envs"),  # every job of a sweep is checked
+        (["tracking.uri=nonsense"], "tracking.uri"),
+    ],
+)
+def test_bad_input_exits_nonzero_with_one_line_and_no_run(tmp_path, args, key):
+    uri = uri_of(tmp_path)
+    proc = run_cli("uavexp-train", [*args, f"tracking.uri={uri}"] if "tracking.uri" not in args[-1] else args, tmp_path)
+    assert proc.returncode != 0
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert key in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "mlflow.db").exists() or runs_of(uri) == []
+
+
+def _wait_for(predicate, timeout: float, what: str) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if predicate():
+            return
+        time.sleep(0.5)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, sig):
+    uri = uri_of(tmp_path)
+    planned = 8192
+    args = [
+        *QUICK,
+        f"train.timesteps={planned}",
+        "train.checkpoint_freq=1024",
+        "eval.episodes=5",
+        "eval.trajectories=0",
+        f"tracking.uri={uri}",
+    ]
+    proc = subprocess.Popen(
+        [str(BIN / "uavexp-train"), *args],
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
+        time.sleep(1.0)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    (run,) = runs_of(uri)
+    assert run.info.status == "KILLED"
+    ckpt = next(tmp_path.rglob("checkpoints/last.zip"))
+    steps_at_kill = load_model(ckpt).num_timesteps
+    assert 0 < steps_at_kill < planned
+    resumed = run_cli("uavexp-train", [f"resume={run.info.run_id}", f"tracking.uri={uri}"], tmp_path)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    (after,) = runs_of(uri)
+    assert after.info.run_id == run.info.run_id and after.info.status == "FINISHED"
+    final = next(Path(p) for p in tmp_path.rglob("model.zip"))
+    assert load_model(final).num_timesteps >= planned
+    assert "eval/obstacles_5/completion_rate" in after.data.metrics

@@ -1,0 +1,85 @@
+"""Every config group option and every experiment composes and type-checks; bad values name their key."""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import pytest
+from runner_helpers import run_cli
+
+from uavexp.cli import compose, expand_sweep
+from uavexp.config import ExperimentConfig, to_typed
+
+GROUPS = ("world", "energy", "reward", "selector", "algo", "train", "eval", "tracking", "experiment")
+
+
+def options(group: str) -> list[str]:
+    folder = resources.files("uavexp.conf") / group
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+@pytest.mark.parametrize("group", GROUPS)
+def test_every_option_composes(group):
+    opts = options(group)
+    assert opts, f"no options in conf/{group}"
+    for opt in opts:
+        override = f"+experiment={opt}" if group == "experiment" else f"{group}={opt}"
+        cfg = to_typed(compose("config", [override]))
+        assert isinstance(cfg, ExperimentConfig)
+
+
+def test_expected_options_exist():
+    assert {"open", "urban5", "urban10"} <= set(options("world"))
+    assert {"paper", "lipo4s", "literal"} <= set(options("energy"))
+    assert {"paper", "shaped"} <= set(options("reward"))
+    assert {"ppo", "ppo_tuned", "a2c", "dqn"} <= set(options("algo"))
+    assert {"paper_table2", "reward_ablation"} <= set(options("experiment"))
+
+
+def test_defaults_and_documented_keys():
+    cfg = to_typed(compose("config", []))
+    assert cfg.eval.obstacles == [0, 5, 10] and cfg.eval.episodes == 1000
+    assert cfg.world.n_obstacles == 5 and cfg.tracking.uri is None
+    assert cfg.seed * 10_000 + cfg.train.n_envs < cfg.eval.seed  # training seeds held out from test seeds
+
+
+def test_paper_table2_is_the_literal_reproduction():
+    cfg = to_typed(compose("config", ["+experiment=paper_table2"]))
+    assert cfg.algo.name == "ppo" and cfg.algo.kwargs == {}  # SB3 defaults
+    assert cfg.reward.terms == {"distance": 0.025, "proximity": 1.0, "collision": 100.0}  # eq. 10 only
+    assert cfg.world.n_obstacles == 5 and cfg.eval.obstacles == [0, 5, 10] and cfg.eval.episodes == 1000
+    assert cfg.tracking.experiment == "paper_table2"
+
+
+def test_reward_files_replace_terms_instead_of_merging():
+    shaped = to_typed(compose("config", ["reward=shaped"])).reward.terms
+    assert "distance" not in shaped and "proximity" not in shaped
+    added = to_typed(compose("config", ["reward=paper", "+reward.terms.success=50"])).reward.terms
+    assert added["success"] == 50 and added["distance"] == 0.025
+
+
+def test_sweep_expansion():
+    jobs = expand_sweep(["reward=paper,shaped", "seed=0,1,2", "train.timesteps=10"])
+    assert len(jobs) == 6 and ["reward=shaped", "seed=2", "train.timesteps=10"] in jobs
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("world.obstacle_size_min_m=-5", "world.obstacle_size_min_m"),
+        ("eval.obstacles=[0,100000]", "eval.obstacles"),
+        ("energy.battery_preset=aa", "energy.battery_preset"),
+        ("selector.metric=l3", "selector.metric"),
+        ("algo.kwargs.gamma=2.0", "algo.kwargs.gamma"),
+        ("+reward.terms.bogus=1", "reward.terms"),
+    ],
+)
+def test_values_are_checked_for_meaning(override, key):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        to_typed(compose("config", [override]))
+
+
+def test_cfg_job_prints_the_resolved_config(tmp_path):
+    proc = run_cli("uavexp-train", ["--cfg", "job", "world=urban10"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "n_obstacles: 10" in proc.stdout and "battery_preset: paper" in proc.stdout

@@ -1,0 +1,206 @@
+"""``uavexp-report``: the Table II-style comparison of an MLflow experiment's runs.
+
+Runs that differ only in their seed form one row group (the swept values, from
+the config groups chosen, e.g. ``reward=shaped``). For each group and obstacle
+count: the mean rate across seeds with a 95% Student-t interval across seeds,
+or, for a single seed, the run's own Wilson interval; the paper's Table II
+beside it. Writes ``report.md``, ``report.csv`` and ``completion.png``.
+
+Example:
+    uavexp-report experiment=reward_ablation
+    uavexp-report experiment=paper_table2 tracking.uri=http://127.0.0.1:5000 out=experiments/results
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from uavexp import tracking
+from uavexp.evaluate import PAPER_TABLE2, RATE_NAMES
+
+_KEYS = ("experiment", "tracking.uri", "out")
+# Two-sided 95% Student-t quantiles by degrees of freedom.
+_T95 = {
+    1: 12.706,
+    2: 4.303,
+    3: 3.182,
+    4: 2.776,
+    5: 2.571,
+    6: 2.447,
+    7: 2.365,
+    8: 2.306,
+    9: 2.262,
+    10: 2.228,
+    12: 2.179,
+    15: 2.131,
+    20: 2.086,
+    30: 2.042,
+}
+
+
+def t95(df: int) -> float:
+    """The 0.975 quantile of Student's t with ``df`` degrees of freedom (table, conservative between entries)."""
+    if df in _T95:
+        return _T95[df]
+    larger = [k for k in _T95 if k < df]
+    return _T95[max(larger)] if df <= 30 else 1.96
+
+
+def across_seeds(values: Sequence[float]) -> tuple[float, float, float]:
+    """Mean and 95% t-interval of per-seed values (clipped to [0, 1])."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, float("nan"), float("nan")
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    half = t95(n - 1) * sd / math.sqrt(n)
+    return mean, max(0.0, mean - half), min(1.0, mean + half)
+
+
+def load_runs(uri: str | None, experiment: str) -> pd.DataFrame:
+    """One row per finished training run: its chosen groups, seed and evaluation metrics."""
+    client = tracking.connect(uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        names = ", ".join(e.name for e in client.search_experiments()) or "none"
+        raise ValueError(f"invalid experiment={experiment!r}: no such MLflow experiment (found: {names})")
+    runs = client.search_runs(
+        [exp.experiment_id],
+        filter_string="tags.`uavexp.kind` = 'train' and attributes.status = 'FINISHED'",
+        max_results=10_000,
+    )
+    rows = []
+    for run in runs:
+        row = {"run_id": run.info.run_id, "run_name": run.info.run_name, "seed": int(run.data.params.get("seed", 0))}
+        row.update({k[len("uavexp.choice.") :]: v for k, v in run.data.tags.items() if k.startswith("uavexp.choice.")})
+        row.update({k: v for k, v in run.data.metrics.items() if k.startswith("eval/")})
+        row["train_wall_time_s"] = run.data.metrics.get("train/wall_time_s")
+        rows.append(row)
+    if not rows:
+        raise ValueError(f"invalid experiment={experiment!r}: it has no finished training runs")
+    return pd.DataFrame(rows)
+
+
+def obstacle_counts(runs: pd.DataFrame) -> list[int]:
+    counts = {int(c.split("/")[1].split("_")[1]) for c in runs.columns if c.startswith("eval/obstacles_")}
+    return sorted(counts)
+
+
+def swept_keys(runs: pd.DataFrame) -> list[str]:
+    groups = [c for c in ("world", "energy", "reward", "selector", "algo", "train", "eval", "experiment") if c in runs]
+    return [c for c in groups if runs[c].nunique(dropna=False) > 1]
+
+
+def build_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """Rows: swept value x obstacle count, with mean and 95% interval of each rate."""
+    keys = swept_keys(runs)
+    label = runs[keys].astype(str).agg(", ".join, axis=1) if keys else pd.Series(["all runs"] * len(runs))
+    runs = runs.assign(
+        group=[", ".join(f"{k}={v}" for k, v in zip(keys, vals.split(", "))) if keys else vals for vals in label]
+    )
+    rows = []
+    for group, g in runs.groupby("group", sort=True):
+        for n in obstacle_counts(runs):
+            prefix = f"eval/obstacles_{n}"
+            if f"{prefix}/completion_rate" not in g or g[f"{prefix}/completion_rate"].isna().all():
+                continue
+            sub = g.dropna(subset=[f"{prefix}/completion_rate"])
+            row = {"group": group, "obstacles": n, "seeds": len(sub)}
+            for rate in RATE_NAMES:
+                values = sub[f"{prefix}/{rate}_rate"].tolist()
+                mean, lo, hi = across_seeds(values)
+                if len(values) == 1:  # one run: its own Wilson interval
+                    lo, hi = (
+                        float(sub[f"{prefix}/{rate}_rate_lo"].iloc[0]),
+                        float(sub[f"{prefix}/{rate}_rate_hi"].iloc[0]),
+                    )
+                row.update({f"{rate}": mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
+            paper = PAPER_TABLE2.get(n)
+            row["paper_completion"] = paper["completion"] / 100 if paper else float("nan")
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def to_markdown(table: pd.DataFrame, experiment: str) -> str:
+    lines = [
+        f"# {experiment}: completion and failure breakdown",
+        "",
+        "Mean across seeds with a 95% Student-t interval across seeds (one seed: the run's Wilson 95% interval).",
+        "",
+        "| swept | obstacles | seeds | completion % | collision % | low battery % | stuck % | paper completion % |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for _, r in table.iterrows():
+        cells = [str(r["group"]), str(int(r["obstacles"])), str(int(r["seeds"]))]
+        for rate in RATE_NAMES:
+            cells.append(f"{100 * r[rate]:.1f} [{100 * r[f'{rate}_lo']:.1f}, {100 * r[f'{rate}_hi']:.1f}]")
+        cells.append("–" if math.isnan(r["paper_completion"]) else f"{100 * r['paper_completion']:.1f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def completion_figure(table: pd.DataFrame) -> Figure:
+    fig = Figure(figsize=(8, 4.5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    groups = list(dict.fromkeys(table["group"]))
+    counts = sorted(table["obstacles"].unique())
+    width = 0.8 / max(1, len(groups))
+    for k, group in enumerate(groups):
+        g = table[table["group"] == group].set_index("obstacles").reindex(counts)
+        x = [i + k * width for i in range(len(counts))]
+        err = [
+            (100 * (g["completion"] - g["completion_lo"])).fillna(0),
+            (100 * (g["completion_hi"] - g["completion"])).fillna(0),
+        ]
+        ax.bar(x, 100 * g["completion"], width, yerr=err, capsize=3, label=group)
+    paper = [PAPER_TABLE2[n]["completion"] if n in PAPER_TABLE2 else float("nan") for n in counts]
+    ax.plot([i + 0.4 - width / 2 for i in range(len(counts))], paper, "k*", ms=10, label="paper")
+    ax.set_xticks([i + 0.4 - width / 2 for i in range(len(counts))], [f"{n} obstacles" for n in counts])
+    ax.set_ylabel("completion %")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def parse_args(argv: Sequence[str]) -> dict[str, str]:
+    args: dict[str, str] = {}
+    for arg in argv:
+        key, sep, value = arg.partition("=")
+        if not sep or key not in _KEYS:
+            raise ValueError(f"invalid argument {arg!r}: expected key=value with key one of {', '.join(_KEYS)}")
+        args[key] = value
+    if "experiment" not in args:
+        raise ValueError("missing experiment=NAME (an MLflow experiment, e.g. reward_ablation)")
+    return args
+
+
+def main(argv: Sequence[str]) -> int:
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    try:
+        args = parse_args(argv)
+        runs = load_runs(args.get("tracking.uri"), args["experiment"])
+    except ValueError as e:
+        print(f"uavexp-report: error: {e}", file=sys.stderr)
+        return 2
+    table = build_table(runs)
+    out = Path(args.get("out") or tracking.project_root() / "outputs" / "reports" / args["experiment"])
+    out.mkdir(parents=True, exist_ok=True)
+    markdown = to_markdown(table, args["experiment"])
+    (out / "report.md").write_text(markdown)
+    table.to_csv(out / "report.csv", index=False)
+    runs.to_csv(out / "runs.csv", index=False)
+    completion_figure(table).savefig(out / "completion.png")
+    print(markdown)
+    print(f"written to {out}/report.md, report.csv, runs.csv, completion.png")
+    return 0
