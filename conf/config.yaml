@@ -14,6 +14,11 @@ defaults:
 
 seed: 0
 
+# The recipe's observation: the default one plus the current goal's offset at near-field scale, without
+# which PPO rarely learns the last strides onto the target (the default one resolves them at 1/1000).
+world:
+  observation: extended
+
 hydra:
   run:
     dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${hydra.job.name}

@@ -10,6 +10,8 @@ defaults:
   - override /selector: paper
   - override /algo: ppo
 
+world:
+  observation: default  # NOTES.md's observation (the paper's three plus battery, task flag, altitude)
 train:
   timesteps: 500000
   n_envs: 4

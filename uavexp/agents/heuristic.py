@@ -4,7 +4,7 @@
 climb to the ceiling, fly the longer horizontal axis towards the current goal
 (target or charging station, by the task flag), switch axis when the sensor
 ahead reports an obstacle taller than the UAV, then descend onto the goal. It
-works on the default observation layout only.
+works on the default and extended observation layouts (their first 25 entries agree).
 
 Example:
     >>> import gymnasium as gym, uavexp
@@ -40,8 +40,10 @@ class ClimbCruisePolicy:
 
     def __init__(self, config: SimConfig) -> None:
         w = config.world
-        if w.observation != "default":
-            raise ValueError(f"ClimbCruisePolicy needs world.observation='default', got {w.observation!r}")
+        if w.observation == "paper":
+            raise ValueError(
+                "ClimbCruisePolicy needs the battery, task flag and altitude: world.observation='paper' lacks them"
+            )
         self.n_rays = w.n_rays
         self.size = w.size_m
         self.h_max = w.h_max_m

@@ -63,7 +63,8 @@ def segment_hits_boxes(p0: np.ndarray, p1: np.ndarray, cols: np.ndarray) -> np.n
     if p0.ndim == 3:
         cols = cols[:, :, None, :]
     d = p1 - p0
-    inv = 1.0 / np.where(d == 0.0, _TINY, d)
+    # Sub-picometre components count as 0 (1/d would overflow).
+    inv = 1.0 / np.where(np.abs(d) < 1e-12, _TINY, d)
     ox, oy, oz = p0[..., 0], p0[..., 1], p0[..., 2]
     ix, iy = inv[..., 0], inv[..., 1]
     x0 = (cols[0] - (ox + EPS)) * ix
