@@ -219,7 +219,6 @@ def _train_job(dcfg: DictConfig) -> float:
     else:
         _start_run(client, cfg, dcfg, "train", run_name(cfg))
         run_id = None
-    mlflow.set_tag("uavexp.checkpoint_dir", str(out_dir / "checkpoints"))
     _, summary = train(cfg, out_dir, run_id, _parallel_jobs())
     from uavexp.evaluate import format_table
 

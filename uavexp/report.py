@@ -146,6 +146,27 @@ def to_markdown(table: pd.DataFrame, experiment: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def runs_markdown(runs: pd.DataFrame) -> str:
+    """Per run: completion with its Wilson 95% interval for each obstacle count."""
+    counts = obstacle_counts(runs)
+    lines = [
+        "## Runs (completion %, Wilson 95% interval)",
+        "",
+        "| run | seed | " + " | ".join(f"{n} obstacles" for n in counts) + " |",
+        "|---|---:|" + "---:|" * len(counts),
+    ]
+    for _, r in runs.sort_values(["run_name", "seed"]).iterrows():
+        cells = [str(r["run_name"]), str(int(r["seed"]))]
+        for n in counts:
+            key = f"eval/obstacles_{n}/completion_rate"
+            if key in r and not pd.isna(r[key]):
+                cells.append(f"{100 * r[key]:.1f} [{100 * r[key + '_lo']:.1f}, {100 * r[key + '_hi']:.1f}]")
+            else:
+                cells.append("–")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def completion_figure(table: pd.DataFrame) -> Figure:
     fig = Figure(figsize=(8, 4.5), dpi=100)
     FigureCanvasAgg(fig)
@@ -196,7 +217,7 @@ def main(argv: Sequence[str]) -> int:
     table = build_table(runs)
     out = Path(args.get("out") or tracking.project_root() / "outputs" / "reports" / args["experiment"])
     out.mkdir(parents=True, exist_ok=True)
-    markdown = to_markdown(table, args["experiment"])
+    markdown = to_markdown(table, args["experiment"]) + "\n" + runs_markdown(runs)
     (out / "report.md").write_text(markdown)
     table.to_csv(out / "report.csv", index=False)
     runs.to_csv(out / "runs.csv", index=False)

@@ -165,17 +165,16 @@ def train(
     resumed_from = None
     if run_id is not None:
         resumed_from = _fetch_checkpoint(run_id, ckpt_dir)
+    mlflow.set_tag("uavexp.checkpoint_dir", str(ckpt_dir))
     if resumed_from is not None:
         model = load_model(resumed_from, env=env, algo=cfg.algo.name)
         print(f"resuming from {resumed_from} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         model = make_model(cfg.algo, env, seed=cfg.seed)
     out = tracking.MLflowOutputFormat()
-    model.set_logger(
-        Logger(
-            folder=None, output_formats=[out, HumanOutputFormat(sys.stdout)] if not cfg.train.progress_bar else [out]
-        )
-    )
+    bar = cfg.train.progress_bar and _has_progress_bar()
+    # Without a progress bar (disabled, or no terminal), SB3's table is printed instead.
+    model.set_logger(Logger(folder=None, output_formats=[out] if bar else [out, HumanOutputFormat(sys.stdout)]))
     checkpoint = CheckpointCallback(ckpt_dir, cfg.train.checkpoint_freq)
     callbacks = CallbackList([checkpoint, PeriodicEvalCallback(cfg, cfg.train.eval_freq)])
     remaining = cfg.train.timesteps - model.num_timesteps
@@ -187,7 +186,7 @@ def train(
                     total_timesteps=remaining,
                     callback=callbacks,
                     reset_num_timesteps=resumed_from is None,
-                    progress_bar=cfg.train.progress_bar and _has_progress_bar(),
+                    progress_bar=bar,
                 )
         except KeyboardInterrupt:
             checkpoint.save()

@@ -1,0 +1,47 @@
+"""A non-editable install must carry conf/ and experiments/ (as uavexp.conf)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_wheel_ships_configs_and_experiments(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(ROOT),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (wheel,) = tmp_path.glob("uavexp-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    expected = {
+        "uavexp/conf/config.yaml",
+        "uavexp/conf/world/urban5.yaml",
+        "uavexp/conf/reward/paper.yaml",
+        "uavexp/conf/experiment/paper_table2.yaml",
+        "uavexp/conf/experiment/reward_ablation.yaml",
+        "uavexp/sim/core.py",
+        "uavexp/cli.py",
+    }
+    assert expected <= names, sorted(expected - names)
+    entry_points = next(n for n in names if n.endswith("entry_points.txt"))
+    text = zipfile.ZipFile(wheel).read(entry_points).decode()
+    for script in ("uavexp-train", "uavexp-eval", "uavexp-report", "uavexp-bench"):
+        assert script in text
