@@ -205,3 +205,16 @@ def check_info_contract(info: dict) -> None:
     assert info["outcome"] is None or info["outcome"] in OUTCOMES
     assert info["task"] in ("target", "charge")
     assert len(info["position"]) == 3 and all(isinstance(c, float) for c in info["position"])
+
+
+#: Small worlds, where a random walk meets walls, obstacles, the CS and an empty battery.
+SMALL_WORLD = {
+    "size_m": 150.0,
+    "h_max_m": 60.0,
+    "obstacle_size_min_m": 10.0,
+    "obstacle_size_max_m": 40.0,
+    "obstacle_height_min_m": 5.0,
+    "obstacle_height_max_m": 80.0,
+    "battery_preset": "literal",
+    "max_steps": 60,
+}

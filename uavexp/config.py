@@ -25,18 +25,14 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from uavexp.sim.config import MAX_GROUND_FILL, EnergyConfig, RewardConfig, SelectorConfig, WorldConfig
+from uavexp.sim.config import MAX_GROUND_FILL, EnergyConfig, RewardConfig, SelectorConfig, WorldConfig, invalid
 
 ALGOS = ("ppo", "a2c", "dqn")
 
 
-def _fail(name: str, value: Any, valid: str) -> None:
-    raise ValueError(f"invalid {name}={value!r}: {valid}")
-
-
 def _int_at_least(name: str, value: Any, low: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        _fail(name, value, f"must be an integer >= {low}")
+        invalid(name, value, f"must be an integer >= {low}")
 
 
 @dataclass
@@ -49,16 +45,16 @@ class AlgoConfig:
 
     def __post_init__(self) -> None:
         if self.name not in ALGOS:
-            _fail("algo.name", self.name, f"valid values are {', '.join(ALGOS)}")
+            invalid("algo.name", self.name, f"valid values are {', '.join(ALGOS)}")
         if self.policy != "MlpPolicy":
-            _fail("algo.policy", self.policy, "valid values are MlpPolicy")
+            invalid("algo.policy", self.policy, "valid values are MlpPolicy")
         cls = algo_class(self.name)
         params = inspect.signature(cls.__init__).parameters
         reserved = {"self", "policy", "env", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
         valid = sorted(set(params) - reserved)
         for key in self.kwargs:
             if key not in valid:
-                _fail(
+                invalid(
                     f"algo.kwargs.{key}", self.kwargs[key], f"not a {cls.__name__} argument; valid: {', '.join(valid)}"
                 )
         for key in ("learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm"):
@@ -66,14 +62,14 @@ class AlgoConfig:
             if v is not None and (
                 isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 or not math.isfinite(v)
             ):
-                _fail(f"algo.kwargs.{key}", v, "must be a finite number >= 0")
+                invalid(f"algo.kwargs.{key}", v, "must be a finite number >= 0")
         for key in ("n_steps", "batch_size", "n_epochs", "buffer_size"):
             v = self.kwargs.get(key)
             if v is not None:
                 _int_at_least(f"algo.kwargs.{key}", v, 1)
         g = self.kwargs.get("gamma")
         if g is not None and g > 1:
-            _fail("algo.kwargs.gamma", g, "must be in [0, 1]")
+            invalid("algo.kwargs.gamma", g, "must be in [0, 1]")
 
 
 def algo_class(name: str) -> type:
@@ -124,7 +120,7 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         if not self.obstacles:
-            _fail("eval.obstacles", self.obstacles, "must list at least one obstacle count")
+            invalid("eval.obstacles", self.obstacles, "must list at least one obstacle count")
         for n in self.obstacles:
             _int_at_least("eval.obstacles", n, 0)
         _int_at_least("eval.episodes", self.episodes, 1)
@@ -147,13 +143,13 @@ class TrackingConfig:
         if self.uri is not None:
             schemes = ("sqlite:///", "http://", "https://", "file:", "postgresql", "mysql", "databricks")
             if not isinstance(self.uri, str) or not self.uri.startswith(schemes):
-                _fail(
+                invalid(
                     "tracking.uri",
                     self.uri,
                     f"expected an MLflow tracking URI starting with one of {', '.join(schemes)}",
                 )
         if not isinstance(self.experiment, str) or not self.experiment.strip():
-            _fail("tracking.experiment", self.experiment, "must be a non-empty name")
+            invalid("tracking.experiment", self.experiment, "must be a non-empty name")
 
 
 @dataclass
@@ -180,18 +176,18 @@ class ExperimentConfig:
     def __post_init__(self) -> None:
         _int_at_least("seed", self.seed, 0)
         if self.seed * 10_000 + self.train.n_envs >= self.eval.seed:
-            _fail(
+            invalid(
                 "seed", self.seed, f"training seeds (seed*10000 + env index) must stay below eval.seed={self.eval.seed}"
             )
         fit = int(MAX_GROUND_FILL * self.world.size_m**2 / self.world.obstacle_size_min_m**2)
         for n in self.eval.obstacles:
             if n > fit:
-                _fail("eval.obstacles", n, f"more obstacles than fit in this world (at most {fit})")
+                invalid("eval.obstacles", n, f"more obstacles than fit in this world (at most {fit})")
         if self.policy is not None and self.policy not in BASELINES:
-            _fail("policy", self.policy, f"valid values are {', '.join(BASELINES)}")
+            invalid("policy", self.policy, f"valid values are {', '.join(BASELINES)}")
         given = [k for k in ("model", "run", "policy") if getattr(self, k) is not None]
         if len(given) > 1:
-            _fail(given[1], getattr(self, given[1]), f"give only one of model, run, policy (got {', '.join(given)})")
+            invalid(given[1], getattr(self, given[1]), f"give only one of model, run, policy (got {', '.join(given)})")
 
 
 BASELINES = ("random", "heuristic")

@@ -5,22 +5,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import ENV_ID, INFO_TYPES, check_info_contract, scenario
+from conftest import ENV_ID, INFO_TYPES, SMALL_WORLD, check_info_contract, scenario
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from uavexp.envs.sb3 import UAVNavVecEnv
 
-SMALL = {
-    "size_m": 150.0,
-    "h_max_m": 60.0,
-    "obstacle_size_min_m": 10.0,
-    "obstacle_size_max_m": 40.0,
-    "obstacle_height_min_m": 5.0,
-    "obstacle_height_max_m": 80.0,
-    "battery_preset": "literal",
-    "max_steps": 40,
-    "n_obstacles": 8,
-}
+SMALL = {**SMALL_WORLD, "max_steps": 40, "n_obstacles": 8}
 
 
 def test_is_an_sb3_vec_env_with_the_single_env_spaces():

@@ -14,6 +14,7 @@ from conftest import (
     HOVER,
     OUTCOMES,
     P_HOVER_W,
+    SMALL_WORLD,
     UNIT_MOVES,
     as_boxes,
     check_info_contract,
@@ -170,17 +171,7 @@ def test_info_at_reset():
 
 # --------------------------------------------------------- property-based play
 
-#: Small worlds, where a random walk meets walls, obstacles, the CS and an empty battery.
-SMALL = {
-    "size_m": 150.0,
-    "h_max_m": 60.0,
-    "obstacle_size_min_m": 10.0,
-    "obstacle_size_max_m": 40.0,
-    "obstacle_height_min_m": 5.0,
-    "obstacle_height_max_m": 80.0,
-    "battery_preset": "literal",
-    "max_steps": 60,
-}
+SMALL = SMALL_WORLD
 CONFIGS = {
     "paper": {"max_steps": 120},
     "small": SMALL,

@@ -5,21 +5,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import ENV_ID, INFO_TYPES, scenario
+from conftest import ENV_ID, INFO_TYPES, SMALL_WORLD, scenario
 from gymnasium.vector import AutoresetMode
 
 from uavexp.envs.vector_env import UAVNavVectorEnv
 
-SMALL = {
-    "size_m": 150.0,
-    "h_max_m": 60.0,
-    "obstacle_size_min_m": 10.0,
-    "obstacle_size_max_m": 40.0,
-    "obstacle_height_min_m": 5.0,
-    "obstacle_height_max_m": 80.0,
-    "battery_preset": "literal",
-    "max_steps": 60,
-}
+SMALL = SMALL_WORLD
 CONFIGS = {"default-short": {"n_obstacles": 10, "max_steps": 50}, "small": {**SMALL, "n_obstacles": 8}}
 
 

@@ -49,7 +49,7 @@ REWARD_PRESETS: dict[str, dict[str, float]] = {
 }
 
 
-def _fail(name: str, value: Any, valid: str) -> None:
+def invalid(name: str, value: Any, valid: str) -> None:
     raise ValueError(f"invalid {name}={value!r}: {valid}")
 
 
@@ -60,25 +60,25 @@ def _number(name: str, value: Any, *, integer: bool = False) -> float:
         value = value.item()  # numpy scalars are accepted, then checked like Python numbers
     kinds = (int,) if integer else (int, float)
     if isinstance(value, bool) or not isinstance(value, kinds):
-        _fail(name, value, "expected an integer" if integer else "expected a number")
+        invalid(name, value, "expected an integer" if integer else "expected a number")
     try:
         finite = math.isfinite(value)
     except OverflowError:
         finite = False
     if not finite:
-        _fail(name, value, "expected a finite number")
+        invalid(name, value, "expected a finite number")
     return value
 
 
 def _positive(name: str, value: Any, *, integer: bool = False, zero: bool = False) -> None:
     v = _number(name, value, integer=integer)
     if v < 0 or (v == 0 and not zero):
-        _fail(name, value, "must be >= 0" if zero else "must be > 0")
+        invalid(name, value, "must be >= 0" if zero else "must be > 0")
 
 
 def _choice(name: str, value: Any, options: tuple[str, ...]) -> None:
     if value not in options:
-        _fail(name, value, f"valid values are {', '.join(options)}")
+        invalid(name, value, f"valid values are {', '.join(options)}")
 
 
 @dataclass(frozen=True)
@@ -127,24 +127,24 @@ class WorldConfig:
             _positive("world.max_steps", self.max_steps, integer=True)
         _choice("world.observation", self.observation, OBSERVATIONS)
         if self.h_max_m <= self.h_min_m:
-            _fail("world.h_max_m", self.h_max_m, f"must be > world.h_min_m={self.h_min_m}")
+            invalid("world.h_max_m", self.h_max_m, f"must be > world.h_min_m={self.h_min_m}")
         if self.obstacle_size_max_m < self.obstacle_size_min_m:
-            _fail(
+            invalid(
                 "world.obstacle_size_max_m",
                 self.obstacle_size_max_m,
                 f"the size range is empty: must be >= world.obstacle_size_min_m={self.obstacle_size_min_m}",
             )
         if self.obstacle_size_max_m > self.size_m:
-            _fail("world.obstacle_size_max_m", self.obstacle_size_max_m, f"must be <= world.size_m={self.size_m}")
+            invalid("world.obstacle_size_max_m", self.obstacle_size_max_m, f"must be <= world.size_m={self.size_m}")
         if self.obstacle_height_max_m < self.obstacle_height_min_m:
-            _fail(
+            invalid(
                 "world.obstacle_height_max_m",
                 self.obstacle_height_max_m,
                 f"the height range is empty: must be >= world.obstacle_height_min_m={self.obstacle_height_min_m}",
             )
         fit = int(MAX_GROUND_FILL * self.size_m**2 / self.obstacle_size_min_m**2)
         if self.n_obstacles > fit:
-            _fail(
+            invalid(
                 "world.n_obstacles",
                 self.n_obstacles,
                 f"more obstacles than fit: at most {fit} boxes of the minimum footprint "
@@ -209,7 +209,7 @@ class EnergyConfig:
         if self.charge_power_w is not None:
             _positive("energy.charge_power_w", self.charge_power_w)
         if not isinstance(self.climb_power, bool):
-            _fail("energy.climb_power", self.climb_power, "expected true or false")
+            invalid("energy.climb_power", self.climb_power, "expected true or false")
 
 
 @dataclass(frozen=True)
@@ -223,13 +223,13 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.terms, Mapping):
-            _fail("reward.terms", self.terms, f"expected a mapping of {', '.join(REWARD_TERMS)}")
+            invalid("reward.terms", self.terms, f"expected a mapping of {', '.join(REWARD_TERMS)}")
         for name, weight in self.terms.items():
             _choice("reward.terms", name, REWARD_TERMS)
             _number(f"reward.terms.{name}", weight)
         g = _number("reward.progress_gamma", self.progress_gamma)
         if not 0 < g <= 1:
-            _fail("reward.progress_gamma", g, "must be in (0, 1]")
+            invalid("reward.progress_gamma", g, "must be in (0, 1]")
         object.__setattr__(self, "terms", {k: float(v) for k, v in self.terms.items()})
 
     @classmethod
@@ -253,7 +253,7 @@ class SelectorConfig:
         _positive("selector.delta", self.delta, zero=True)
         _choice("selector.metric", self.metric, METRICS)
         if not isinstance(self.latch, bool):
-            _fail("selector.latch", self.latch, "expected true or false")
+            invalid("selector.latch", self.latch, "expected true or false")
 
 
 @dataclass(frozen=True)
@@ -268,7 +268,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         for name, cls in _GROUPS.items():
             if not isinstance(getattr(self, name), cls):
-                _fail(name, getattr(self, name), f"expected a {cls.__name__}")
+                invalid(name, getattr(self, name), f"expected a {cls.__name__}")
 
     def to_dict(self) -> dict[str, Any]:
         """A plain nested dict, e.g. for logging or ``make_config(**cfg.to_dict())``."""
@@ -299,9 +299,9 @@ def _group(name: str, value: Any) -> Any:
         known = {f.name for f in dataclasses.fields(cls)}
         for key in value:
             if key not in known:
-                _fail(f"{name}.{key}", value[key], f"unknown key; valid keys are {', '.join(sorted(known))}")
+                invalid(f"{name}.{key}", value[key], f"unknown key; valid keys are {', '.join(sorted(known))}")
         return cls(**value)
-    _fail(name, value, f"expected a {cls.__name__} or a mapping")
+    invalid(name, value, f"expected a {cls.__name__} or a mapping")
     raise AssertionError  # unreachable
 
 
@@ -321,10 +321,10 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
     elif isinstance(config, Mapping):
         for key in config:
             if key not in _GROUPS:
-                _fail(f"config.{key}", config[key], f"unknown group; valid groups are {', '.join(_GROUPS)}")
+                invalid(f"config.{key}", config[key], f"unknown group; valid groups are {', '.join(_GROUPS)}")
         base = SimConfig(**{k: _group(k, v) for k, v in config.items()})
     else:
-        _fail("config", config, "expected a SimConfig or a mapping")
+        invalid("config", config, "expected a SimConfig or a mapping")
         raise AssertionError  # unreachable
     groups = {name: getattr(base, name) for name in _GROUPS}
     flat: dict[str, dict[str, Any]] = {name: {} for name in _GROUPS}
@@ -335,7 +335,7 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
             flat[_FLAT[key]][key] = value
         else:
             valid = sorted([*_GROUPS, *_FLAT])
-            _fail(key, value, f"unknown setting; valid keywords are {', '.join(valid)}")
+            invalid(key, value, f"unknown setting; valid keywords are {', '.join(valid)}")
     for name, updates in flat.items():
         if updates:
             groups[name] = dataclasses.replace(groups[name], **updates)
