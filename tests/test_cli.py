@@ -50,6 +50,7 @@ def test_train_end_to_end_logs_metrics_params_and_artifacts(trained):
     assert p["algo.name"] == "ppo" and p["reward.terms.success"] == "100.0"
     tags = run.data.tags
     assert "mlflow.source.git.commit" in tags and "version.stable-baselines3" in tags
+    assert "| obstacles | episodes | completion %" in tags["mlflow.note.content"]  # the run page's description
     arts = artifact_paths(client, run_id)
     for a in (
         "config.yaml",
@@ -232,3 +233,33 @@ def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, s
     final = next(Path(p) for p in tmp_path.rglob("model.zip"))
     assert load_model(final).num_timesteps >= planned
     assert "eval/obstacles_5/completion_rate" in after.data.metrics
+
+
+def test_hard_kill_leaves_a_loadable_checkpoint_and_the_next_start_marks_the_run_failed(tmp_path):
+    uri = uri_of(tmp_path)
+    args = [*QUICK, "train.timesteps=200000", "train.checkpoint_freq=512", "eval.trajectories=0", f"tracking.uri={uri}"]
+    proc = subprocess.Popen(
+        [str(BIN / "uavexp-train"), *args],
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
+        time.sleep(2.0)
+        proc.kill()  # SIGKILL: no handler runs
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    (run,) = runs_of(uri)
+    assert run.info.status == "RUNNING"  # nobody could close it
+    assert load_model(next(tmp_path.rglob("checkpoints/last.zip"))).num_timesteps > 0
+    nxt = run_cli(
+        "uavexp-eval", ["policy=random", "eval.episodes=2", "eval.trajectories=0", f"tracking.uri={uri}"], tmp_path
+    )
+    assert nxt.returncode == 0, nxt.stderr[-2000:]
+    assert f"run {run.info.run_id} was RUNNING but its process is gone" in nxt.stderr
+    killed = MlflowClient(uri).get_run(run.info.run_id)
+    assert killed.info.status == "FAILED"

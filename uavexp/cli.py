@@ -148,10 +148,17 @@ def run_name(cfg: ExperimentConfig, prefix: str | None = None) -> str:
 
 def _start_run(client: Any, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, name: str) -> Any:
     exp_id = tracking.experiment_id(client, cfg.tracking.experiment)
+    for run_id in tracking.mark_dead_runs_failed(client, exp_id):
+        print(
+            f"note: run {run_id} was RUNNING but its process is gone; marked FAILED "
+            f"(continue it with: uavexp-train resume={run_id})",
+            file=sys.stderr,
+        )
     hc = HydraConfig.get()
     parent = os.environ.get(tracking.PARENT_ENV) if hc.mode is not None and hc.mode.name == "MULTIRUN" else None
     tags = {
         **tracking.provenance_tags(),
+        **tracking.process_tags(),
         "uavexp.kind": kind,
         "uavexp.study": cfg.tracking.experiment,
         "uavexp.overrides": " ".join(hc.overrides.task),
@@ -214,7 +221,7 @@ def _train_job(dcfg: DictConfig) -> float:
             stored, tracking=dataclasses.replace(stored.tracking, uri=cfg.tracking.uri), resume=cfg.resume
         )
         mlflow.start_run(run_id=old.info.run_id)
-        mlflow.set_tag("uavexp.resumed_in", str(out_dir))
+        mlflow.set_tags({**tracking.process_tags(), "uavexp.resumed_in": str(out_dir)})
         run_id = old.info.run_id
     else:
         _start_run(client, cfg, dcfg, "train", run_name(cfg))

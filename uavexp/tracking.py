@@ -15,6 +15,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import socket
 import subprocess
 import sys
 import urllib.error
@@ -100,6 +101,43 @@ def _file_lock(path: Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def process_tags() -> dict[str, str]:
+    """Who runs this run: host and pid, so a later start can tell a dead run from a live one."""
+    return {"uavexp.host": socket.gethostname(), "uavexp.pid": str(os.getpid())}
+
+
+def mark_dead_runs_failed(client: MlflowClient, experiment_id: str) -> list[str]:
+    """RUNNING runs of this host whose process is gone (a hard kill) become FAILED; returns their ids."""
+    host = socket.gethostname()
+    dead = []
+    for run in client.search_runs([experiment_id], filter_string="attributes.status = 'RUNNING'", max_results=1000):
+        tags = run.data.tags
+        if tags.get("uavexp.host") != host or not tags.get("uavexp.pid", "").isdigit():
+            continue
+        pid = int(tags["uavexp.pid"])
+        if pid == os.getpid() or _alive(pid):
+            continue
+        client.set_tag(run.info.run_id, "uavexp.failure", f"process {pid} on {host} ended without closing the run")
+        client.set_terminated(run.info.run_id, "FAILED")
+        dead.append(run.info.run_id)
+    return dead
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    # A zombie (killed, not yet reaped) counts as gone.
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return True
 
 
 def experiment_id(client: MlflowClient, name: str) -> str:

@@ -141,6 +141,10 @@ def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int
     records.to_csv(out_dir / "episodes.csv", index=False)
     summary.to_csv(out_dir / "breakdown.csv", index=False)
     (out_dir / "breakdown.md").write_text(table + "\n")
+    # The run page of the MLflow UI shows the description: the result without opening a file.
+    mlflow.set_tag(
+        "mlflow.note.content", f"Evaluation ({e.episodes} episodes per obstacle count, Wilson 95%):\n\n{table}\n"
+    )
     for name in ("episodes.csv", "breakdown.csv", "breakdown.md"):
         mlflow.log_artifact(str(out_dir / name), artifact_path="eval")
     if e.trajectories:
