@@ -250,6 +250,7 @@ def train_main() -> None:
 def _eval_job(dcfg: DictConfig) -> float:
     from uavexp.agents import ClimbCruisePolicy, RandomPolicy
     from uavexp.agents.learned import load_model
+    from uavexp.agents.oracle import OraclePolicy
     from uavexp.evaluate import format_table
     from uavexp.train import evaluate_and_log, sim_config
 
@@ -262,6 +263,8 @@ def _eval_job(dcfg: DictConfig) -> float:
         policy, source = RandomPolicy(cfg.seed), "random"
     elif cfg.policy == "heuristic":
         policy, source = ClimbCruisePolicy(sim_config(cfg)), "heuristic"
+    elif cfg.policy == "oracle":
+        policy, source = OraclePolicy(), "oracle"
     elif cfg.model is not None:
         policy, source = load_model(cfg.model, algo=cfg.algo.name), Path(cfg.model).stem
     elif cfg.run is not None:
@@ -287,7 +290,9 @@ def _eval_job(dcfg: DictConfig) -> float:
         )
         policy, source = load_model(model_path, algo=stored.algo.name), f"run-{cfg.run[:8]}"
     else:
-        raise UserError("nothing to evaluate: give model=PATH.zip, run=<MLflow run id> or policy=random|heuristic")
+        raise UserError(
+            "nothing to evaluate: give model=PATH.zip, run=<MLflow run id> or policy=random|heuristic|oracle"
+        )
     _start_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
     if cfg.run:
         mlflow.set_tag("uavexp.evaluated_run", cfg.run)

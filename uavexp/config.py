@@ -166,7 +166,7 @@ class ExperimentConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
-    #: uavexp-eval: a model zip, an MLflow run id, or a baseline policy (random, heuristic).
+    #: uavexp-eval: a model zip, an MLflow run id, or a baseline policy (random, heuristic, oracle).
     model: str | None = None
     run: str | None = None
     policy: str | None = None
@@ -190,7 +190,7 @@ class ExperimentConfig:
             invalid(given[1], getattr(self, given[1]), f"give only one of model, run, policy (got {', '.join(given)})")
 
 
-BASELINES = ("random", "heuristic")
+BASELINES = ("random", "heuristic", "oracle")
 
 
 def schema(obj: Any) -> DictConfig:

@@ -88,6 +88,8 @@ def run_episodes(
             start["d_start_cs"][take] = np.linalg.norm(sim.cs[take] - sim.pos[take], axis=1)
             start["d_cs_target"][take] = np.linalg.norm(sim.target[take] - sim.cs[take], axis=1)
             obs[take] = obs_rows
+            if getattr(policy, "needs_world", False):  # a planner that knows the map (the oracle)
+                policy.start(sim, take)
         slot_seed[slots[len(take) :]] = -1
         return obs
 

@@ -68,6 +68,8 @@ def replay(policy, config, n_obstacles: int, seed: int, deterministic: bool = Tr
     cfg = dataclasses.replace(config, world=dataclasses.replace(config.world, n_obstacles=n_obstacles))
     sim = BatchSim(cfg, 1)
     obs = sim.reset_worlds([0], rngs=[seeding.np_random(seed)[0]])
+    if getattr(policy, "needs_world", False):
+        policy.start(sim, [0])
     path = [sim.pos[0].copy()]
     while True:
         action, _ = policy.predict(obs, deterministic=deterministic)
