@@ -192,6 +192,27 @@ def _wait_for(predicate, timeout: float, what: str) -> None:
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def _signal_after_checkpoint(tmp_path: Path, args: list[str], sig: int) -> tuple[int, str]:
+    """Start training, wait for its first checkpoint, send ``sig``; returns (exit status, stderr)."""
+    proc = subprocess.Popen(
+        [str(BIN / "uavexp-train"), *args],
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
+        time.sleep(1.5)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, sig):
     uri = uri_of(tmp_path)
@@ -204,23 +225,8 @@ def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, s
         "eval.trajectories=0",
         f"tracking.uri={uri}",
     ]
-    proc = subprocess.Popen(
-        [str(BIN / "uavexp-train"), *args],
-        cwd=tmp_path,
-        env=env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
-        time.sleep(1.0)
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err[-2000:]
+    code, err = _signal_after_checkpoint(tmp_path, args, sig)
+    assert code == 130, err[-2000:]
     (run,) = runs_of(uri)
     assert run.info.status == "KILLED"
     ckpt = next(tmp_path.rglob("checkpoints/last.zip"))
@@ -238,21 +244,8 @@ def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, s
 def test_hard_kill_leaves_a_loadable_checkpoint_and_the_next_start_marks_the_run_failed(tmp_path):
     uri = uri_of(tmp_path)
     args = [*QUICK, "train.timesteps=200000", "train.checkpoint_freq=512", "eval.trajectories=0", f"tracking.uri={uri}"]
-    proc = subprocess.Popen(
-        [str(BIN / "uavexp-train"), *args],
-        cwd=tmp_path,
-        env=env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
-        time.sleep(2.0)
-        proc.kill()  # SIGKILL: no handler runs
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    code, _ = _signal_after_checkpoint(tmp_path, args, signal.SIGKILL)  # no handler runs
+    assert code == -signal.SIGKILL
     (run,) = runs_of(uri)
     assert run.info.status == "RUNNING"  # nobody could close it
     assert load_model(next(tmp_path.rglob("checkpoints/last.zip"))).num_timesteps > 0
