@@ -3,17 +3,22 @@
 Example:
     uavexp-bench env                 # single env, sync vector env of 64, batched env of 64; 0/5/10 obstacles
     uavexp-bench env --num-envs 256 --obstacles 0 10 50
+    uavexp-bench train               # PPO env steps/s: DummyVecEnv of single envs vs the batched VecEnv
+    uavexp-bench eval                # evaluation episodes/s: one at a time vs batched
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
 import uavexp  # noqa: F401  (registers the env)
 from uavexp.envs import ENV_ID
@@ -86,9 +91,89 @@ def format_env_table(rows: list[dict[str, float]], num_envs: int) -> str:
     return "\n".join(lines)
 
 
-def machine() -> str:
-    import os
+def _recipe() -> Any:
+    """The default recipe's config (``conf/``), as ``uavexp-train`` composes it."""
+    from uavexp.cli import compose
+    from uavexp.config import to_typed
 
+    return to_typed(compose("config", []))
+
+
+class _TimedVecEnv(VecEnvWrapper):
+    """Accumulates the wall time spent inside the wrapped env (reset and step)."""
+
+    def __init__(self, venv: Any) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self) -> Any:
+        t0 = time.perf_counter()
+        obs = self.venv.reset()
+        self.seconds += time.perf_counter() - t0
+        return obs
+
+    def step_wait(self) -> Any:
+        t0 = time.perf_counter()
+        out = self.venv.step_wait()
+        self.seconds += time.perf_counter() - t0
+        return out
+
+
+def bench_train(steps: int) -> list[dict[str, Any]]:
+    """PPO env steps/s with the default recipe's hyperparameters, on both kinds of vectorised env."""
+    import torch
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from uavexp.agents.learned import make_model
+    from uavexp.envs.sb3 import UAVNavVecEnv
+    from uavexp.train import sim_config
+
+    cfg = _recipe()
+    torch.set_num_threads(os.cpu_count() or 1)
+    n = cfg.train.n_envs
+    makers = {
+        f"DummyVecEnv of {n} single envs": lambda: make_vec_env(
+            ENV_ID, n_envs=n, seed=0, env_kwargs={"config": sim_config(cfg)}
+        ),
+        f"batched UAVNavVecEnv of {n}": lambda: VecMonitor(UAVNavVecEnv(n, config=sim_config(cfg))),
+    }
+    rows = []
+    for name, make in makers.items():
+        env = _TimedVecEnv(make())
+        model = make_model(cfg.algo, env, seed=0)
+        model.learn(cfg.algo.kwargs.get("n_steps", 2048) * n)  # warm-up: one rollout and update
+        env.seconds = 0.0
+        t0 = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        wall = time.perf_counter() - t0
+        rows.append({"env": name, "steps_per_s": steps / wall, "env_share": env.seconds / wall, "wall_s": wall})
+        env.close()
+    return rows
+
+
+def bench_eval(episodes: int) -> list[dict[str, Any]]:
+    """Evaluation episodes/s of an (untrained) recipe PPO model: one episode at a time vs batched."""
+    import torch
+
+    from uavexp.agents.learned import make_model
+    from uavexp.envs.sb3 import UAVNavVecEnv
+    from uavexp.evaluate import run_episodes
+    from uavexp.train import sim_config
+
+    cfg = _recipe()
+    torch.set_num_threads(os.cpu_count() or 1)
+    sim_cfg = sim_config(cfg)
+    model = make_model(cfg.algo, UAVNavVecEnv(1, config=sim_cfg), seed=0)
+    rows = []
+    for name, batch in (("one at a time", 1), (f"batched ({cfg.eval.batch_size})", cfg.eval.batch_size)):
+        t0 = time.perf_counter()
+        df = run_episodes(model, sim_cfg, 5, range(cfg.eval.seed, cfg.eval.seed + episodes), batch_size=batch)
+        wall = time.perf_counter() - t0
+        rows.append({"mode": name, "episodes_per_s": episodes / wall, "steps_per_s": df["steps"].sum() / wall})
+    return rows
+
+
+def machine() -> str:
     cpu = platform.processor() or platform.machine()
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
@@ -101,8 +186,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     env.add_argument("--num-envs", type=int, default=64)
     env.add_argument("--seconds", type=float, default=1.0, help="approximate length of each timing")
     env.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    train = sub.add_parser("train", help="PPO env steps/s: DummyVecEnv of single envs vs the batched VecEnv")
+    train.add_argument("--steps", type=int, default=32_768, help="timed env steps per variant (after a warm-up)")
+    ev = sub.add_parser("eval", help="evaluation episodes/s: one at a time vs batched")
+    ev.add_argument("--episodes", type=int, default=200)
     args = parser.parse_args(argv)
-    if args.what == "env":
+    if args.what == "train":
+        if args.steps < 1:
+            parser.error("--steps must be >= 1")
+        rows = bench_train(args.steps)
+        print(f"# uavexp-bench train ({machine()}; the default recipe, {args.steps} timed steps each)")
+        print("| vectorised env | PPO env steps/s | env share of training time | wall (s) |")
+        print("|---|---:|---:|---:|")
+        for r in rows:
+            print(f"| {r['env']} | {r['steps_per_s']:,.0f} | {r['env_share']:.0%} | {r['wall_s']:.1f} |")
+        print(f"\nbatched / DummyVecEnv: {rows[1]['steps_per_s'] / rows[0]['steps_per_s']:.2f}x")
+    elif args.what == "eval":
+        if args.episodes < 1:
+            parser.error("--episodes must be >= 1")
+        rows = bench_eval(args.episodes)
+        print(f"# uavexp-bench eval ({machine()}; {args.episodes} episodes, 5 obstacles, untrained recipe PPO)")
+        print("| mode | episodes/s | env steps/s |")
+        print("|---|---:|---:|")
+        for r in rows:
+            print(f"| {r['mode']} | {r['episodes_per_s']:,.1f} | {r['steps_per_s']:,.0f} |")
+        print(f"\nbatched / one at a time: {rows[1]['episodes_per_s'] / rows[0]['episodes_per_s']:.1f}x")
+    elif args.what == "env":
         if args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1 or min(args.obstacles) < 0:
             parser.error("--num-envs and --repeats must be >= 1, --seconds > 0, --obstacles >= 0")
         rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats)
