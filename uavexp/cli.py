@@ -251,14 +251,15 @@ def _eval_job(dcfg: DictConfig) -> float:
     from uavexp.agents import ClimbCruisePolicy, RandomPolicy
     from uavexp.agents.learned import load_model
     from uavexp.agents.oracle import OraclePolicy
+    from uavexp.envs.sb3 import UAVNavVecEnv
     from uavexp.evaluate import format_table
     from uavexp.train import evaluate_and_log, sim_config
 
     cfg = to_typed(dcfg)
-    client = tracking.connect(cfg.tracking.uri)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     tmp = tempfile.TemporaryDirectory()
     source: str
+    client = None  # connected after a model file is checked, so a bad file leaves no trace in the store
     if cfg.policy == "random":
         policy, source = RandomPolicy(cfg.seed), "random"
     elif cfg.policy == "heuristic":
@@ -266,8 +267,10 @@ def _eval_job(dcfg: DictConfig) -> float:
     elif cfg.policy == "oracle":
         policy, source = OraclePolicy(), "oracle"
     elif cfg.model is not None:
-        policy, source = load_model(cfg.model, algo=cfg.algo.name), Path(cfg.model).stem
+        probe = UAVNavVecEnv(1, config=sim_config(cfg))  # the observation space the model must fit
+        policy, source = load_model(cfg.model, env=probe, algo=cfg.algo.name), Path(cfg.model).stem
     elif cfg.run is not None:
+        client = tracking.connect(cfg.tracking.uri)
         try:
             client.get_run(cfg.run)
             model_path = mlflow.artifacts.download_artifacts(
@@ -288,11 +291,14 @@ def _eval_job(dcfg: DictConfig) -> float:
             selector=stored.selector,
             algo=stored.algo,
         )
-        policy, source = load_model(model_path, algo=stored.algo.name), f"run-{cfg.run[:8]}"
+        probe = UAVNavVecEnv(1, config=sim_config(cfg))
+        policy, source = load_model(model_path, env=probe, algo=stored.algo.name), f"run-{cfg.run[:8]}"
     else:
         raise UserError(
             "nothing to evaluate: give model=PATH.zip, run=<MLflow run id> or policy=random|heuristic|oracle"
         )
+    if client is None:
+        client = tracking.connect(cfg.tracking.uri)
     _start_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
     if cfg.run:
         mlflow.set_tag("uavexp.evaluated_run", cfg.run)
