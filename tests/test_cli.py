@@ -256,3 +256,15 @@ def test_hard_kill_leaves_a_loadable_checkpoint_and_the_next_start_marks_the_run
     assert f"run {run.info.run_id} was RUNNING but its process is gone" in nxt.stderr
     killed = MlflowClient(uri).get_run(run.info.run_id)
     assert killed.info.status == "FAILED"
+
+
+@pytest.mark.parametrize(
+    "uri",
+    ["http://127.0.0.1:9", "sqlite:////proc/version/under-a-file/mlflow.db"],  # nothing listens; a file as a folder
+)
+def test_an_unusable_store_fails_at_start_in_seconds(tmp_path, uri):
+    t0 = time.time()
+    proc = run_cli("uavexp-train", [*QUICK, f"tracking.uri={uri}"], tmp_path)
+    assert proc.returncode == 2 and "tracking.uri" in proc.stderr and "Traceback" not in proc.stderr
+    assert time.time() - t0 < 60  # the CLI's start-up included; training would take longer
+    assert not list(tmp_path.rglob("checkpoints"))
