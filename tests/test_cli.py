@@ -122,10 +122,19 @@ def test_report_writes_table_csv_and_figure(trained, tmp_path):
     proc = run_cli("uavexp-report", ["experiment=uavexp", f"tracking.uri={uri}", f"out={tmp_path}"], tmp)
     assert proc.returncode == 0, proc.stderr
     md = (tmp_path / "report.md").read_text()
-    assert "| all runs | 5 | 1 |" in md and "91.8" in md
+    group = "eval.episodes=12 eval.trajectories=2 eval=quick train.n_envs=4 train=quick"  # overrides less bookkeeping
+    assert f"| {group} | 5 | 1 |" in md and "91.8" in md
     assert (tmp_path / "report.csv").stat().st_size > 0 and (tmp_path / "completion.png").stat().st_size > 0
     bad = run_cli("uavexp-report", ["experiment=nope", f"tracking.uri={uri}"], tmp)
     assert bad.returncode == 2 and "experiment='nope'" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_report_groups_runs_by_their_overrides_less_the_seed():
+    from uavexp.report import group_of
+
+    assert group_of("reward=paper seed=2 tracking.uri=sqlite:///x.db") == "reward=paper"
+    assert group_of("seed=1 hydra.launcher.n_jobs=2") == "defaults"
+    assert group_of("+experiment=paper_table2 seed=0") == "+experiment=paper_table2"
 
 
 def test_multirun_with_joblib_gives_one_parent_and_two_children(tmp_path):

@@ -1,7 +1,8 @@
 """``uavexp-report``: the Table II-style comparison of an MLflow experiment's runs.
 
-Runs that differ only in their seed form one row group (the swept values, from
-the config groups chosen, e.g. ``reward=shaped``). For each group and obstacle
+Runs that differ only in their seed form one row group: the command-line
+overrides of a run, less its seed and bookkeeping (e.g. ``reward=shaped``;
+``defaults`` when there are none). For each group and obstacle
 count: the mean rate across seeds with a 95% Student-t interval across seeds,
 or, for a single seed, the run's own Wilson interval; the paper's Table II
 beside it. Writes ``report.md``, ``report.csv`` and ``completion.png``.
@@ -83,6 +84,7 @@ def load_runs(uri: str | None, experiment: str) -> pd.DataFrame:
         row.update({k[len("uavexp.choice.") :]: v for k, v in run.data.tags.items() if k.startswith("uavexp.choice.")})
         row.update({k: v for k, v in run.data.metrics.items() if k.startswith("eval/")})
         row["train_wall_time_s"] = run.data.metrics.get("train/wall_time_s")
+        row["overrides"] = run.data.tags.get("uavexp.overrides", "")
         rows.append(row)
     if not rows:
         raise ValueError(f"invalid experiment={experiment!r}: it has no finished training runs")
@@ -94,18 +96,23 @@ def obstacle_counts(runs: pd.DataFrame) -> list[int]:
     return sorted(counts)
 
 
-def swept_keys(runs: pd.DataFrame) -> list[str]:
-    groups = [c for c in ("world", "energy", "reward", "selector", "algo", "train", "eval", "experiment") if c in runs]
-    return [c for c in groups if runs[c].nunique(dropna=False) > 1]
+#: Overrides that do not change what is measured: left out of a run's group.
+_NOT_SWEPT = ("seed=", "tracking.", "hydra", "train.progress_bar=", "train.torch_threads=", "resume=")
+
+
+def group_of(overrides: str) -> str:
+    """A run's group: its command-line overrides except the seed and bookkeeping, e.g. ``reward=paper``."""
+    kept = sorted(o for o in str(overrides or "").split() if not o.lstrip("+~").startswith(_NOT_SWEPT))
+    return " ".join(kept) or "defaults"
+
+
+def with_groups(runs: pd.DataFrame) -> pd.DataFrame:
+    return runs.assign(group=[group_of(o) for o in runs.get("overrides", pd.Series([""] * len(runs)))])
 
 
 def build_table(runs: pd.DataFrame) -> pd.DataFrame:
     """Rows: swept value x obstacle count, with mean and 95% interval of each rate."""
-    keys = swept_keys(runs)
-    label = runs[keys].astype(str).agg(", ".join, axis=1) if keys else pd.Series(["all runs"] * len(runs))
-    runs = runs.assign(
-        group=[", ".join(f"{k}={v}" for k, v in zip(keys, vals.split(", "))) if keys else vals for vals in label]
-    )
+    runs = with_groups(runs)
     rows = []
     for group, g in runs.groupby("group", sort=True):
         for n in obstacle_counts(runs):
@@ -156,11 +163,11 @@ def runs_markdown(runs: pd.DataFrame) -> str:
     lines = [
         "## Runs (completion %, Wilson 95% interval)",
         "",
-        "| run | seed | " + " | ".join(f"{n} obstacles" for n in counts) + " |",
-        "|---|---:|" + "---:|" * len(counts),
+        "| run | id | swept | seed | " + " | ".join(f"{n} obstacles" for n in counts) + " |",
+        "|---|---|---|---:|" + "---:|" * len(counts),
     ]
-    for _, r in runs.sort_values(["run_name", "seed"]).iterrows():
-        cells = [str(r["run_name"]), str(int(r["seed"]))]
+    for _, r in with_groups(runs).sort_values(["group", "seed"]).iterrows():
+        cells = [str(r["run_name"]), str(r["run_id"])[:8], str(r["group"]), str(int(r["seed"]))]
         for n in counts:
             key = f"eval/obstacles_{n}/completion_rate"
             if key in r and not pd.isna(r[key]):
@@ -181,9 +188,9 @@ def completion_figure(table: pd.DataFrame) -> Figure:
     for k, group in enumerate(groups):
         g = table[table["group"] == group].set_index("obstacles").reindex(counts)
         x = [i + k * width for i in range(len(counts))]
-        err = [
-            (100 * (g["completion"] - g["completion_lo"])).fillna(0),
-            (100 * (g["completion_hi"] - g["completion"])).fillna(0),
+        err = [  # rounding can make a zero-width interval's side a hair below 0
+            (100 * (g["completion"] - g["completion_lo"])).fillna(0).clip(lower=0),
+            (100 * (g["completion_hi"] - g["completion"])).fillna(0).clip(lower=0),
         ]
         ax.bar(x, 100 * g["completion"], width, yerr=err, capsize=3, label=group)
     paper = [PAPER_TABLE2[n]["completion"] if n in PAPER_TABLE2 else float("nan") for n in counts]
