@@ -267,8 +267,8 @@ def _eval_job(dcfg: DictConfig) -> float:
     elif cfg.policy == "oracle":
         policy, source = OraclePolicy(), "oracle"
     elif cfg.model is not None:
-        probe = UAVNavVecEnv(1, config=sim_config(cfg))  # the observation space the model must fit
-        policy, source = load_model(cfg.model, env=probe, algo=cfg.algo.name), Path(cfg.model).stem
+        space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space  # what the model must fit
+        policy, source = load_model(cfg.model, algo=cfg.algo.name, observation_space=space), Path(cfg.model).stem
     elif cfg.run is not None:
         client = tracking.connect(cfg.tracking.uri)
         try:
@@ -291,8 +291,8 @@ def _eval_job(dcfg: DictConfig) -> float:
             selector=stored.selector,
             algo=stored.algo,
         )
-        probe = UAVNavVecEnv(1, config=sim_config(cfg))
-        policy, source = load_model(model_path, env=probe, algo=stored.algo.name), f"run-{cfg.run[:8]}"
+        space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space
+        policy, source = load_model(model_path, algo=stored.algo.name, observation_space=space), f"run-{cfg.run[:8]}"
     else:
         raise UserError(
             "nothing to evaluate: give model=PATH.zip, run=<MLflow run id> or policy=random|heuristic|oracle"

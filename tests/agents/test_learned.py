@@ -43,6 +43,8 @@ def test_missing_corrupt_and_truncated_zips_are_value_errors(model_zip, tmp_path
 def test_a_model_for_another_observation_space_is_refused(model_zip):
     with pytest.raises(ValueError, match=r"shape \(28,\).*\(25,\)"):
         load_model(model_zip, env=UAVNavVecEnv(2), algo="ppo")
+    with pytest.raises(ValueError, match=r"shape \(28,\).*\(25,\)"):
+        load_model(model_zip, observation_space=UAVNavVecEnv(1).observation_space)
 
 
 def test_eval_of_a_corrupt_model_exits_2_with_one_line_and_no_run(tmp_path):

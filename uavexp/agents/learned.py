@@ -22,9 +22,17 @@ def make_model(cfg: AlgoConfig, env: VecEnv, seed: int, device: str = "cpu") -> 
 
 
 def load_model(
-    path: str | Path, env: VecEnv | None = None, algo: str | None = None, device: str = "cpu"
+    path: str | Path,
+    env: VecEnv | None = None,
+    algo: str | None = None,
+    device: str = "cpu",
+    observation_space: Any = None,
 ) -> BaseAlgorithm:
-    """Load an SB3 zip; a clear ValueError if it is missing, corrupt, or made for another observation space."""
+    """Load an SB3 zip; a clear ValueError if it is missing, corrupt, or made for another observation space.
+
+    ``env`` is attached to the model (to train on; it must have as many envs as the model had);
+    ``observation_space`` is only checked against.
+    """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"invalid model={str(path)!r}: no such file")
@@ -48,10 +56,11 @@ def load_model(
         raise ValueError(
             f"invalid model={str(path)!r}: cannot be loaded as {', '.join(candidates)} ({'; '.join(errors)})"
         )
-    if env is not None and model.observation_space.shape != env.observation_space.shape:
+    space = observation_space if observation_space is not None else (env.observation_space if env else None)
+    if space is not None and model.observation_space.shape != space.shape:
         raise ValueError(
             f"invalid model={str(path)!r}: trained for observations of shape {model.observation_space.shape}, "
-            f"but the env gives {env.observation_space.shape} (check world.observation)"
+            f"but the env gives {space.shape} (check world.observation)"
         )
     if env is not None:
         model.set_env(env)
