@@ -173,6 +173,13 @@ def bench_eval(episodes: int) -> list[dict[str, Any]]:
     return rows
 
 
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    """A markdown table: the first column left-aligned, the numbers right-aligned."""
+    lines = ["| " + " | ".join(header) + " |", "|---|" + "---:|" * (len(header) - 1)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
@@ -196,20 +203,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--steps must be >= 1")
         rows = bench_train(args.steps)
         print(f"# uavexp-bench train ({machine()}; the default recipe, {args.steps} timed steps each)")
-        print("| vectorised env | PPO env steps/s | env share of training time | wall (s) |")
-        print("|---|---:|---:|---:|")
-        for r in rows:
-            print(f"| {r['env']} | {r['steps_per_s']:,.0f} | {r['env_share']:.0%} | {r['wall_s']:.1f} |")
+        cells = [[r["env"], f"{r['steps_per_s']:,.0f}", f"{r['env_share']:.0%}", f"{r['wall_s']:.1f}"] for r in rows]
+        print(markdown_table(["vectorised env", "PPO env steps/s", "env share of training time", "wall (s)"], cells))
         print(f"\nbatched / DummyVecEnv: {rows[1]['steps_per_s'] / rows[0]['steps_per_s']:.2f}x")
     elif args.what == "eval":
         if args.episodes < 1:
             parser.error("--episodes must be >= 1")
         rows = bench_eval(args.episodes)
         print(f"# uavexp-bench eval ({machine()}; {args.episodes} episodes, 5 obstacles, untrained recipe PPO)")
-        print("| mode | episodes/s | env steps/s |")
-        print("|---|---:|---:|")
-        for r in rows:
-            print(f"| {r['mode']} | {r['episodes_per_s']:,.1f} | {r['steps_per_s']:,.0f} |")
+        cells = [[r["mode"], f"{r['episodes_per_s']:,.1f}", f"{r['steps_per_s']:,.0f}"] for r in rows]
+        print(markdown_table(["mode", "episodes/s", "env steps/s"], cells))
         print(f"\nbatched / one at a time: {rows[1]['episodes_per_s'] / rows[0]['episodes_per_s']:.1f}x")
     elif args.what == "env":
         if args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1 or min(args.obstacles) < 0:
