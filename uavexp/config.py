@@ -85,6 +85,8 @@ class TrainConfig:
 
     timesteps: int = 300_000
     n_envs: int = 16
+    #: Obstacle counts of the training worlds, dealt round-robin over the n_envs worlds (None: world.n_obstacles).
+    obstacles: list[int] | None = None
     #: Env steps between periodic evaluations (0: none).
     eval_freq: int = 50_000
     eval_episodes: int = 200
@@ -100,6 +102,11 @@ class TrainConfig:
         _int_at_least("train.eval_freq", self.eval_freq, 0)
         _int_at_least("train.eval_episodes", self.eval_episodes, 1)
         _int_at_least("train.checkpoint_freq", self.checkpoint_freq, 0)
+        if self.obstacles is not None:
+            if not self.obstacles:
+                invalid("train.obstacles", self.obstacles, "list at least one obstacle count, or null")
+            for n in self.obstacles:
+                _int_at_least("train.obstacles", n, 0)
         if self.torch_threads is not None:
             _int_at_least("train.torch_threads", self.torch_threads, 1)
 
@@ -180,9 +187,10 @@ class ExperimentConfig:
                 "seed", self.seed, f"training seeds (seed*10000 + env index) must stay below eval.seed={self.eval.seed}"
             )
         fit = int(MAX_GROUND_FILL * self.world.size_m**2 / self.world.obstacle_size_min_m**2)
-        for n in self.eval.obstacles:
-            if n > fit:
-                invalid("eval.obstacles", n, f"more obstacles than fit in this world (at most {fit})")
+        for key, counts in (("eval.obstacles", self.eval.obstacles), ("train.obstacles", self.train.obstacles or [])):
+            for n in counts:
+                if n > fit:
+                    invalid(key, n, f"more obstacles than fit in this world (at most {fit})")
         if self.policy is not None and self.policy not in BASELINES:
             invalid("policy", self.policy, f"valid values are {', '.join(BASELINES)}")
         given = [k for k in ("model", "run", "policy") if getattr(self, k) is not None]

@@ -123,7 +123,7 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
 
 
 def make_train_env(cfg: ExperimentConfig) -> VecMonitor:
-    env = UAVNavVecEnv(cfg.train.n_envs, config=sim_config(cfg))
+    env = UAVNavVecEnv(cfg.train.n_envs, config=sim_config(cfg), obstacle_counts=cfg.train.obstacles)
     env.seed(cfg.seed * 10_000)  # world i: seed*10000 + i, below eval.seed (checked)
     return VecMonitor(env)
 

@@ -56,6 +56,7 @@ BAD_VALUES = [
     ("delta", "selector", [-0.5, "half", float("nan")]),
     ("metric", "selector", ["chebyshev", None]),
     ("latch", "selector", ["no", 0, None]),
+    ("margin", "selector", [-0.1, "ten", float("inf")]),
 ]
 
 

@@ -32,11 +32,27 @@ from uavexp.sim.core import BatchSim
 
 
 class UAVNavVecEnv(VecEnv):
-    """``num_envs`` worlds of one config, stepped in one call."""
+    """``num_envs`` worlds of one config, stepped in one call.
 
-    def __init__(self, num_envs: int, config: SimConfig | dict | None = None, full_info: bool = False, **kwargs: Any):
+    ``obstacle_counts`` deals obstacle counts round-robin over the worlds (a
+    training mix); by default every world has the config's ``n_obstacles``.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: SimConfig | dict | None = None,
+        full_info: bool = False,
+        obstacle_counts: Sequence[int] | None = None,
+        **kwargs: Any,
+    ):
         self.config = make_config(config, **kwargs)
         self.sim = BatchSim(self.config, num_worlds=num_envs)
+        if obstacle_counts is not None:
+            counts = [int(n) for n in obstacle_counts]
+            if not counts or min(counts) < 0:
+                raise ValueError(f"invalid obstacle_counts={obstacle_counts!r}: expected non-negative integers")
+            self.sim.obstacle_counts = np.resize(np.array(counts), self.sim.num_worlds)
         observation_space, action_space = make_spaces(self.sim)
         self.render_mode = None
         super().__init__(self.sim.num_worlds, observation_space, action_space)

@@ -26,7 +26,7 @@ MAX_GROUND_FILL = 0.3
 
 OBSERVATIONS = ("default", "paper", "extended")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
-METRICS = ("euclidean", "manhattan")
+METRICS = ("euclidean", "manhattan", "planner")
 REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step")
 
 #: Named reward presets: term -> weight (see :mod:`uavexp.sim.reward`).
@@ -241,17 +241,28 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class SelectorConfig:
-    """The task selector of eq. (9): go to the target iff d_b(b_u) > d_t(1 + δ[no LOS]) + d_CS."""
+    """The task selector: eq. (9), go to the target iff d_b(b_u) > d_t(1 + δ[no LOS]) + d_CS, or the planner.
+
+    ``metric="planner"`` decides at the episode's start from the shortest
+    lattice paths (:func:`uavexp.sim.planner.plan_task`): the target when its
+    path, ``margin`` longer, fits in the battery, else the charging station;
+    during the flight it switches to the charging station only when the target
+    is provably out of reach (the L1 bound), and back to the target after
+    charging. ``delta`` applies to eq. (9) only, ``margin`` to the planner only.
+    """
 
     delta: float = 0.5
-    #: Distance metric of d_t and d_CS: "euclidean" (the paper) or "manhattan" (L1).
+    #: "euclidean" (eq. 9, the paper), "manhattan" (eq. 9 with L1 distances) or "planner" (path lengths).
     metric: str = "euclidean"
-    #: Charge -> target only after charging (no flip-flop near the boundary).
+    #: Charge -> target only after charging (no flip-flop near the boundary); the planner always latches.
     latch: bool = True
+    #: The planner's safety margin on path length (0.1: the path is taken as 10% longer).
+    margin: float = 0.1
 
     def __post_init__(self) -> None:
         _positive("selector.delta", self.delta, zero=True)
         _choice("selector.metric", self.metric, METRICS)
+        _positive("selector.margin", self.margin, zero=True)
         if not isinstance(self.latch, bool):
             invalid("selector.latch", self.latch, "expected true or false")
 

@@ -31,6 +31,7 @@ import numpy as np
 from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import PAD_HEIGHT, ray_directions, ray_distances, segment_hits_boxes
+from uavexp.sim.planner import moves_lower_bound, plan_task
 from uavexp.sim.reward import RewardFunction, StepEvents
 from uavexp.sim.world import Scenario, sample_scenario
 
@@ -91,6 +92,7 @@ class BatchSim:
         self.layout = observation_layout(w.observation, w.n_rays)
         self.obs_dim = sum(n for _, n in self.layout)
         self._manhattan = config.selector.metric == "manhattan"
+        self._planner = config.selector.metric == "planner"
 
         #: (5, N, B) column layout of :mod:`uavexp.sim.geometry`.
         self.boxes = np.zeros((5, w.n_obstacles, b))
@@ -107,6 +109,8 @@ class BatchSim:
         self.in_cs = np.zeros(b, dtype=bool)
         self.outcome = np.zeros(b, dtype=np.int8)
         self.rngs: list[np.random.Generator | None] = [None] * b
+        #: Per-world obstacle counts of sampled worlds (None: every world has ``world.n_obstacles``).
+        self.obstacle_counts: np.ndarray | None = None
         #: Distance to the current task's goal, for the progress term.
         self._d_goal = np.zeros(b)
         # Per-action tables: move vector (stride included) and energy.
@@ -162,7 +166,8 @@ class BatchSim:
                 rng = self.rngs[i] = np.random.default_rng()
             scenario = scenarios[k] if scenarios is not None else None
             if scenario is None:
-                scenario = sample_scenario(rng, self.world)
+                n = None if self.obstacle_counts is None else int(self.obstacle_counts[i])
+                scenario = sample_scenario(rng, self.world, n)
             boxes = scenario.boxes
             self._fit_obstacles(len(boxes))
             self.boxes[:, :, i] = 0.0
@@ -185,7 +190,7 @@ class BatchSim:
         self.charges[idx] = 0
         self.outcome[idx] = RUNNING
         self.in_cs[idx] = _norm(self.pos[idx] - self.cs[idx]) <= self.world.goal_radius_m
-        self.task_target[idx] = task = self._task_rule(idx)
+        self.task_target[idx] = task = self._plan(idx) if self._planner else self._task_rule(idx)
         goal = np.where(task[:, None], self.target[idx], self.cs[idx])
         self._d_goal[idx] = _norm(goal - self.pos[idx])
         sensors = ray_distances(self.pos[idx], self.directions, self.boxes[:, :, idx], self.world.r_fov_m)
@@ -217,6 +222,23 @@ class BatchSim:
             blocked = segment_hits_boxes(pos, target, self.boxes[:, :, sel]).any(axis=0)
         need = d_t * (1.0 + self.config.selector.delta * blocked) + d_cs
         return self.battery_j[sel] * self._range_per_joule > need
+
+    def _plan(self, idx: np.ndarray) -> np.ndarray:
+        """The planner's decision for worlds ``idx`` at their episode's start."""
+        moves = self.battery_j[idx] / self.energy.move_energy_j
+        margin = self.config.selector.margin
+        return np.array(
+            [
+                plan_task(self.pos[i], self.target[i], self.cs[i], self.boxes[:, :, i : i + 1], self.world, m, margin)
+                for i, m in zip(idx, moves)
+            ],
+            dtype=bool,
+        )
+
+    def _out_of_reach(self) -> np.ndarray:
+        """Worlds whose target no path can reach on the battery left (the L1 bound)."""
+        lb = moves_lower_bound(self.pos, self.target, self.world.goal_radius_m, self.world.stride_m)
+        return self.battery_j <= (lb - 1.0) * self.energy.move_energy_j
 
     # ------------------------------------------------------------ observation
     def _observe(self, sel: np.ndarray | slice, sensors_m: np.ndarray) -> np.ndarray:
@@ -293,8 +315,11 @@ class BatchSim:
         self.in_cs = in_cs
 
         # 7. task selector with its latch: charge -> target only after charging
-        rule = self._task_rule(slice(None), d_t, d_cs, blocked)
-        self.task_target = (rule & (task_before | charging)) if self.config.selector.latch else rule
+        if self._planner:
+            self.task_target = charging | (task_before & ~self._out_of_reach())
+        else:
+            rule = self._task_rule(slice(None), d_t, d_cs, blocked)
+            self.task_target = (rule & (task_before | charging)) if self.config.selector.latch else rule
 
         # 8. step limit
         self.steps += 1

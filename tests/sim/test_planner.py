@@ -1,0 +1,148 @@
+"""The lattice planner: free nodes, shortest paths against a graph reference, bounds, the planner selector."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from uavexp.sim import BatchSim, make_config, parse_scenario
+from uavexp.sim.config import WorldConfig
+from uavexp.sim.geometry import columns, points_in_boxes, segment_hits_boxes, to_boxes
+from uavexp.sim.planner import DIRECTIONS, UNREACHED, Grid, moves_lower_bound, plan_task
+
+# A small airspace keeps the reference graph cheap.
+WORLD = WorldConfig(size_m=200.0, h_max_m=60.0, n_obstacles=4, obstacle_size_min_m=20.0, obstacle_size_max_m=60.0,
+                    obstacle_height_min_m=10.0, obstacle_height_max_m=60.0)  # fmt: skip
+
+
+def random_boxes(rng: np.random.Generator, n: int, thin: bool) -> np.ndarray:
+    rows = []
+    for _ in range(n):
+        x, y = rng.uniform(0, 180, 2)
+        lx = rng.uniform(1, 9) if thin and rng.random() < 0.5 else rng.uniform(20, 60)
+        rows.append([x, y, lx, rng.uniform(20, 60), rng.uniform(10, 60)])
+    return columns(to_boxes(rows)[None])
+
+
+def reference_distances(grid: Grid, cols: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """Fewest moves by scipy's graph search over every lattice edge whose segment misses every box."""
+    nodes = np.ravel_multi_index(tuple(np.indices(grid.shape).reshape(3, -1) + 1), grid.padded)  # every inner node
+    pts = grid.points(nodes)
+    free = ~points_in_boxes(pts, cols).any(axis=0)
+    index = {int(n): k for k, n in enumerate(nodes)}
+    rows, cols_ = [], []
+    for d in (0, 2, 4):  # the + directions; the graph is undirected
+        ends = pts + DIRECTIONS[d] * grid.stride
+        nxt = nodes + grid.offsets[d]
+        ok = np.array([int(n) in index for n in nxt]) & free
+        ok[ok] &= free[[index[int(n)] for n in nxt[ok]]]
+        a = np.flatnonzero(ok)
+        hit = segment_hits_boxes(pts[a], ends[a], np.repeat(cols, len(a), 2)).any(axis=0)
+        a = a[~hit]
+        rows.append(a)
+        cols_.append(np.array([index[int(n)] for n in nxt[a]], dtype=int))
+    r, c = np.concatenate(rows), np.concatenate(cols_)
+    graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(len(nodes), len(nodes))).tocsr()
+    src = [index[int(s)] for s in sources]
+    dist = (
+        dijkstra(graph, directed=False, indices=src, unweighted=True, min_only=True)
+        if src
+        else np.full(len(nodes), np.inf)
+    )
+    out = np.full(len(grid.free), UNREACHED)
+    finite = np.isfinite(dist)
+    out[nodes[finite]] = dist[finite].astype(int)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_free_nodes_match_the_simulators_point_test(seed):
+    rng = np.random.default_rng(seed)
+    cols = random_boxes(rng, 4, thin=seed % 2 == 1)
+    grid = Grid(np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)]), cols, WORLD)
+    inner = np.ravel_multi_index(tuple(np.indices(grid.shape).reshape(3, -1) + 1), grid.padded)
+    expected = ~points_in_boxes(grid.points(inner), cols).any(axis=0)
+    assert np.array_equal(grid.free[inner], expected)
+    assert not grid.free.reshape(grid.padded)[0].any()  # the padding is blocked
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_shortest_paths_match_a_graph_reference(seed):
+    rng = np.random.default_rng(100 + seed)
+    cols = random_boxes(rng, 4, thin=seed % 2 == 1)
+    origin = np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)])
+    grid = Grid(origin, cols, WORLD)
+    goal = grid.goal_nodes(np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)]), 10.0)
+    ours = grid.distances(goal)
+    assert np.array_equal(ours, reference_distances(grid, cols, goal))
+    start = grid.node_of(origin)
+    assert grid.search([goal]) == [ours[start]]
+    if ours[start] > 0:
+        moves, end = grid.descend(start, ours)
+        assert len(moves) == ours[start] and end in set(goal.tolist())
+        assert grid.search([goal], limit=int(ours[start]) - 1) == [UNREACHED]
+
+
+def test_lower_bound_never_exceeds_the_shortest_path():
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        cols = random_boxes(rng, 4, thin=False)
+        origin = np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)])
+        centre = np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)])
+        grid = Grid(origin, cols, WORLD)
+        (n,) = grid.search([grid.goal_nodes(centre, 10.0)])
+        if n != UNREACHED:
+            assert moves_lower_bound(origin, centre, 10.0, 10.0) <= n
+
+
+WALL = {"start": [100, 100, 50], "target": [300, 100, 50], "charging_station": [100, 200, 50],
+        "obstacles": [[190, 0, 20, 1000, 150]]}  # fmt: skip
+
+
+def battery_for_moves(sim: BatchSim, moves: float) -> float:
+    return moves * sim.energy.move_energy_j / sim.energy.capacity_j
+
+
+@pytest.mark.parametrize(
+    ("moves", "expected"), [(80, True), (39 * 1.1 + 0.5, True), (39 * 1.1 - 1.5, False), (30, False)]
+)
+def test_planner_charges_first_unless_the_path_fits_with_its_margin(moves, expected):
+    # Over the wall is 39 moves (the oracle's doctest); the charging station is 9 moves away.
+    cfg = make_config(n_obstacles=1, selector={"metric": "planner", "margin": 0.1})
+    sim = BatchSim(cfg, 1)
+    battery = battery_for_moves(sim, moves)
+    sim.reset_worlds(
+        [0], rngs=[np.random.default_rng(0)], scenarios=[parse_scenario({**WALL, "battery": battery}, cfg.world)]
+    )
+    assert bool(sim.task_target[0]) is expected
+    pos, target, cs = (np.asarray(WALL[k], float) for k in ("start", "target", "charging_station"))
+    assert plan_task(pos, target, cs, sim.boxes[:, :, :1], cfg.world, moves, 0.1) is expected
+
+
+def test_planner_goes_for_the_target_when_the_station_is_out_of_reach_too():
+    cfg = make_config(n_obstacles=1, selector={"metric": "planner", "margin": 0.5})
+    far = {**WALL, "charging_station": [900, 900, 50]}
+    pos, target, cs = (np.asarray(far[k], float) for k in ("start", "target", "charging_station"))
+    cols = columns(to_boxes(far["obstacles"])[None])
+    assert plan_task(pos, target, cs, cols, cfg.world, 45.0, 0.5) is True  # fits without the margin only
+
+
+def test_planner_switches_to_the_station_when_the_target_is_out_of_reach_and_back_after_charging():
+    cfg = make_config(n_obstacles=1, selector={"metric": "planner", "margin": 0.0})
+    sim = BatchSim(cfg, 1)
+    scenario = parse_scenario({**WALL, "battery": battery_for_moves(sim, 45)}, cfg.world)
+    sim.reset_worlds([0], rngs=[np.random.default_rng(0)], scenarios=[scenario])
+    assert sim.task_target[0]
+    hover = sim.energy.hover_energy_j / sim.energy.move_energy_j
+    steps = 0
+    while sim.task_target[0]:  # hovering drains the battery until not even the L1 bound fits
+        sim.step(np.array([6]))
+        steps += 1
+    lb = moves_lower_bound(sim.pos[0], sim.target[0], 10.0, 10.0)
+    assert sim.battery_j[0] <= (lb - 1) * sim.energy.move_energy_j
+    assert steps >= (45 - 20) / hover - 1  # not before the bound says so (20 strides of L1 minus the ball)
+    for _ in range(9):  # +y to the charging station at [100, 200, 50]
+        res = sim.step(np.array([4]))
+    assert res.outcome[0] == 0 and sim.charges[0] == 1 and sim.task_target[0]

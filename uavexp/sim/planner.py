@@ -1,0 +1,223 @@
+"""Shortest paths on the UAV's move lattice: the planner behind ``selector.metric=planner`` and the oracle.
+
+The lattice of a world is its start point plus multiples of the stride along
+each axis, inside the airspace. A node is free when it is outside every box
+(:func:`~uavexp.sim.geometry.points_in_boxes`, the simulator's test); a move
+between two free neighbours is allowed unless its segment crosses a box
+thinner than one stride (checked with the simulator's
+:func:`~uavexp.sim.geometry.segment_hits_boxes`). Every move costs the same
+energy P(V̄)·Δt, so the fewest moves is also the least energy, and a
+breadth-first search finds them. The search runs over numpy frontiers on a
+grid padded with one blocked layer, so it needs no graph and no bounds checks,
+and it can stop as soon as the goals it was asked about are reached.
+
+Example:
+    >>> import numpy as np
+    >>> from uavexp.sim.config import WorldConfig
+    >>> from uavexp.sim.geometry import columns, to_boxes
+    >>> world = WorldConfig(n_obstacles=1)
+    >>> wall = columns(to_boxes([[190, 0, 20, 1000, 150]])[None])  # 20 m thick, 150 m tall, across the map
+    >>> grid = Grid(np.array([100.0, 100.0, 50.0]), wall, world)
+    >>> target = grid.goal_nodes(np.array([300.0, 100.0, 50.0]), world.goal_radius_m)
+    >>> grid.search([target])  # 10 strides up, 19 across, 10 down: over the wall
+    [39]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uavexp.sim.config import WorldConfig
+from uavexp.sim.geometry import segment_hits_boxes
+
+#: Unit moves of the six move actions, in the order of ``uavexp.sim.core.MOVES``: up, down, +x, −x, +y, −y.
+DIRECTIONS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
+UNREACHED = -1
+
+
+class Grid:
+    """The move lattice of one world around ``origin``; ``cols`` are its boxes, (5, N, 1) columns."""
+
+    def __init__(self, origin: np.ndarray, cols: np.ndarray, world: WorldConfig) -> None:
+        s = world.stride_m
+        self.stride = s
+        self.origin = np.asarray(origin, dtype=float)
+        low = np.array([0.0, 0.0, world.h_min_m])
+        high = np.array([world.size_m, world.size_m, world.h_max_m])
+        self.lo_idx = -np.floor((self.origin - low) / s + 1e-9).astype(int)
+        hi_idx = np.floor((high - self.origin) / s + 1e-9).astype(int)
+        self.shape = tuple(int(n) for n in hi_idx - self.lo_idx + 1)
+        #: Node coordinates along each axis.
+        self.axes = [self.origin[d] + s * np.arange(self.lo_idx[d], hi_idx[d] + 1) for d in range(3)]
+        padded = tuple(n + 2 for n in self.shape)
+        self.padded = padded
+        free = np.zeros(padded, dtype=bool)
+        free[1:-1, 1:-1, 1:-1] = True
+        ax, ay, az = self.axes
+        thin = []
+        for x0, y0, x1, y1, h in cols[:, :, 0].T:
+            ix = np.flatnonzero((ax >= x0) & (ax <= x1))
+            iy = np.flatnonzero((ay >= y0) & (ay <= y1))
+            iz = np.flatnonzero(az < h)
+            if len(ix) and len(iy) and len(iz):
+                # The same closed-footprint, open-roof test as points_in_boxes, on index ranges.
+                free[ix[0] + 1 : ix[-1] + 2, iy[0] + 1 : iy[-1] + 2, 1 : iz[-1] + 2] = False
+            if h > az[0] and (x1 - x0 < s or y1 - y0 < s):
+                thin.append((x0, y0, x1, y1, h))
+        self.free = free.ravel()
+        strides = np.array([padded[1] * padded[2], padded[2], 1])
+        #: Flat-index offset of each direction.
+        self.offsets = DIRECTIONS @ strides
+        #: Per direction, the nodes from which that move is allowed.
+        self.allowed = [self.free & np.roll(self.free, -int(o)) for o in self.offsets]
+        if thin:
+            self._block_thin(np.array(thin, dtype=float).T[:, :, None])
+
+    def _block_thin(self, cols: np.ndarray) -> None:
+        """Forbid the moves between free nodes whose segment crosses a box thinner than a stride."""
+        nodes = np.flatnonzero(self.free)
+        points = self.points(nodes)
+        for d in range(len(self.offsets)):
+            ok = np.flatnonzero(self.allowed[d][nodes])
+            a = nodes[ok]
+            if not len(a):
+                continue
+            hit = segment_hits_boxes(points[ok], points[ok] + DIRECTIONS[d] * self.stride, np.repeat(cols, len(a), 2))
+            self.allowed[d][a[hit.any(axis=0)]] = False
+
+    # ------------------------------------------------------------------ nodes
+    def points(self, nodes: np.ndarray) -> np.ndarray:
+        """Coordinates (K, 3) of flat node indices."""
+        idx = np.stack(np.unravel_index(nodes, self.padded), axis=-1) - 1
+        return np.stack([self.axes[d][idx[:, d]] for d in range(3)], axis=-1)
+
+    def node_of(self, point: np.ndarray) -> int:
+        """The flat index of the node nearest to ``point``."""
+        idx = np.rint((np.asarray(point) - self.origin) / self.stride).astype(int) - self.lo_idx
+        idx = np.clip(idx, 0, np.array(self.shape) - 1) + 1
+        return int(np.ravel_multi_index(tuple(idx), self.padded))
+
+    def goal_nodes(self, centre: np.ndarray, radius: float) -> np.ndarray:
+        """Free nodes within ``radius`` of ``centre`` (flat indices)."""
+        sel = []
+        for d in range(3):
+            sel.append(np.flatnonzero(np.abs(self.axes[d] - centre[d]) <= radius))
+        ix, iy, iz = np.meshgrid(*sel, indexing="ij")
+        pts = np.stack([self.axes[0][ix], self.axes[1][iy], self.axes[2][iz]], axis=-1).reshape(-1, 3)
+        flat = np.ravel_multi_index((ix.ravel() + 1, iy.ravel() + 1, iz.ravel() + 1), self.padded)
+        keep = (np.linalg.norm(pts - centre, axis=1) <= radius) & self.free[flat]
+        return flat[keep]
+
+    # ----------------------------------------------------------------- search
+    def _layers(self, sources: np.ndarray, limit: int | None = None):
+        """Breadth-first layers from ``sources``: yields (distance, frontier) in order."""
+        visited = ~self.free
+        frontier = np.unique(sources[self.free[sources]])
+        visited[frontier] = True
+        owner = np.empty(len(visited), dtype=np.int64)
+        layer = 0
+        while len(frontier) and (limit is None or layer <= limit):
+            yield layer, frontier
+            layer += 1
+            nxt = np.concatenate([frontier[a[frontier]] + o for a, o in zip(self.allowed, self.offsets)])
+            nxt = nxt[~visited[nxt]]
+            visited[nxt] = True
+            # Drop duplicates without sorting: keep the entry that wrote its index last.
+            order = np.arange(len(nxt))
+            owner[nxt] = order
+            frontier = nxt[owner[nxt] == order]
+
+    def search(self, goals: list[np.ndarray], start: int | None = None, limit: int | None = None) -> list[int]:
+        """Fewest moves from ``start`` (default: the origin) into each goal set; UNREACHED beyond ``limit``."""
+        start = self.node_of(self.origin) if start is None else start
+        marks = []
+        for g in goals:
+            m = np.zeros(len(self.free), dtype=bool)
+            m[g] = True
+            marks.append(m)
+        out = [UNREACHED] * len(goals)
+        left = len(goals)
+        for layer, frontier in self._layers(np.array([start]), limit):
+            for k, m in enumerate(marks):
+                if out[k] == UNREACHED and m[frontier].any():
+                    out[k] = layer
+                    left -= 1
+            if not left:
+                break
+        return out
+
+    def distances(self, sources: np.ndarray) -> np.ndarray:
+        """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected."""
+        dist = np.full(len(self.free), UNREACHED, dtype=np.int64)
+        for layer, frontier in self._layers(np.asarray(sources, dtype=np.int64)):
+            dist[frontier] = layer
+        return dist
+
+    def descend(self, start: int, dist: np.ndarray) -> tuple[list[int], int]:
+        """Directions (indices into DIRECTIONS) down ``dist`` from ``start`` to a source, and the node reached."""
+        moves: list[int] = []
+        node = start
+        while dist[node] > 0:
+            for d, (a, o) in enumerate(zip(self.allowed, self.offsets)):
+                if a[node] and dist[node + o] == dist[node] - 1:
+                    moves.append(d)
+                    node = int(node + o)
+                    break
+        return moves, node
+
+
+def moves_lower_bound(pos: np.ndarray, goal: np.ndarray, radius: float, stride: float) -> np.ndarray:
+    """Fewest moves any policy needs from ``pos`` (B, 3) into the ball around ``goal``: an L1 bound.
+
+    A move covers at most one stride along one axis, and the ball reaches at
+    most ``radius·√3`` closer in L1 distance.
+    """
+    l1 = np.abs(goal - pos).sum(axis=-1)
+    return np.maximum(np.ceil((l1 - radius * np.sqrt(3.0)) / stride - 1e-9), 0.0)
+
+
+def over_the_top_moves(pos: np.ndarray, goal: np.ndarray, world: WorldConfig) -> float:
+    """Moves of the path up to the ceiling, across at the ceiling and down onto the goal.
+
+    At exactly roof height the UAV flies over a box, so when no box is taller
+    than ``h_max`` this path touches none (up and down in the clear columns of
+    the start and the goal): an upper bound that needs no search.
+    """
+    s = world.stride_m
+    up = np.ceil((world.h_max_m - pos[2]) / s - 1e-9)
+    across = np.ceil(np.abs(goal[0] - pos[0]) / s - 1e-9) + np.ceil(np.abs(goal[1] - pos[1]) / s - 1e-9)
+    down = np.ceil(max(world.h_max_m - goal[2] - world.goal_radius_m, 0.0) / s - 1e-9)
+    return float(up + across + down)
+
+
+def plan_task(
+    pos: np.ndarray,
+    target: np.ndarray,
+    cs: np.ndarray,
+    cols: np.ndarray,
+    world: WorldConfig,
+    battery_moves: float,
+    margin: float,
+) -> bool:
+    """The planner's task decision: True (target) or False (charging station first).
+
+    Go to the target when its shortest lattice path, lengthened by ``margin``,
+    fits in the battery; else to the charging station when that path (with the
+    margin) fits; else to whichever of the two fits without the margin, the
+    target first. ``battery_moves`` is the battery over one move's energy.
+    When even the over-the-top path fits with the margin, no search runs.
+    """
+
+    def fits(n: float, m: float = margin) -> bool:
+        return n >= 0 and n * (1.0 + m) - 1.0 < battery_moves
+
+    if (cols[4, :, 0] <= world.h_max_m).all() and fits(over_the_top_moves(pos, target, world)):
+        return True
+    grid = Grid(pos, cols, world)
+    r = world.goal_radius_m
+    n_t, n_c = grid.search([grid.goal_nodes(target, r), grid.goal_nodes(cs, r)], limit=int(battery_moves) + 1)
+    if fits(n_t):
+        return True
+    if fits(n_c):
+        return False
+    return fits(n_t, 0.0) or not fits(n_c, 0.0)
