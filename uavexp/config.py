@@ -124,6 +124,8 @@ class EvalConfig:
     batch_size: int = 500
     #: Episodes drawn as trajectory figures (Fig. 5).
     trajectories: int = 4
+    #: Also plan every episode with the oracle and report SPL (about 20 ms per episode).
+    spl: bool = False
 
     def __post_init__(self) -> None:
         if not self.obstacles:

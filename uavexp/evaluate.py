@@ -66,8 +66,13 @@ def run_episodes(
     batch_size: int = 500,
     deterministic: bool = True,
     max_batch_steps: int | None = None,
+    shortest_paths: bool = False,
 ) -> pd.DataFrame:
-    """Run one episode per seed with ``n_obstacles`` obstacles; one record (row) per episode."""
+    """Run one episode per seed with ``n_obstacles`` obstacles; one record (row) per episode.
+
+    ``shortest_paths`` adds ``shortest_path_m``, the oracle's planned path length
+    (charging detour included; NaN where the episode is infeasible), for SPL.
+    """
     seeds = [int(s) for s in seeds]
     cfg = dataclasses.replace(config, world=dataclasses.replace(config.world, n_obstacles=n_obstacles))
     b = max(1, min(batch_size, len(seeds)))
@@ -76,6 +81,7 @@ def run_episodes(
     slot_seed = np.full(b, -1, dtype=np.int64)
     start: dict[str, np.ndarray] = {k: np.zeros(b) for k in ("battery", "d_start_target", "d_start_cs", "d_cs_target")}
     records: list[dict[str, Any]] = []
+    shortest = np.full(b, np.nan)
 
     def fill(slots: np.ndarray) -> np.ndarray:
         take = [int(s) for s in slots[: len(queue)]]
@@ -87,6 +93,12 @@ def run_episodes(
             start["d_start_target"][take] = np.linalg.norm(sim.target[take] - sim.pos[take], axis=1)
             start["d_start_cs"][take] = np.linalg.norm(sim.cs[take] - sim.pos[take], axis=1)
             start["d_cs_target"][take] = np.linalg.norm(sim.target[take] - sim.cs[take], axis=1)
+            if shortest_paths:
+                from uavexp.agents.oracle import plan_episode
+
+                for i in take:
+                    plan = plan_episode(sim, i)
+                    shortest[i] = plan.moves * sim.world.stride_m if plan.feasible else np.nan
             obs[take] = obs_rows
             if getattr(policy, "needs_world", False):  # a planner that knows the map (the oracle)
                 policy.start(sim, take)
@@ -121,6 +133,8 @@ def run_episodes(
                     "d_cs_target_m": float(start["d_cs_target"][i]),
                 }
             )
+            if shortest_paths:
+                records[-1]["shortest_path_m"] = float(shortest[i])
         if done.size:
             obs = fill(done)
     else:
@@ -136,12 +150,36 @@ def evaluate(
     seed: int,
     batch_size: int = 500,
     deterministic: bool = True,
+    shortest_paths: bool = False,
 ) -> pd.DataFrame:
     """The paper's protocol: ``episodes`` episodes (seeds ``seed + k``) for each obstacle count."""
     frames = [
-        run_episodes(policy, config, n, range(seed, seed + episodes), batch_size, deterministic) for n in obstacles
+        run_episodes(
+            policy, config, n, range(seed, seed + episodes), batch_size, deterministic, shortest_paths=shortest_paths
+        )
+        for n in obstacles
     ]
     return pd.concat(frames, ignore_index=True)
+
+
+def spl(records: pd.DataFrame) -> float:
+    """Success weighted by path length (Anderson et al., 2018): mean of S·l / max(p, l).
+
+    l is the oracle's shortest path (``shortest_path_m``), p the path flown. A
+    success where the oracle found no feasible plan counts as l = p.
+
+    Example:
+        >>> recs = pd.DataFrame({"outcome": ["success", "success", "collision"],
+        ...                      "path_length_m": [100.0, 200.0, 50.0], "shortest_path_m": [100.0, 100.0, 80.0]})
+        >>> round(spl(recs), 3)  # (1 + 0.5 + 0) / 3
+        0.5
+    """
+    success = (records["outcome"] == "success").to_numpy()
+    p = records["path_length_m"].to_numpy(dtype=float)
+    lengths = records["shortest_path_m"].to_numpy(dtype=float)
+    lengths = np.where(np.isnan(lengths), p, lengths)
+    ratio = np.divide(lengths, np.maximum(p, lengths), out=np.ones_like(p), where=np.maximum(p, lengths) > 0)
+    return float(np.mean(success * ratio))
 
 
 def summarize(records: pd.DataFrame) -> pd.DataFrame:
@@ -158,6 +196,8 @@ def summarize(records: pd.DataFrame) -> pd.DataFrame:
         row["mean_path_length_m"] = float(group["path_length_m"].mean())
         row["mean_energy_used_kj"] = float(group["energy_used_j"].mean() / 1000)
         row["mean_charges"] = float(group["charges"].mean())
+        if "shortest_path_m" in group:
+            row["spl"] = spl(group)
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -171,6 +211,8 @@ def metrics(summary: pd.DataFrame) -> dict[str, float]:
             for suffix in ("", "_lo", "_hi"):
                 out[f"{prefix}/{rate}_rate{suffix}"] = float(row[f"{rate}_rate{suffix}"])
         out[f"{prefix}/mean_path_length_m"] = float(row["mean_path_length_m"])
+        if "spl" in row and not pd.isna(row["spl"]):
+            out[f"{prefix}/spl"] = float(row["spl"])
     out["eval/mean_completion_rate"] = float(summary["completion_rate"].mean())
     return out
 
@@ -178,6 +220,9 @@ def metrics(summary: pd.DataFrame) -> dict[str, float]:
 def format_table(summary: pd.DataFrame, paper: bool = True) -> str:
     """Markdown breakdown table (percent, Wilson 95% intervals), with the paper's Table II beside it."""
     head = "| obstacles | episodes | completion % | collision % | low battery % | stuck % |"
+    with_spl = "spl" in summary
+    if with_spl:
+        head += " SPL |"
     if paper:
         head += " paper: completion / collision / low battery / stuck % |"
     lines = [head, "|" + "---:|" * (head.count("|") - 1)]
@@ -186,6 +231,8 @@ def format_table(summary: pd.DataFrame, paper: bool = True) -> str:
         for rate in RATE_NAMES:
             value, lo, hi = (100 * row[f"{rate}_rate{s}"] for s in ("", "_lo", "_hi"))
             cells.append(f"{value:.1f} [{lo:.1f}, {hi:.1f}]")
+        if with_spl:
+            cells.append(f"{row['spl']:.3f}")
         if paper:
             ref = PAPER_TABLE2.get(int(row["obstacles"]))
             cells.append(" / ".join(f"{ref[k]:.1f}" for k in RATE_NAMES) if ref else "–")

@@ -132,7 +132,9 @@ def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int
     """The full evaluation, logged: metrics, records, breakdown table, trajectory figure. Returns the summary."""
     e = cfg.eval
     t0 = time.perf_counter()
-    records = evaluate(model, sim_config(cfg), e.obstacles, e.episodes, e.seed, e.batch_size, e.deterministic)
+    records = evaluate(
+        model, sim_config(cfg), e.obstacles, e.episodes, e.seed, e.batch_size, e.deterministic, shortest_paths=e.spl
+    )
     wall = time.perf_counter() - t0
     summary = summarize(records)
     table = format_table(summary)

@@ -8,7 +8,7 @@ import pytest
 
 import uavexp  # noqa: F401
 from uavexp.agents.oracle import OraclePolicy, plan_episode
-from uavexp.evaluate import run_episodes
+from uavexp.evaluate import format_table, run_episodes, spl, summarize
 from uavexp.sim import make_config
 
 
@@ -85,3 +85,17 @@ def test_feasible_plans_always_succeed_on_random_worlds(n_obstacles):
     assert df["feasible"].mean() > 0.8
     done = df[df["outcome"] == "success"]
     assert np.all(done["path_length_m"] >= done["d_start_target_m"] - 10.0)  # no shortcut beats the straight line
+
+
+def test_the_oracle_scores_an_spl_equal_to_its_completion_and_a_detour_scores_less():
+    cfg = make_config(n_obstacles=5)
+    seeds = range(2_000_100, 2_000_116)
+    df = run_episodes(OraclePolicy(), cfg, 5, seeds, batch_size=16, shortest_paths=True)
+    done = df["outcome"] == "success"
+    assert df.loc[done, "shortest_path_m"].notna().all()
+    assert np.allclose(df.loc[done, "path_length_m"], df.loc[done, "shortest_path_m"])
+    summary = summarize(df)
+    assert summary.loc[0, "spl"] == pytest.approx(summary.loc[0, "completion_rate"])
+    assert "spl" in format_table(summary).splitlines()[0].lower()
+    longer = df.assign(path_length_m=df["path_length_m"] * 1.25)
+    assert spl(longer) == pytest.approx(summary.loc[0, "completion_rate"] / 1.25)

@@ -27,7 +27,7 @@ MAX_GROUND_FILL = 0.3
 OBSERVATIONS = ("default", "paper", "extended")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
 METRICS = ("euclidean", "manhattan", "planner")
-REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step")
+REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step", "charge")
 
 #: Named reward presets: term -> weight (see :mod:`uavexp.sim.reward`).
 REWARD_PRESETS: dict[str, dict[str, float]] = {
@@ -44,6 +44,8 @@ REWARD_PRESETS: dict[str, dict[str, float]] = {
         "proximity": 1.0 / 1600.0,
         "step": 0.01,
     },
+    # The shaped reward plus a bonus for reaching the charging station when told to charge.
+    "shaped_charge": {"progress": 0.1, "success": 100.0, "collision": 100.0, "empty_battery": 100.0, "charge": 50.0},
     # The paper's reward with a success bonus: does the bonus alone stop the crashing?
     "paper_bonus": {"distance": 1.0 / 40.0, "proximity": 1.0, "collision": 100.0, "success": 100.0},
 }

@@ -311,7 +311,8 @@ class BatchSim:
             self.battery_j = np.where(charging, e.capacity_j, self.battery_j)
         else:
             self.battery_j = np.minimum(self.battery_j + charging * (e.charge_power_w * e.dt_s), e.capacity_j)
-        self.charges += charging > self.in_cs
+        arrived = charging & ~self.in_cs
+        self.charges += arrived
         self.in_cs = in_cs
 
         # 7. task selector with its latch: charge -> target only after charging
@@ -337,6 +338,7 @@ class BatchSim:
             collided=collided,
             success=success,
             low_battery=low_battery,
+            charged=arrived & ~task_before,
         )
         reward = self.reward_fn(events)
         self._d_goal = np.where(self.task_target, d_t, d_cs)

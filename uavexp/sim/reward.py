@@ -10,6 +10,7 @@ the action was taken under):
 - ``progress``: w·(γ·Φ(s') − Φ(s)) while flying, Φ = −d_goal (potential-based shaping).
 - ``empty_battery``: −w when the episode ends with an empty battery.
 - ``step``: −w on every step.
+- ``charge``: +w on arriving at the charging station while the task was to charge.
 
 Example:
     >>> import numpy as np
@@ -42,6 +43,8 @@ class StepEvents:
     collided: np.ndarray
     success: np.ndarray
     low_battery: np.ndarray
+    #: Arrived within the goal radius of the charging station while the task was to charge.
+    charged: np.ndarray | None = None
 
 
 class RewardFunction:
@@ -71,4 +74,6 @@ class RewardFunction:
             r -= w["empty_battery"] * ev.low_battery
         if "step" in w:
             r -= w["step"]
+        if "charge" in w and ev.charged is not None:
+            r += w["charge"] * ev.charged
         return r
