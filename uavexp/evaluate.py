@@ -74,7 +74,12 @@ def run_episodes(
     (charging detour included; NaN where the episode is infeasible), for SPL.
     """
     seeds = [int(s) for s in seeds]
-    cfg = dataclasses.replace(config, world=dataclasses.replace(config.world, n_obstacles=n_obstacles))
+    # Rewards are not recorded: the geodesic distance fields would only cost time.
+    cfg = dataclasses.replace(
+        config,
+        world=dataclasses.replace(config.world, n_obstacles=n_obstacles),
+        reward=dataclasses.replace(config.reward, goal_distance="euclidean"),
+    )
     b = max(1, min(batch_size, len(seeds)))
     sim = BatchSim(cfg, num_worlds=b)
     queue = list(reversed(seeds))

@@ -146,3 +146,39 @@ def test_planner_switches_to_the_station_when_the_target_is_out_of_reach_and_bac
     for _ in range(9):  # +y to the charging station at [100, 200, 50]
         res = sim.step(np.array([4]))
     assert res.outcome[0] == 0 and sim.charges[0] == 1 and sim.task_target[0]
+
+
+def test_goal_distances_are_the_lattice_distances_along_a_flight():
+    cfg = make_config(n_obstacles=5, reward={"terms": {"progress": 0.1}, "goal_distance": "geodesic"})
+    sim = BatchSim(cfg, 3)
+    sim.reset_worlds(range(3), rngs=[np.random.default_rng(s) for s in range(3)])
+    grids = [Grid(sim.pos[i], sim.boxes[:, :, i : i + 1], cfg.world) for i in range(3)]
+    fields = [
+        [g.distances(g.goal_nodes(goal, 10.0)) for goal in (sim.target[i], sim.cs[i])] for i, g in enumerate(grids)
+    ]
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        res = sim.step(rng.integers(0, 6, 3))
+        if res.outcome.any():
+            break
+        for i, g in enumerate(grids):
+            for which, to_target in ((0, True), (1, False)):
+                expected = fields[i][which][g.node_of(sim.pos[i])] * 10.0
+                got = sim._geodesic(sim.pos[i : i + 1], np.array([to_target]), np.array([i]))[0]
+                if expected >= 0:
+                    assert got == expected
+
+
+def test_geodesic_progress_pays_for_the_way_over_the_wall_not_for_the_straight_line():
+    scenario = {**WALL, "charging_station": [100, 900, 50], "battery": 1.0}
+    rewards = {}
+    for distance in ("euclidean", "geodesic"):
+        cfg = make_config(n_obstacles=1, reward={"terms": {"progress": 0.1}, "goal_distance": distance})
+        sim = BatchSim(cfg, 1)
+        sim.reset_worlds([0], rngs=[np.random.default_rng(0)], scenarios=[parse_scenario(scenario, cfg.world)])
+        rewards[distance] = [float(sim.step(np.array([a])).reward[0]) for a in [0] * 10 + [2] * 19 + [1] * 10]
+    # Every move of the 39-move path over the wall is one stride of progress; the straight line pays
+    # nothing net for the climb and the descent, and the climb looks like a loss.
+    assert rewards["geodesic"] == pytest.approx([1.0] * 39)
+    assert rewards["euclidean"][0] < 0
+    assert sum(rewards["euclidean"]) == pytest.approx(sum(rewards["geodesic"]) - 0.1 * (390 - 200), abs=1.0)

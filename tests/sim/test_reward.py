@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import FORWARD, HOVER, LEFT, make_env, reset_to
@@ -200,3 +201,26 @@ def test_shaped_safe_terms_by_hand():
     _, r, *_ = env.step(FORWARD)
     expected = 0.1 * (400.0 - g * 390.0) + _sensor_sum_at(10.0) / 1600.0 - 0.01
     assert r == pytest.approx(expected, abs=1e-6)
+
+
+def test_charge_term_pays_on_arrival_at_the_station_only_when_the_task_is_to_charge():
+    fn = _fn({"charge": 50.0})
+    ev = _events(charged=np.array([True, False]))
+    assert fn(ev).tolist() == [50.0, 0.0]
+    assert fn(_events()).tolist() == [0.0, 0.0]  # no charged events given: nothing
+
+
+@pytest.mark.parametrize(("battery", "expected"), [(0.05, 50.0), (1.0, 0.0)])
+def test_charge_term_in_the_env(battery, expected):
+    # The station two strides ahead: with a low battery the task is to charge and the arrival pays;
+    # with a full one the task is the target, and passing through the station pays nothing.
+    scenario = {"start": [100, 100, 50], "target": [900, 900, 50], "charging_station": [125, 100, 50],
+                "obstacles": [], "battery": battery}  # fmt: skip
+    env = gym.make("uavexp/UAVNav-v0", reward={"charge": 50.0})
+    env.reset(seed=0, options={"scenario": scenario})
+    assert bool(env.unwrapped.sim.task_target[0]) is (expected == 0.0)
+    assert env.step(FORWARD)[1] == 0.0
+    _, r, *_ = env.step(FORWARD)
+    assert r == expected
+    _, r, *_ = env.step(HOVER)  # staying at the station is no new arrival
+    assert r == 0.0

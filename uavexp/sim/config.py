@@ -27,6 +27,7 @@ MAX_GROUND_FILL = 0.3
 OBSERVATIONS = ("default", "paper", "extended")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
 METRICS = ("euclidean", "manhattan", "planner")
+GOAL_DISTANCES = ("euclidean", "geodesic")
 REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step", "charge")
 
 #: Named reward presets: term -> weight (see :mod:`uavexp.sim.reward`).
@@ -222,8 +223,13 @@ class RewardConfig:
     #: Discount γ of the potential-based progress term γΦ(s') − Φ(s). With Φ = −d_goal ≤ 0, a γ < 1
     #: pays (1 − γ)·d_goal per step for hovering, so the default 1 pays for progress only.
     progress_gamma: float = 1.0
+    #: How d_goal is measured in the distance and progress terms: "euclidean" (eq. 10) or "geodesic", the
+    #: shortest lattice path around and over the boxes (:class:`uavexp.sim.planner.GoalDistances`), whose
+    #: progress term has no local optimum in front of a wall.
+    goal_distance: str = "euclidean"
 
     def __post_init__(self) -> None:
+        _choice("reward.goal_distance", self.goal_distance, GOAL_DISTANCES)
         if not isinstance(self.terms, Mapping):
             invalid("reward.terms", self.terms, f"expected a mapping of {', '.join(REWARD_TERMS)}")
         for name, weight in self.terms.items():

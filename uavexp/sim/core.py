@@ -31,7 +31,7 @@ import numpy as np
 from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import PAD_HEIGHT, ray_directions, ray_distances, segment_hits_boxes
-from uavexp.sim.planner import moves_lower_bound, plan_task
+from uavexp.sim.planner import GoalDistances, moves_lower_bound, plan_task
 from uavexp.sim.reward import RewardFunction, StepEvents
 from uavexp.sim.world import Scenario, sample_scenario
 
@@ -113,6 +113,13 @@ class BatchSim:
         self.obstacle_counts: np.ndarray | None = None
         #: Distance to the current task's goal, for the progress term.
         self._d_goal = np.zeros(b)
+        terms = self.reward_fn.weights
+        #: Shortest-path distances for the distance and progress terms, when the reward asks for them.
+        self._geodesic = (
+            GoalDistances(b, w)
+            if config.reward.goal_distance == "geodesic" and ("progress" in terms or "distance" in terms)
+            else None
+        )
         # Per-action tables: move vector (stride included) and energy.
         self._moves = MOVES * w.stride_m
         self._drain = np.where(np.arange(N_ACTIONS) == HOVER, self.energy.hover_energy_j, self.energy.move_energy_j)
@@ -191,8 +198,13 @@ class BatchSim:
         self.outcome[idx] = RUNNING
         self.in_cs[idx] = _norm(self.pos[idx] - self.cs[idx]) <= self.world.goal_radius_m
         self.task_target[idx] = task = self._plan(idx) if self._planner else self._task_rule(idx)
-        goal = np.where(task[:, None], self.target[idx], self.cs[idx])
-        self._d_goal[idx] = _norm(goal - self.pos[idx])
+        if self._geodesic is not None:
+            for i in idx:
+                self._geodesic.reset(int(i), self.pos[i], self.boxes[:, :, i : i + 1], self.target[i], self.cs[i])
+            self._d_goal[idx] = self._geodesic(self.pos[idx], task, idx)
+        else:
+            goal = np.where(task[:, None], self.target[idx], self.cs[idx])
+            self._d_goal[idx] = _norm(goal - self.pos[idx])
         sensors = ray_distances(self.pos[idx], self.directions, self.boxes[:, :, idx], self.world.r_fov_m)
         return self._observe(idx, sensors)
 
@@ -330,9 +342,10 @@ class BatchSim:
         ).astype(np.int8)
 
         sensors = ray_distances(new, self.directions, self.boxes, w.r_fov_m)
+        geo = self._geodesic
         events = StepEvents(
             d_goal_before=self._d_goal,
-            d_goal_after=np.where(task_before, d_t, d_cs),
+            d_goal_after=np.where(task_before, d_t, d_cs) if geo is None else geo(new, task_before),
             sensors_m=sensors,
             r_fov_m=w.r_fov_m,
             collided=collided,
@@ -341,7 +354,7 @@ class BatchSim:
             charged=arrived & ~task_before,
         )
         reward = self.reward_fn(events)
-        self._d_goal = np.where(self.task_target, d_t, d_cs)
+        self._d_goal = np.where(self.task_target, d_t, d_cs) if geo is None else geo(new, self.task_target)
         return StepResult(
             obs=self._observe(slice(None), sensors),
             reward=reward,

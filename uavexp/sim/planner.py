@@ -221,3 +221,65 @@ def plan_task(
     if fits(n_c):
         return False
     return fits(n_t, 0.0) or not fits(n_c, 0.0)
+
+
+class GoalDistances:
+    """Shortest lattice distances (metres) to each world's target and charging station, looked up per step.
+
+    Each world's distance fields are computed when its episode starts (the
+    target's) or first asked for (the station's), and stored in one array of
+    the largest lattice size, so that the lookup for all worlds is one
+    vectorised gather. Where the nearest node has no path (a position clipped
+    off the lattice at the airspace boundary, or a goal walled in), the
+    distance falls back to √3 times the straight line, the L1 bound's worst case.
+    """
+
+    def __init__(self, num_worlds: int, world: WorldConfig) -> None:
+        self.world = world
+        s = world.stride_m
+        extent = np.array([world.size_m, world.size_m, world.h_max_m - world.h_min_m])
+        self.max_padded = np.floor(extent / s + 1e-9).astype(int) + 3
+        b = num_worlds
+        self.fields = np.full((2, b, int(np.prod(self.max_padded))), UNREACHED, dtype=np.int32)
+        self.ready = np.zeros((2, b), dtype=bool)
+        self.origin = np.zeros((b, 3))
+        self.lo_idx = np.zeros((b, 3), dtype=np.int64)
+        self.shape = np.ones((b, 3), dtype=np.int64)
+        self.strides = np.zeros((b, 3), dtype=np.int64)
+        self.goals = np.zeros((2, b, 3))
+        self._grids: list[Grid | None] = [None] * b
+
+    def reset(self, i: int, pos: np.ndarray, cols: np.ndarray, target: np.ndarray, cs: np.ndarray) -> None:
+        """A new episode in world ``i``: its lattice and the target's distance field."""
+        grid = Grid(pos, cols, self.world)
+        self._grids[i] = grid
+        self.origin[i] = grid.origin
+        self.lo_idx[i] = grid.lo_idx
+        self.shape[i] = grid.shape
+        p = grid.padded
+        self.strides[i] = (p[1] * p[2], p[2], 1)
+        self.goals[0, i], self.goals[1, i] = target, cs
+        self.ready[:, i] = False
+        self._fill(0, i)
+
+    def _fill(self, which: int, i: int) -> None:
+        grid = self._grids[i]
+        assert grid is not None
+        dist = grid.distances(grid.goal_nodes(self.goals[which, i], self.world.goal_radius_m))
+        self.fields[which, i, : len(dist)] = dist
+        self.fields[which, i, len(dist) :] = UNREACHED
+        self.ready[which, i] = True
+
+    def __call__(self, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray | None = None) -> np.ndarray:
+        """Distances (K,) from ``pos`` (K, 3) of ``worlds`` (default: all) to the target where ``to_target``,
+        else to the charging station."""
+        which = np.where(to_target, 0, 1)
+        worlds = np.arange(len(pos)) if worlds is None else np.asarray(worlds)
+        for k in np.flatnonzero(~self.ready[which, worlds]):
+            self._fill(int(which[k]), int(worlds[k]))
+        idx = np.rint((pos - self.origin[worlds]) / self.world.stride_m).astype(np.int64) - self.lo_idx[worlds]
+        idx = np.clip(idx, 0, self.shape[worlds] - 1) + 1
+        flat = (idx * self.strides[worlds]).sum(axis=1)
+        moves = self.fields[which, worlds, flat]
+        straight = np.linalg.norm(self.goals[which, worlds] - pos, axis=1)
+        return np.where(moves >= 0, moves * self.world.stride_m, np.sqrt(3.0) * straight)
