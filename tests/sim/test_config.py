@@ -53,6 +53,7 @@ BAD_VALUES = [
     ("charge_power_w", "energy", [-1.0, 0.0, "fast"]),
     ("terms", "reward", [{"bogus": 1.0}, {"distance": "a lot"}, {"success": float("nan")}, ["distance"], 3]),
     ("progress_gamma", "reward", [0.0, 1.5, -0.5, "0.99"]),
+    ("goal_distance", "reward", ["manhattan", "", None, 3]),
     ("delta", "selector", [-0.5, "half", float("nan")]),
     ("metric", "selector", ["chebyshev", None]),
     ("latch", "selector", ["no", 0, None]),
