@@ -17,4 +17,16 @@ if ENV_ID not in gym.registry:
         vector_entry_point="uavexp.envs.vector_env:UAVNavVectorEnv",
     )
 
-__all__ = ["ENV_ID", "__version__"]
+
+
+def load_policy(name: str = "default") -> "ShippedPolicy":  # noqa: F821 - imported lazily (keeps the import light)
+    """The policy shipped in the package: SB3's ``predict`` and the ``env_kwargs`` of the env it expects.
+
+    See :mod:`uavexp.policies`.
+    """
+    from uavexp.policies import load_policy as load
+
+    return load(name)
+
+
+__all__ = ["ENV_ID", "__version__", "load_policy"]

@@ -27,32 +27,14 @@ from matplotlib.figure import Figure
 from uavexp import tracking
 from uavexp.evaluate import PAPER_TABLE2, RATE_NAMES
 
-_KEYS = ("experiment", "tracking.uri", "out")
-# Two-sided 95% Student-t quantiles by degrees of freedom.
-_T95 = {
-    1: 12.706,
-    2: 4.303,
-    3: 3.182,
-    4: 2.776,
-    5: 2.571,
-    6: 2.447,
-    7: 2.365,
-    8: 2.306,
-    9: 2.262,
-    10: 2.228,
-    12: 2.179,
-    15: 2.131,
-    20: 2.086,
-    30: 2.042,
-}
+_KEYS = ("experiment", "tracking.uri", "out", "figures")
 
 
 def t95(df: int) -> float:
-    """The 0.975 quantile of Student's t with ``df`` degrees of freedom (table, conservative between entries)."""
-    if df in _T95:
-        return _T95[df]
-    larger = [k for k in _T95 if k < df]
-    return _T95[max(larger)] if df <= 30 else 1.96
+    """Two-sided 95% Student-t quantile with ``df`` degrees of freedom."""
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, df))
 
 
 def across_seeds(values: Sequence[float]) -> tuple[float, float, float]:
@@ -84,6 +66,9 @@ def load_runs(uri: str | None, experiment: str) -> pd.DataFrame:
         row.update({k[len("uavexp.choice.") :]: v for k, v in run.data.tags.items() if k.startswith("uavexp.choice.")})
         row.update({k: v for k, v in run.data.metrics.items() if k.startswith("eval/")})
         row["train_wall_time_s"] = run.data.metrics.get("train/wall_time_s")
+        row["host"] = run.data.tags.get("uavexp.host", "")
+        row["machine"] = run.data.tags.get("uavexp.machine", "")
+        row["commit"] = run.data.tags.get("mlflow.source.git.commit", "")[:8]
         row["overrides"] = run.data.tags.get("uavexp.overrides", "")
         rows.append(row)
     if not rows:
@@ -130,6 +115,9 @@ def build_table(runs: pd.DataFrame) -> pd.DataFrame:
                         float(sub[f"{prefix}/{rate}_rate_hi"].iloc[0]),
                     )
                 row.update({f"{rate}": mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
+            spl_key = f"{prefix}/spl"
+            if spl_key in sub and sub[spl_key].notna().all():
+                row["spl"], row["spl_lo"], row["spl_hi"] = across_seeds(sub[spl_key].tolist())
             paper = PAPER_TABLE2.get(n)
             row["paper_completion"] = paper["completion"] / 100 if paper else float("nan")
             rows.append(row)
@@ -144,16 +132,32 @@ def to_markdown(table: pd.DataFrame, experiment: str) -> str:
         f"from the finished training runs of MLflow experiment `{experiment}`.",
         "",
         "Mean across seeds with a 95% Student-t interval across seeds (one seed: the run's Wilson 95% interval).",
+        "'above paper' means the interval's lower end is above the paper's completion rate. SPL: success",
+        "weighted by the oracle's shortest path (Anderson et al., 2018), where the runs measured it (`eval.spl=true`).",
         "",
-        "| swept | obstacles | seeds | completion % | collision % | low battery % | stuck % | paper completion % |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| swept | obstacles | seeds | completion % | collision % | low battery % | stuck % | SPL "
+        "| paper completion % | above paper |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for _, r in table.iterrows():
         cells = [str(r["group"]), str(int(r["obstacles"])), str(int(r["seeds"]))]
         for rate in RATE_NAMES:
             cells.append(f"{100 * r[rate]:.1f} [{100 * r[f'{rate}_lo']:.1f}, {100 * r[f'{rate}_hi']:.1f}]")
-        cells.append("–" if math.isnan(r["paper_completion"]) else f"{100 * r['paper_completion']:.1f}")
+        spl = r.get("spl", float("nan"))
+        if pd.isna(spl):
+            cells.append("–")
+        elif pd.isna(r["spl_lo"]):
+            cells.append(f"{spl:.3f}")
+        else:
+            cells.append(f"{spl:.3f} [{r['spl_lo']:.3f}, {r['spl_hi']:.3f}]")
+        paper = r["paper_completion"]
+        cells.append("–" if math.isnan(paper) else f"{100 * paper:.1f}")
+        lo = r["completion_lo"]
+        cells.append("–" if math.isnan(paper) or math.isnan(lo) else ("yes" if lo > paper else "no"))
         lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Commands (add `seed=S` per seed; `uavexp-train` is the main job):", ""]
+    for group in dict.fromkeys(table["group"]):
+        lines.append(f"- `{group}`: `uavexp-train{'' if group == 'defaults' else ' ' + group}`")
     return "\n".join(lines) + "\n"
 
 
@@ -163,8 +167,8 @@ def runs_markdown(runs: pd.DataFrame) -> str:
     lines = [
         "## Runs (completion %, Wilson 95% interval)",
         "",
-        "| run | id | swept | seed | " + " | ".join(f"{n} obstacles" for n in counts) + " |",
-        "|---|---|---|---:|" + "---:|" * len(counts),
+        "| run | id | swept | seed | " + " | ".join(f"{n} obstacles" for n in counts) + " | training | machine |",
+        "|---|---|---|---:|" + "---:|" * len(counts) + "---:|---|",
     ]
     for _, r in with_groups(runs).sort_values(["group", "seed"]).iterrows():
         cells = [str(r["run_name"]), str(r["run_id"])[:8], str(r["group"]), str(int(r["seed"]))]
@@ -174,7 +178,34 @@ def runs_markdown(runs: pd.DataFrame) -> str:
                 cells.append(f"{100 * r[key]:.1f} [{100 * r[key + '_lo']:.1f}, {100 * r[key + '_hi']:.1f}]")
             else:
                 cells.append("–")
+        wall = r.get("train_wall_time_s")
+        cells.append("–" if wall is None or pd.isna(wall) else f"{wall / 60:.1f} min")
+        cells.append(str(r.get("machine") or r.get("host") or "–"))
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def copy_figures(runs: pd.DataFrame, out: Path, uri: str | None) -> str:
+    """Fig. 4 and Fig. 5 of each group's lowest-seed run, copied next to the report; their markdown."""
+    import mlflow
+
+    tracking.connect(uri)
+    lines = ["## Figures (each group's lowest seed)", ""]
+    for group, g in with_groups(runs).groupby("group", sort=True):
+        r = g.sort_values("seed").iloc[0]
+        slug = "".join(c if c.isalnum() else "-" for c in group).strip("-")[:80] or "defaults"
+        for name, title in (("training_curves", "training curves (Fig. 4)"), ("trajectories", "paths (Fig. 5)")):
+            try:
+                local = mlflow.artifacts.download_artifacts(run_id=r["run_id"], artifact_path=f"figures/{name}.png")
+            except Exception:  # a run without the figure (e.g. interrupted before the end): skip it
+                continue
+            target = out / "figures" / f"{slug}-s{int(r['seed'])}-{name}.png"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(Path(local).read_bytes())
+            lines.append(f"`{group}`, seed {int(r['seed'])}, {title}:")
+            lines.append("")
+            lines.append(f"![{group} {title}](figures/{target.name})")
+            lines.append("")
     return "\n".join(lines) + "\n"
 
 
@@ -229,6 +260,8 @@ def main(argv: Sequence[str]) -> int:
     out = Path(args.get("out") or tracking.project_root() / "outputs" / "reports" / args["experiment"])
     out.mkdir(parents=True, exist_ok=True)
     markdown = to_markdown(table, args["experiment"]) + "\n" + runs_markdown(runs)
+    if args.get("figures", "true").lower() not in ("false", "0", "no"):
+        markdown += "\n" + copy_figures(runs, out, args.get("tracking.uri"))
     (out / "report.md").write_text(markdown)
     table.to_csv(out / "report.csv", index=False)
     runs.to_csv(out / "runs.csv", index=False)

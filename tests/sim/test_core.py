@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 from uavexp.sim.config import WorldConfig, make_config
 from uavexp.sim.core import ACTION_NAMES, MOVES, N_ACTIONS, OUTCOMES, BatchSim, observation_layout
-from uavexp.sim.world import Scenario, sample_scenario
+from uavexp.sim.world import Scenario, parse_scenario, sample_scenario
 
 WALL = [100.0, 0.0, 4.0, 1000.0, 50.0]  # x in [100, 104], full width, 50 m tall
 
@@ -564,3 +564,22 @@ def test_random_initial_battery_is_between_b_min_and_full():
         d_cs = float(np.linalg.norm(s.start - s.charging_station))
         b_min = min(d_cs / 3000.0, 1.0)
         assert b_min - 1e-12 <= info["battery"] <= 1.0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_lookahead_says_which_moves_arrive(seed):
+    rng = np.random.default_rng(seed)
+    cfg = make_config(n_obstacles=0, observation="lookahead", near_field_m=30.0)
+    target = rng.uniform([100, 100, 40], [900, 900, 120])
+    start = target + rng.uniform(-14.0, 14.0, 3)
+    while np.linalg.norm(start - target) <= 10.0:
+        start = target + rng.uniform(-14.0, 14.0, 3)
+    scenario = parse_scenario(
+        {"start": start.tolist(), "target": target.tolist(), "charging_station": [950, 950, 50], "obstacles": [],
+         "battery": 1.0}, cfg.world)  # fmt: skip
+    sim = BatchSim(cfg, 6)
+    obs = sim.reset_worlds(range(6), rngs=[np.random.default_rng(0)] * 6, scenarios=[scenario] * 6)
+    gap = obs[0, -6:]
+    res = sim.step(np.arange(6))  # world k takes move k
+    assert np.array_equal(res.outcome == 1, gap <= 0)
+    assert sim.observation_bounds()[0].shape == (obs.shape[1],) == (34,)

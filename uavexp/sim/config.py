@@ -24,7 +24,7 @@ from typing import Any
 #: footprint may cover; above it non-overlapping placement can jam.
 MAX_GROUND_FILL = 0.3
 
-OBSERVATIONS = ("default", "paper", "extended")
+OBSERVATIONS = ("default", "paper", "extended", "lookahead")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
 METRICS = ("euclidean", "manhattan", "planner")
 GOAL_DISTANCES = ("euclidean", "geodesic")
@@ -104,7 +104,9 @@ class WorldConfig:
     #: None: enough steps for 3 world diagonals of flight.
     max_steps: int | None = None
     #: "default": sensors, relative target and CS, battery, task flag, altitude; "paper": the first three;
-    #: "extended": default plus the current goal's offset at near-field scale (clipped at ``near_field_m``).
+    #: "extended": default plus the current goal's offset at near-field scale (clipped at ``near_field_m``);
+    #: "lookahead": extended plus, per move action, the distance it would end outside the goal sphere
+    #: (in strides, clipped to [-1, 1]; <= 0: that move arrives).
     observation: str = "default"
     near_field_m: float = 100.0
 

@@ -50,10 +50,12 @@ RUNNING, SUCCESS, COLLISION, LOW_BATTERY, STUCK = range(5)
 def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
     """Named blocks of the observation vector, in order: (name, length)."""
     layout = [("sensors", n_rays), ("target_rel", 3), ("cs_rel", 3)]
-    if observation in ("default", "extended"):
+    if observation in ("default", "extended", "lookahead"):
         layout += [("battery", 1), ("task", 1), ("altitude", 1)]
-    if observation == "extended":
+    if observation in ("extended", "lookahead"):
         layout += [("goal_near", 3)]
+    if observation == "lookahead":
+        layout += [("goal_next", 6)]
     return layout
 
 
@@ -139,6 +141,7 @@ class BatchSim:
             "task": ([0.0], [1.0]),
             "altitude": ([0.0], [1.0]),
             "goal_near": ([-1.0] * 3, [1.0] * 3),
+            "goal_next": ([-1.0] * 6, [1.0] * 6),
         }
         low = np.concatenate([parts[name][0] for name, _ in self.layout])
         high = np.concatenate([parts[name][1] for name, _ in self.layout])
@@ -265,11 +268,16 @@ class BatchSim:
             obs[:, r + 6] = self.battery_j[sel] * (1.0 / self.energy.capacity_j)
             obs[:, r + 7] = self.task_target[sel]
             obs[:, r + 8] = pos[:, 2] * (1.0 / w.h_max_m)
-        if w.observation == "extended":
+        if w.observation in ("extended", "lookahead"):
             # The current goal's offset resolved at metre scale near it: the last strides need it.
             task = self.task_target[sel]
             goal = np.where(task[:, None], self.target[sel], self.cs[sel])
             np.clip((goal - pos) * (1.0 / w.near_field_m), -1.0, 1.0, out=obs[:, r + 9 : r + 12], casting="unsafe")
+        if w.observation == "lookahead":
+            # Per move action, how far outside the goal sphere it would end, in strides (<= 0: it arrives).
+            after = np.minimum(np.maximum(pos[:, None, :] + self._moves[None, :HOVER], self.low), self.high)
+            gap = np.sqrt(((after - goal[:, None, :]) ** 2).sum(axis=2)) - w.goal_radius_m
+            np.clip(gap * (1.0 / w.stride_m), -1.0, 1.0, out=obs[:, r + 12 : r + 18], casting="unsafe")
         return obs
 
     def observe(self) -> np.ndarray:

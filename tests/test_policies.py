@@ -1,0 +1,67 @@
+"""The shipped policy: it loads, builds the env it expects for any obstacle count, and flies."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uavexp
+from uavexp.config import ExperimentConfig
+from uavexp.policies import env_kwargs_of, load_policy
+from uavexp.sim.config import RewardConfig, WorldConfig
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return uavexp.load_policy()
+
+
+def test_the_default_env_needs_no_kwargs_and_a_changed_one_gets_only_its_changes():
+    assert env_kwargs_of(ExperimentConfig(reward=RewardConfig())) == {}
+    changed = ExperimentConfig(reward=RewardConfig(), world=WorldConfig(n_obstacles=9, observation="extended"))
+    assert env_kwargs_of(changed) == {"observation": "extended"}  # n_obstacles is the caller's
+
+
+def test_an_unknown_policy_names_the_shipped_ones():
+    with pytest.raises(ValueError, match=r"invalid policy name 'nope'.*default"):
+        load_policy("nope")
+
+
+@pytest.mark.parametrize("n_obstacles", [0, 5, 10, 20])
+def test_env_kwargs_build_the_env_the_policy_expects(policy, n_obstacles):
+    env = gym.make("uavexp/UAVNav-v0", **{**policy.env_kwargs, "n_obstacles": n_obstacles})
+    assert env.unwrapped.config.world.n_obstacles == n_obstacles
+    assert env.observation_space == policy.model.observation_space
+    obs, _ = env.reset(seed=n_obstacles)
+    action, state = policy.predict(obs, deterministic=True)
+    assert env.action_space.contains(int(action)) and state is None
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        # open sky, full battery: straight to the target
+        {"start": [200, 200, 50], "target": [500, 350, 60], "charging_station": [900, 900, 50], "obstacles": [],
+         "battery": 1.0},
+        # low battery: the charging station first, then the target
+        {"start": [200, 200, 50], "target": [800, 800, 60], "charging_station": [300, 250, 40], "obstacles": [],
+         "battery": 0.1},
+    ],
+    ids=["direct", "charge-first"],
+)  # fmt: skip
+def test_the_shipped_policy_completes_easy_scenarios(policy, scenario):
+    env = gym.make("uavexp/UAVNav-v0", **policy.env_kwargs)
+    obs, info = env.reset(seed=0, options={"scenario": scenario})
+    for _ in range(env.unwrapped.sim.max_steps):
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(int(action))
+        if terminated or truncated:
+            break
+    assert info["outcome"] == "success"
+    assert info["charges"] == (1 if scenario["battery"] < 0.5 else 0)
+    assert np.isfinite(info["energy_used_j"])
+
+
+def test_the_shipped_policy_records_where_it_came_from(policy):
+    assert {"run_id", "command", "completion"} <= set(policy.info)

@@ -1,0 +1,51 @@
+"""Ship a training run's model as a package policy: ``python -m uavexp.policies RUN_ID [NAME] [tracking.uri=URI]``.
+
+Copies the run's ``model/model.zip`` and ``config.yaml`` into ``uavexp/policies``
+and writes ``NAME.json`` with the run id, the command, its commit and its
+evaluation (completion per obstacle count).
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+
+import mlflow
+
+from uavexp import tracking
+from uavexp.policies import DEFAULT, ship
+
+
+def main(argv: list[str]) -> int:
+    uri = next((a.split("=", 1)[1] for a in argv if a.startswith("tracking.uri=")), None)
+    args = [a for a in argv if not a.startswith("tracking.uri=")]
+    if not 1 <= len(args) <= 2:
+        print(__doc__, file=sys.stderr)
+        return 2
+    run_id, name = args[0], args[1] if len(args) > 1 else DEFAULT
+    client = tracking.connect(uri)
+    run = client.get_run(run_id)
+    with tempfile.TemporaryDirectory() as tmp:
+        model = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path="model/model.zip", dst_path=tmp)
+        config = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path="config.yaml", dst_path=tmp)
+        metrics = run.data.metrics
+        completion = {
+            k.split("/")[1].split("_")[1]: round(v, 4)
+            for k, v in sorted(metrics.items())
+            if k.startswith("eval/obstacles_") and k.endswith("/completion_rate")
+        }
+        info = {
+            "run_id": run_id,
+            "run_name": run.info.run_name,
+            "command": f"uavexp-train {run.data.tags.get('uavexp.overrides', '')}".strip(),
+            "commit": run.data.tags.get("mlflow.source.git.commit", ""),
+            "completion": completion,
+            "train_wall_time_s": metrics.get("train/wall_time_s"),
+        }
+        path = ship(model, config, info, name)
+    print(f"shipped {run_id} as {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
