@@ -14,5 +14,5 @@ tracking:
 hydra:
   sweeper:
     params:
-      reward: paper,paper_bonus,distance_only,progress_only,shaped,shaped_safe
+      reward: paper,paper_bonus,distance_only,progress_only,shaped,shaped_safe,shaped_charge
       seed: 0,1,2

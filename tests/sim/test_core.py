@@ -579,7 +579,21 @@ def test_lookahead_says_which_moves_arrive(seed):
          "battery": 1.0}, cfg.world)  # fmt: skip
     sim = BatchSim(cfg, 6)
     obs = sim.reset_worlds(range(6), rngs=[np.random.default_rng(0)] * 6, scenarios=[scenario] * 6)
-    gap = obs[0, -6:]
+    gap = obs[0, -12:-6]
     res = sim.step(np.arange(6))  # world k takes move k
     assert np.array_equal(res.outcome == 1, gap <= 0)
-    assert sim.observation_bounds()[0].shape == (obs.shape[1],) == (34,)
+    assert sim.observation_bounds()[0].shape == (obs.shape[1],) == (40,)
+    assert not obs[0, -6:].any()  # no box: no move is blocked
+
+
+def test_lookahead_says_which_moves_would_collide():
+    cfg = make_config(n_obstacles=1, observation="lookahead")
+    scenario = parse_scenario(
+        {"start": [100, 100, 30], "target": [900, 900, 50], "charging_station": [950, 50, 50],
+         "obstacles": [[105, 50, 40, 100, 35]], "battery": 1.0}, cfg.world)  # fmt: skip
+    sim = BatchSim(cfg, 6)
+    obs = sim.reset_worlds(range(6), rngs=[np.random.default_rng(0)] * 6, scenarios=[scenario] * 6)
+    blocked = obs[0, -6:]
+    res = sim.step(np.arange(6))
+    assert np.array_equal(res.outcome == 2, blocked == 1)
+    assert blocked.tolist() == [0, 0, 1, 0, 0, 0]  # only forward (+x) runs into the box 5 m ahead

@@ -106,7 +106,7 @@ class WorldConfig:
     #: "default": sensors, relative target and CS, battery, task flag, altitude; "paper": the first three;
     #: "extended": default plus the current goal's offset at near-field scale (clipped at ``near_field_m``);
     #: "lookahead": extended plus, per move action, the distance it would end outside the goal sphere
-    #: (in strides, clipped to [-1, 1]; <= 0: that move arrives).
+    #: (in strides, clipped to [-1, 1]; <= 0: that move arrives) and whether it would touch a box (0 or 1).
     observation: str = "default"
     near_field_m: float = 100.0
 

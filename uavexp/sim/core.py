@@ -55,7 +55,7 @@ def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
     if observation in ("extended", "lookahead"):
         layout += [("goal_near", 3)]
     if observation == "lookahead":
-        layout += [("goal_next", 6)]
+        layout += [("goal_next", 6), ("blocked_next", 6)]
     return layout
 
 
@@ -142,6 +142,7 @@ class BatchSim:
             "altitude": ([0.0], [1.0]),
             "goal_near": ([-1.0] * 3, [1.0] * 3),
             "goal_next": ([-1.0] * 6, [1.0] * 6),
+            "blocked_next": ([0.0] * 6, [1.0] * 6),
         }
         low = np.concatenate([parts[name][0] for name, _ in self.layout])
         high = np.concatenate([parts[name][1] for name, _ in self.layout])
@@ -278,6 +279,13 @@ class BatchSim:
             after = np.minimum(np.maximum(pos[:, None, :] + self._moves[None, :HOVER], self.low), self.high)
             gap = np.sqrt(((after - goal[:, None, :]) ** 2).sum(axis=2)) - w.goal_radius_m
             np.clip(gap * (1.0 / w.stride_m), -1.0, 1.0, out=obs[:, r + 12 : r + 18], casting="unsafe")
+            # Per move action, whether its segment would touch a box (a bump sensor one stride out, up and down too).
+            if self.boxes.shape[1]:
+                starts = np.broadcast_to(pos, (HOVER, *pos.shape))
+                hits = segment_hits_boxes(starts, after.transpose(1, 0, 2), self.boxes[:, :, sel]).any(axis=0)
+                obs[:, r + 18 : r + 24] = hits.T
+            else:
+                obs[:, r + 18 : r + 24] = 0.0
         return obs
 
     def observe(self) -> np.ndarray:
