@@ -204,23 +204,34 @@ def plan_task(
     Go to the target when its shortest lattice path, lengthened by ``margin``,
     fits in the battery; else to the charging station when that path (with the
     margin) fits; else to whichever of the two fits without the margin, the
-    target first. ``battery_moves`` is the battery over one move's energy.
-    When even the over-the-top path fits with the margin, no search runs.
+    target first (also when neither fits). ``battery_moves`` is the battery over
+    one move's energy. When even the over-the-top path fits with the margin, no
+    search runs.
     """
 
-    def fits(n: float, m: float = margin) -> bool:
-        return n >= 0 and n * (1.0 + m) - 1.0 < battery_moves
+    def longest(m: float) -> int:
+        """The most moves that fit in the battery with margin ``m``: n·(1 + m) − 1 < battery_moves."""
+        n = int(np.floor((battery_moves + 1.0) / (1.0 + m)))
+        while n > 0 and n * (1.0 + m) - 1.0 >= battery_moves:  # the same float test as the feasibility check
+            n -= 1
+        while (n + 1) * (1.0 + m) - 1.0 < battery_moves:
+            n += 1
+        return n
 
-    if (cols[4, :, 0] <= world.h_max_m).all() and fits(over_the_top_moves(pos, target, world)):
+    if (cols[4, :, 0] <= world.h_max_m).all() and over_the_top_moves(pos, target, world) <= longest(margin):
         return True
-    grid = Grid(pos, cols, world)
     r = world.goal_radius_m
-    n_t, n_c = grid.search([grid.goal_nodes(target, r), grid.goal_nodes(cs, r)], limit=int(battery_moves) + 1)
-    if fits(n_t):
-        return True
-    if fits(n_c):
-        return False
-    return fits(n_t, 0.0) or not fits(n_c, 0.0)
+    grid: Grid | None = None
+    # Cheapest first: each search stops at the first goal node or at the longest path that would fit,
+    # and none runs where the L1 bound already says the path cannot fit.
+    for goal, go_to_target, m in ((target, True, margin), (cs, False, margin), (target, True, 0.0), (cs, False, 0.0)):
+        limit = longest(m)
+        if moves_lower_bound(pos, goal, r, world.stride_m) > limit:
+            continue
+        grid = grid or Grid(pos, cols, world)
+        if grid.search([grid.goal_nodes(goal, r)], limit=limit)[0] != UNREACHED:
+            return go_to_target
+    return True
 
 
 class GoalDistances:
