@@ -23,7 +23,7 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import HumanOutputFormat, Logger
-from stable_baselines3.common.vec_env import VecMonitor
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from uavexp import figures, tracking
 from uavexp.agents.learned import load_model, make_model
@@ -124,8 +124,24 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
 
 def make_train_env(cfg: ExperimentConfig) -> VecMonitor:
     env = UAVNavVecEnv(cfg.train.n_envs, config=sim_config(cfg), obstacle_counts=cfg.train.obstacles)
-    env.seed(cfg.seed * 10_000)  # world i: seed*10000 + i, below eval.seed (checked)
+    seed_train_env(env, cfg)
     return VecMonitor(env)
+
+
+def new_model(cfg: ExperimentConfig, env: VecEnv) -> BaseAlgorithm:
+    """A fresh model of the recipe on ``env``, whose training worlds keep their seeds (see seed_train_env)."""
+    model = make_model(cfg.algo, env, seed=cfg.seed)
+    seed_train_env(env, cfg)
+    return model
+
+
+def seed_train_env(env: VecEnv, cfg: ExperimentConfig) -> None:
+    """World i of training seed s: ``s*10000 + i``, below eval.seed (checked), so seeds train on disjoint worlds.
+
+    Call it again after building the model: SB3's ``set_random_seed`` seeds the
+    env with ``s + i``, which would make seed s+1's world i seed s's world i+1.
+    """
+    env.seed(cfg.seed * 10_000)
 
 
 def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int | None = None) -> pd.DataFrame:
@@ -176,7 +192,7 @@ def train(
         model = load_model(resumed_from, env=env, algo=cfg.algo.name)
         print(f"resuming from {resumed_from} at {model.num_timesteps} steps", file=sys.stderr)
     else:
-        model = make_model(cfg.algo, env, seed=cfg.seed)
+        model = new_model(cfg, env)
     out = tracking.MLflowOutputFormat()
     bar = cfg.train.progress_bar and _has_progress_bar()
     # Without a progress bar (disabled, or no terminal), SB3's table is printed instead.
