@@ -4,8 +4,8 @@ defaults:
   - base_config
   - world: urban5
   - energy: paper
-  - reward: shaped
-  - selector: paper
+  - reward: shaped_charge
+  - selector: planner
   - algo: ppo_tuned
   - train: default
   - eval: default
@@ -14,10 +14,12 @@ defaults:
 
 seed: 0
 
-# The recipe's observation: the default one plus the current goal's offset at near-field scale, without
-# which PPO rarely learns the last strides onto the target (the default one resolves them at 1/1000).
+# The recipe's observation: the default one plus the current goal's offset at near-field scale (30 m), and
+# per move whether it arrives and whether it touches a box. Without the near-field offset PPO rarely learns
+# the last strides onto the target (the default observation resolves them at 1/1000); see experiments/README.md.
 world:
-  observation: extended
+  observation: lookahead
+  near_field_m: 30.0
 
 hydra:
   run:

@@ -32,7 +32,7 @@ def test_train_end_to_end_logs_metrics_params_and_artifacts(trained):
     client = MlflowClient(uri)
     run = client.get_run(run_id)
     assert run.info.status == "FINISHED"
-    assert run.info.run_name == "ppo-shaped-urban5-s0"
+    assert run.info.run_name == "ppo-shaped_charge-urban5-s0"
     m = run.data.metrics
     for n in (0, 5, 10):
         rates = [m[f"eval/obstacles_{n}/{r}_rate"] for r in ("completion", "collision", "low_battery", "stuck")]
@@ -161,7 +161,7 @@ def test_multirun_with_joblib_gives_one_parent_and_two_children(tmp_path):
     assert len(parents) == 1 and len(children) == 2
     assert {c.data.tags["mlflow.parentRunId"] for c in children} == {parents[0].info.run_id}
     assert all(r.info.status == "FINISHED" for r in runs)
-    assert sorted(c.info.run_name for c in children) == ["ppo-shaped-urban5-s0", "ppo-shaped-urban5-s1"]
+    assert sorted(c.info.run_name for c in children) == ["ppo-shaped_charge-urban5-s0", "ppo-shaped_charge-urban5-s1"]
     assert all("eval/obstacles_10/completion_rate" in c.data.metrics for c in children)
     # two parallel jobs on 2 cores: one torch thread each
     assert {c.data.params["train.torch_threads_used"] for c in children} == {

@@ -39,6 +39,11 @@ def test_wheel_ships_configs_and_experiments(tmp_path):
         "uavexp/conf/experiment/reward_ablation.yaml",
         "uavexp/sim/core.py",
         "uavexp/cli.py",
+        "uavexp/sim/planner.py",
+        "uavexp/zoo/ppo.yml",
+        "uavexp/policies/default.zip",
+        "uavexp/policies/default.yaml",
+        "uavexp/policies/default.json",
     }
     assert expected <= names, sorted(expected - names)
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))

@@ -18,7 +18,6 @@ if ENV_ID not in gym.registry:
     )
 
 
-
 def load_policy(name: str = "default") -> "ShippedPolicy":  # noqa: F821 - imported lazily (keeps the import light)
     """The policy shipped in the package: SB3's ``predict`` and the ``env_kwargs`` of the env it expects.
 

@@ -9,6 +9,7 @@ Examples:
     uavexp-train train.timesteps=50000 reward=paper world=urban10
     uavexp-train -m reward=paper,shaped seed=0,1,2 hydra/launcher=joblib
     uavexp-train +experiment=paper_table2
+    uavexp-eval                            # the shipped policy on the paper's protocol
     uavexp-eval run=<mlflow run id>        uavexp-eval model=outputs/.../model.zip        uavexp-eval policy=random
     uavexp-report experiment=reward_ablation
 """
@@ -22,7 +23,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import hydra
 import mlflow
@@ -30,11 +31,15 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.utils import JobReturn
+from hydra.errors import OverrideParseException
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from uavexp import tracking
 from uavexp.config import ExperimentConfig, load_typed, register_configs, to_typed
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 CONFIG_MODULE = "uavexp.conf"
 _VALUE_FLAGS = {"--cfg", "-c", "--config-name", "-cn", "--config-path", "-cp", "--config-dir", "-cd", "--package", "-p"}
@@ -44,8 +49,21 @@ _MAX_CHECKED_JOBS = 256
 register_configs()
 
 
-class UserError(Exception):
-    """A problem with the user's input: reported in one line, exit status 2."""
+class UserError(ValueError):
+    """A problem with the user's input: reported in one line, exit status 2 (a ValueError for API callers)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class JobResult:
+    """What a train or eval job left: its MLflow run, the store, its output directory, the evaluation summary.
+
+    The episode records are in ``out_dir / "eval" / "episodes.csv"`` (also the run's artifact ``eval/episodes.csv``).
+    """
+
+    run_id: str
+    tracking_uri: str
+    out_dir: Path
+    summary: pd.DataFrame
 
 
 def _one_line(exc: BaseException) -> str:
@@ -91,11 +109,21 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
     return [list(job) for job in itertools.islice(itertools.product(*lists), _MAX_CHECKED_JOBS)]
 
 
-def compose(config_name: str, overrides: list[str]) -> DictConfig:
+def _search_path(flags: list[str]) -> list[str]:
+    """``--config-dir DIR`` as the override that puts DIR on the search path, as Hydra's own run does."""
+    dirs = [v for f, v in itertools.pairwise(flags) if f in ("--config-dir", "-cd")]
+    dirs += [f.split("=", 1)[1] for f in flags if f.startswith("--config-dir=")]
+    if not dirs or not dirs[-1]:
+        return []
+    path = os.path.abspath(dirs[-1]).replace("\\", "\\\\").replace("'", "\\'")
+    return [f"hydra.searchpath=['file://{path}']"]
+
+
+def compose(config_name: str, overrides: list[str], return_hydra_config: bool = False) -> DictConfig:
     """Compose a config with Hydra's compose API (also for notebooks and tests)."""
     GlobalHydra.instance().clear()
     with hydra.initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
-        return hydra.compose(config_name=config_name, overrides=overrides)
+        return hydra.compose(config_name=config_name, overrides=overrides, return_hydra_config=return_hydra_config)
 
 
 def check_command_line(prog: str, config_name: str, argv: Sequence[str]) -> None:
@@ -108,9 +136,12 @@ def check_command_line(prog: str, config_name: str, argv: Sequence[str]) -> None
     try:
         jobs = expand_sweep(overrides) if multirun else [overrides]
         for job in jobs:
-            to_typed(compose(config_name, job))
+            tracking.check_uri(to_typed(compose(config_name, [*job, *_search_path(flags)])).tracking.uri)
     except Exception as e:  # composition, parse and validation errors of every kind
-        die(prog, _one_line(e))
+        message = _one_line(e)
+        if isinstance(e, OverrideParseException) and e.override not in message:  # Hydra names it only sometimes
+            message = f"invalid override {e.override!r}: {message}"
+        die(prog, message)
     finally:
         GlobalHydra.instance().clear()
 
@@ -203,7 +234,8 @@ def _guarded(prog: str, body: Callable[[], Any]) -> Any:
 
 
 # ------------------------------------------------------------------------------------------ train
-def _train_job(dcfg: DictConfig) -> float:
+def run_train_job(dcfg: DictConfig) -> JobResult:
+    """The job of ``uavexp-train`` (in a Hydra job context): train, evaluate and log in one MLflow run."""
     from uavexp.train import train
 
     cfg = to_typed(dcfg)
@@ -227,13 +259,21 @@ def _train_job(dcfg: DictConfig) -> float:
         _start_run(client, cfg, dcfg, "train", run_name(cfg))
         run_id = None
     _, summary = train(cfg, out_dir, run_id, _parallel_jobs())
-    from uavexp.evaluate import format_table
-
     active = mlflow.active_run()
     mlflow.end_run("FINISHED")
-    print(format_table(summary))
-    print(f"MLflow run {active.info.run_id} in {client.tracking_uri}")
-    return float(summary["completion_rate"].mean())
+    return JobResult(active.info.run_id, client.tracking_uri, out_dir, summary)
+
+
+def _print_result(result: JobResult) -> float:
+    from uavexp.evaluate import format_table
+
+    print(format_table(result.summary))
+    print(f"MLflow run {result.run_id} in {result.tracking_uri}")
+    return float(result.summary["completion_rate"].mean())
+
+
+def _train_job(dcfg: DictConfig) -> float:
+    return _print_result(run_train_job(dcfg))
 
 
 @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name="config", version_base="1.3")
@@ -247,15 +287,23 @@ def train_main() -> None:
 
 
 # ------------------------------------------------------------------------------------------- eval
-def _eval_job(dcfg: DictConfig) -> float:
+def _trained_env(cfg: ExperimentConfig, stored: ExperimentConfig) -> ExperimentConfig:
+    """Evaluate in the env a model was trained for (``stored``), with this command's evaluation protocol."""
+    return dataclasses.replace(
+        cfg, world=stored.world, energy=stored.energy, reward=stored.reward, selector=stored.selector, algo=stored.algo
+    )
+
+
+def run_eval_job(dcfg: DictConfig) -> JobResult:
+    """The job of ``uavexp-eval`` (in a Hydra job context): evaluate a model, a run or a baseline in an MLflow run."""
     from uavexp.agents import ClimbCruisePolicy, RandomPolicy
     from uavexp.agents.learned import load_model
     from uavexp.agents.oracle import OraclePolicy
     from uavexp.envs.sb3 import UAVNavVecEnv
-    from uavexp.evaluate import format_table
-    from uavexp.train import evaluate_and_log, sim_config
+    from uavexp.train import evaluate_and_log, set_threads, sim_config
 
     cfg = to_typed(dcfg)
+    set_threads(cfg, _parallel_jobs())  # torch's default, all cores per job, oversubscribes a sweep
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     tmp = tempfile.TemporaryDirectory()
     source: str
@@ -282,21 +330,16 @@ def _eval_job(dcfg: DictConfig) -> float:
         except Exception:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = load_typed(conf_path)
-        # Evaluate in the env the model was trained for, with this command's evaluation protocol.
-        cfg = dataclasses.replace(
-            cfg,
-            world=stored.world,
-            energy=stored.energy,
-            reward=stored.reward,
-            selector=stored.selector,
-            algo=stored.algo,
-        )
+        cfg = _trained_env(cfg, stored)
         space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space
         policy, source = load_model(model_path, algo=stored.algo.name, observation_space=space), f"run-{cfg.run[:8]}"
     else:
-        raise UserError(
-            "nothing to evaluate: give model=PATH.zip, run=<MLflow run id> or policy=random|heuristic|oracle"
-        )
+        # Nothing named: the policy shipped in the package, in the env it was trained for.
+        from uavexp.policies import load_policy
+
+        shipped = load_policy()
+        cfg = _trained_env(cfg, shipped.config)
+        policy, source = shipped.model, "shipped"
     if client is None:
         client = tracking.connect(cfg.tracking.uri)
     _start_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
@@ -306,9 +349,11 @@ def _eval_job(dcfg: DictConfig) -> float:
     active = mlflow.active_run()
     mlflow.end_run("FINISHED")
     tmp.cleanup()
-    print(format_table(summary))
-    print(f"MLflow run {active.info.run_id} in {client.tracking_uri}")
-    return float(summary["completion_rate"].mean())
+    return JobResult(active.info.run_id, client.tracking_uri, out_dir, summary)
+
+
+def _eval_job(dcfg: DictConfig) -> float:
+    return _print_result(run_eval_job(dcfg))
 
 
 @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name="config", version_base="1.3")

@@ -19,6 +19,7 @@ import socket
 import subprocess
 import sys
 import urllib.error
+import urllib.parse
 import urllib.request
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -63,13 +64,61 @@ def _artifact_root(uri: str) -> str | None:
     return None
 
 
+def _file_store_allowed() -> bool:
+    try:
+        from mlflow.environment_variables import MLFLOW_ALLOW_FILE_STORE
+    except ImportError:  # an MLflow from before the file store's maintenance mode
+        return True
+    return bool(MLFLOW_ALLOW_FILE_STORE.get())
+
+
+def check_uri(uri: str | None) -> str:
+    """``uri`` resolved, if it names a store MLflow will open; checked without touching it.
+
+    MLflow 3 refuses its file store (``file:`` URIs and bare paths) unless
+    ``MLFLOW_ALLOW_FILE_STORE=true``: that is a ValueError naming
+    ``tracking.uri`` and what would be valid, before anything runs.
+
+    Example:
+        >>> check_uri("sqlite:////tmp/mlflow.db")
+        'sqlite:////tmp/mlflow.db'
+    """
+    uri = resolve_uri(uri)
+    scheme = urllib.parse.urlparse(uri).scheme
+    if uri.startswith("databricks"):  # "databricks", "databricks://profile", "databricks-uc": not a path
+        return uri
+    if (scheme in ("", "file") or len(scheme) == 1) and not _file_store_allowed():  # len 1: a Windows drive
+        raise ValueError(
+            f"invalid tracking.uri={uri!r}: MLflow's file store is in maintenance mode and refuses to open; "
+            f"use a database, e.g. tracking.uri=sqlite:///{project_root() / 'outputs' / 'mlflow.db'}, "
+            "or a server, e.g. tracking.uri=http://127.0.0.1:5000 (or set MLFLOW_ALLOW_FILE_STORE=true)"
+        )
+    return uri
+
+
+def _check_sqlite_file(uri: str, db: Path) -> None:
+    """``db`` is missing (MLflow creates it) or a SQLite database this process can read and write."""
+    if not db.exists():
+        return
+    if not db.is_file():
+        raise ValueError(f"invalid tracking.uri={uri!r}: {db} is not a file; give the path of a SQLite database file")
+    try:
+        with open(db, "r+b") as f:
+            head = f.read(16)
+    except OSError as e:
+        raise ValueError(f"invalid tracking.uri={uri!r}: cannot open {db} for writing ({e.strerror})") from None
+    if head and head != b"SQLite format 3\x00":
+        raise ValueError(f"invalid tracking.uri={uri!r}: {db} is not a SQLite database")
+
+
 def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
     """Point MLflow at ``uri`` and check, in seconds, that the store is usable.
 
-    Raises ValueError naming ``tracking.uri`` when the directory of a SQLite
-    store cannot be written or a server does not answer.
+    Raises ValueError naming ``tracking.uri`` when MLflow refuses the store
+    (see :func:`check_uri`), the directory of a SQLite store cannot be written,
+    a server does not answer, or MLflow cannot open the store.
     """
-    uri = resolve_uri(uri)
+    uri = check_uri(uri)
     if uri.startswith("sqlite:///"):
         db = Path(uri[len("sqlite:///") :])
         try:
@@ -79,18 +128,25 @@ def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
             probe.unlink()
         except OSError as e:
             raise ValueError(f"invalid tracking.uri={uri!r}: cannot write {db.parent} ({e.strerror})") from None
+        _check_sqlite_file(uri, db)  # else MLflow retries for minutes
     elif uri.startswith(("http://", "https://")):
         try:
             with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout_s) as response:
                 response.read()
         except (urllib.error.URLError, OSError) as e:
             raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers ({e})") from None
+    try:
+        if uri.startswith("sqlite:///"):
+            # The first client creates the tables; parallel jobs must not migrate one new file at once.
+            with _file_lock(Path(uri[len("sqlite:///") :]).with_suffix(".lock")):
+                client = MlflowClient(uri)
+        else:
+            client = MlflowClient(uri)
+    except Exception as e:  # MLflow's store errors, a missing database driver, ...
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(f"invalid tracking.uri={uri!r}: MLflow cannot open this store ({first})") from None
     mlflow.set_tracking_uri(uri)
-    if uri.startswith("sqlite:///"):
-        # The first client creates the tables; parallel jobs must not migrate one new file at once.
-        with _file_lock(Path(uri[len("sqlite:///") :]).with_suffix(".lock")):
-            return MlflowClient(uri)
-    return MlflowClient(uri)
+    return client
 
 
 @contextmanager

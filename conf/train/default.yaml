@@ -1,4 +1,4 @@
-timesteps: 300000
+timesteps: 600000
 n_envs: 16
 eval_freq: 50000
 eval_episodes: 200

@@ -1,0 +1,192 @@
+"""Four parallel training jobs (the joblib launcher) writing to one store: a SQLite file, then a local `mlflow server`.
+
+Every job must end FINISHED with all its metrics and artifacts, and each run's
+artifacts must be its own (the seed in its stored config, metrics equal to its
+breakdown table, the breakdown equal to its episode records).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import time
+import urllib.request
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+from mlflow.tracking import MlflowClient
+from runner_helpers import BIN, QUICK, artifact_paths, env, run_cli, runs_of, uri_of
+
+from uavexp.agents.learned import load_model
+
+SEEDS = (0, 1, 2, 3)
+EPISODES = 4
+OBSTACLES = (0, 5, 10)
+TIMESTEPS = 512
+SWEEP = [
+    "-m",
+    *QUICK,
+    "train.n_envs=2",
+    f"train.timesteps={TIMESTEPS}",
+    "train.torch_threads=1",
+    f"eval.episodes={EPISODES}",
+    "eval.trajectories=0",
+    f"seed={','.join(map(str, SEEDS))}",
+    "hydra/launcher=joblib",
+    "hydra.launcher.n_jobs=4",
+]
+RATES = ("completion", "collision", "low_battery", "stuck")
+OUTCOME_OF = {"completion": "success", "collision": "collision", "low_battery": "low_battery", "stuck": "stuck"}
+EVAL_METRICS = {f"eval/obstacles_{n}/{r}_rate{s}" for n in OBSTACLES for r in RATES for s in ("", "_lo", "_hi")} | {
+    f"eval/obstacles_{n}/mean_path_length_m" for n in OBSTACLES
+}
+ARTIFACTS = {
+    "config.yaml",
+    "overrides.txt",
+    "model/model.zip",
+    "checkpoints/last.zip",
+    "eval/episodes.csv",
+    "eval/breakdown.csv",
+    "eval/breakdown.md",
+}
+
+
+def _most_at_once(runs: list) -> int:
+    """The largest number of ``runs`` open at the same moment."""
+    events = sorted([(r.info.start_time, 1) for r in runs] + [(r.info.end_time, -1) for r in runs])
+    most = now = 0
+    for _, step in events:
+        now += step
+        most = max(most, now)
+    return most
+
+
+def _check_sweep(uri: str, tmp: Path) -> list:
+    """The sweep in store ``uri`` is complete: one parent, four FINISHED children, nothing lost or mixed up."""
+    client = MlflowClient(uri)
+    runs = runs_of(uri)
+    parents = [r for r in runs if r.data.tags.get("uavexp.kind") == "sweep"]
+    children = [r for r in runs if r.data.tags.get("uavexp.kind") == "train"]
+    assert len(parents) == 1 and len(children) == len(SEEDS), [(r.info.run_name, r.info.status) for r in runs]
+    assert {r.info.status for r in runs} == {"FINISHED"}, [(r.info.run_name, r.info.status) for r in runs]
+    assert {c.data.tags["mlflow.parentRunId"] for c in children} == {parents[0].info.run_id}
+    names = sorted(c.info.run_name for c in children)  # <algo>-<reward>-<world>-s<seed>
+    prefix = names[0].rsplit("-s", 1)[0]
+    assert names == [f"{prefix}-s{s}" for s in SEEDS], names
+    assert len({c.info.run_id for c in children}) == len(SEEDS)
+    # the jobs really ran side by side: in worker processes, several runs open at once
+    assert len({c.data.tags["uavexp.pid"] for c in children}) >= 2
+    assert _most_at_once(children) >= 2
+    # the same metrics from every job (rollout/* only once an episode ended during training)
+    metric_keys = {frozenset(k for k in c.data.metrics if not k.startswith("rollout/")) for c in children}
+    assert len(metric_keys) == 1, "the jobs logged different metric sets"
+    for c in children:
+        run_id, seed = c.info.run_id, int(c.data.params["seed"])
+        m = c.data.metrics
+        assert m.keys() >= EVAL_METRICS | {"time/total_timesteps", "train/wall_time_s"}, sorted(EVAL_METRICS - set(m))
+        assert m["time/total_timesteps"] >= TIMESTEPS
+        assert c.data.params["train.torch_threads_used"] == "1"
+        arts = artifact_paths(client, run_id)
+        assert arts >= ARTIFACTS, sorted(ARTIFACTS - arts)
+        got = {}
+        for a in ("config.yaml", "eval/episodes.csv", "eval/breakdown.csv", "model/model.zip"):
+            dst = tmp / "downloads" / run_id / a.replace("/", "_")
+            dst.mkdir(parents=True)
+            got[a] = Path(client.download_artifacts(run_id, a, str(dst)))
+        assert yaml.safe_load(got["config.yaml"].read_text())["seed"] == seed  # its own config, not a neighbour's
+        records = pd.read_csv(got["eval/episodes.csv"])
+        breakdown = pd.read_csv(got["eval/breakdown.csv"]).set_index("obstacles")
+        assert len(records) == EPISODES * len(OBSTACLES) and set(records["obstacles"]) == set(OBSTACLES)
+        for n in OBSTACLES:
+            outcomes = records.loc[records["obstacles"] == n, "outcome"]
+            assert breakdown.loc[n, "episodes"] == EPISODES
+            for r in RATES:
+                from_records = float((outcomes == OUTCOME_OF[r]).mean())
+                assert math.isclose(breakdown.loc[n, f"{r}_rate"], from_records), (run_id, n, r)
+                assert math.isclose(m[f"eval/obstacles_{n}/{r}_rate"], from_records), (run_id, n, r)
+        assert load_model(got["model/model.zip"]).num_timesteps >= TIMESTEPS
+    return children
+
+
+@pytest.mark.slow
+def test_four_parallel_jobs_on_one_sqlite_store(tmp_path):
+    uri = uri_of(tmp_path)
+    proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={uri}"], tmp_path, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    children = _check_sweep(uri, tmp_path)
+    # artifacts beside the SQLite file, where the store says they are
+    assert all(c.info.artifact_uri.startswith((tmp_path / "mlartifacts").as_uri()) for c in children)
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def mlflow_server(tmp_path):
+    """A local `mlflow server` on 127.0.0.1 and a free port, backed by a temporary SQLite file: (URL, backend URI)."""
+    port = _free_port()
+    backend = f"sqlite:///{tmp_path / 'server.db'}"
+    log = open(tmp_path / "server.log", "w")  # noqa: SIM115 (closed below, after the server)
+    cmd = [
+        str(BIN / "mlflow"),
+        "server",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--workers",
+        "1",
+        "--backend-store-uri",
+        backend,
+        "--artifacts-destination",
+        str(tmp_path / "server-artifacts"),
+    ]
+    server = subprocess.Popen(
+        cmd, cwd=tmp_path, env=env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        t0 = time.time()
+        while True:
+            assert server.poll() is None, (tmp_path / "server.log").read_text()[-3000:]
+            assert time.time() - t0 < 90, "the mlflow server did not answer in 90 s"
+            try:
+                with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                time.sleep(0.5)
+        yield url, backend
+    finally:
+        if server.poll() is None:
+            os.killpg(server.pid, signal.SIGTERM)  # the server and its workers: the group it leads
+            try:
+                server.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(server.pid, signal.SIGKILL)
+                server.wait(timeout=20)
+        log.close()
+
+
+@pytest.mark.slow
+def test_four_parallel_jobs_on_a_local_mlflow_server(tmp_path, mlflow_server):
+    url, backend = mlflow_server
+    work = tmp_path / "work"
+    work.mkdir()
+    proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={url}"], work, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:] + (tmp_path / "server.log").read_text()[-2000:]
+    children = _check_sweep(url, work)
+    # everything went through the server: its database holds the runs, its artifact store the files
+    assert {r.info.run_id for r in runs_of(backend)} >= {c.info.run_id for c in children}
+    assert all(c.info.artifact_uri.startswith("mlflow-artifacts:") for c in children)
+    stored = [p.as_posix() for p in (tmp_path / "server-artifacts").rglob("*")]
+    for c in children:
+        assert any(p.endswith(f"{c.info.run_id}/artifacts/model/model.zip") for p in stored), c.info.run_id

@@ -1,0 +1,199 @@
+"""A Python API for notebooks: compose a config, train, evaluate; the episode records come back as a DataFrame.
+
+:func:`train` and :func:`evaluate` run the very jobs of ``uavexp-train`` and
+``uavexp-eval`` (:mod:`uavexp.cli`): one MLflow run each, in the store of
+``tracking.uri``, with the same params, tags, metrics and artifacts. The config
+is composed with Hydra's compose API from the configs the package ships
+(``uavexp.conf``), so this works from an installed package as from a checkout.
+
+Overrides are the command line's, as a list (``["reward=paper",
+"train.timesteps=50000"]``); keyword arguments are more of them (``seed=1``,
+``policy="heuristic"``; dotted keys through ``**{"eval.episodes": 100}``). A bad
+override, type or value raises ValueError naming the key, before anything runs.
+Outputs go to ``hydra.run.dir`` below the working directory, as with the CLI,
+or to ``out_dir=``.
+
+Example:
+    >>> from uavexp import api
+    >>> cfg = api.config(["world=urban10", "reward=paper"], seed=3)
+    >>> cfg.world.n_obstacles, cfg.seed, cfg.algo.name
+    (10, 3, 'ppo')
+    >>> api.config(["train.timesteps=0"])
+    Traceback (most recent call last):
+    ...
+    ValueError: invalid train.timesteps=0: must be an integer >= 1
+
+    In a notebook::
+
+        df = api.train(["train.timesteps=50000"], seed=1)  # the final evaluation, one row per episode
+        df.attrs["run_id"], df.attrs["model"]
+        df.groupby("obstacles")["outcome"].value_counts(normalize=True)
+        base = api.evaluate(policy="heuristic", **{"eval.episodes": 200})
+        again = api.evaluate(run=df.attrs["run_id"])
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import mlflow
+import pandas as pd
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf, open_dict, read_write
+
+from uavexp import cli
+from uavexp.config import ExperimentConfig, to_typed
+
+__all__ = ["compose", "config", "evaluate", "overrides_of", "train"]
+
+CONFIG_NAME = "config"
+#: Hydra's job name for API jobs: output directories end in ``-api`` (``-cli`` for the command line).
+JOB_NAME = "api"
+_PLAIN = re.compile(r"[\w./:@+\-]+")
+
+
+def _value(value: Any) -> str:
+    """A Python value in Hydra's override syntax."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_value(v) for v in value) + "]"
+    if isinstance(value, (str, Path)):
+        text = str(value)
+        if _PLAIN.fullmatch(text):
+            return text
+        return "'" + text.replace("\\", "\\\\").replace("'", "\\'") + "'"
+    raise ValueError(f"invalid override value {value!r}: give a number, string, bool, None or a list of them")
+
+
+def overrides_of(overrides: Sequence[str] | None = None, **kw: Any) -> list[str]:
+    """The command-line overrides of ``overrides`` and keyword overrides.
+
+    >>> overrides_of(["reward=paper"], seed=1, policy="heuristic", **{"eval.obstacles": [0, 5]})
+    ['reward=paper', 'seed=1', 'policy=heuristic', 'eval.obstacles=[0,5]']
+    """
+    if isinstance(overrides, str):
+        raise ValueError(f"invalid overrides={overrides!r}: give a list of strings such as ['seed=1']")
+    out = [str(o) for o in overrides or []]
+    out += [f"{key}={_value(value)}" for key, value in kw.items()]
+    return out
+
+
+def _compose_full(overrides: list[str]) -> DictConfig:
+    """The composed and checked config, with its ``hydra`` node; ValueError names a bad key."""
+    try:
+        full = cli.compose(CONFIG_NAME, overrides, return_hydra_config=True)
+        to_typed(full)
+    except Exception as e:  # composition, parse and validation errors of every kind
+        raise ValueError(cli._one_line(e)) from e
+    return full
+
+
+def compose(overrides: Sequence[str] | None = None, **kw: Any) -> DictConfig:
+    """The job's config (without Hydra's own node), composed with Hydra's compose API and checked.
+
+    Raises ValueError naming the key of a bad override, type or value.
+    """
+    full = _compose_full(overrides_of(overrides, **kw))
+    with read_write(full), open_dict(full):
+        del full["hydra"]
+    return full
+
+
+def config(overrides: Sequence[str] | None = None, **kw: Any) -> ExperimentConfig:
+    """The job's config as the checked dataclasses of :mod:`uavexp.config`."""
+    return to_typed(compose(overrides, **kw))
+
+
+def _fresh(path: Path) -> Path:
+    """``path``, or ``path-1``, ``path-2``, ... when it exists (two jobs within a second)."""
+    out, i = path, 0
+    while out.exists():
+        i += 1
+        out = path.with_name(f"{path.name}-{i}")
+    return out
+
+
+@contextmanager
+def _job_context(full: DictConfig, out_dir: str | Path | None) -> Iterator[DictConfig]:
+    """Hydra's job context (``HydraConfig``, output directory), as ``hydra.main`` sets it; yields the task config."""
+    with read_write(full.hydra), open_dict(full.hydra):
+        full.hydra.mode = RunMode.RUN
+        if not any(o.lstrip("+~").startswith("hydra.job.name=") for o in full.hydra.overrides.hydra):
+            full.hydra.job.name = JOB_NAME
+    hc = HydraConfig.instance()
+    previous = hc.cfg
+    try:
+        hc.set_config(full)  # resolves ${hydra.job.name} and friends in hydra.run.dir
+        if out_dir is None:
+            path = _fresh(Path(str(OmegaConf.select(full, "hydra.run.dir"))).absolute())
+        else:
+            path = Path(out_dir).absolute()
+        path.mkdir(parents=True, exist_ok=True)
+        with read_write(full.hydra.runtime), open_dict(full.hydra.runtime):
+            full.hydra.runtime.output_dir = str(path)
+        hc.set_config(full)
+        task = copy.deepcopy(full)
+        with read_write(task), open_dict(task):
+            del task["hydra"]
+        yield task
+    finally:
+        hc.cfg = previous
+
+
+def _run(job: Callable[[DictConfig], cli.JobResult], overrides: list[str], out_dir: str | Path | None) -> pd.DataFrame:
+    full = _compose_full(overrides)
+    if mlflow.active_run() is not None:
+        raise RuntimeError(
+            f"an MLflow run ({mlflow.active_run().info.run_id}) is active; end it first with mlflow.end_run()"
+        )
+    with _job_context(full, out_dir) as task:
+        try:
+            result = job(task)
+        except KeyboardInterrupt:
+            if mlflow.active_run() is not None:
+                mlflow.end_run("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
+            raise
+        except BaseException:
+            if mlflow.active_run() is not None:
+                mlflow.end_run("FAILED")
+            raise
+    records = pd.read_csv(result.out_dir / "eval" / "episodes.csv")
+    records.attrs.update(
+        run_id=result.run_id,
+        tracking_uri=result.tracking_uri,
+        out_dir=str(result.out_dir),
+    )
+    return records
+
+
+def train(overrides: Sequence[str] | None = None, *, out_dir: str | Path | None = None, **kw: Any) -> pd.DataFrame:
+    """Run the job of ``uavexp-train``: train, evaluate and log one MLflow run.
+
+    Returns the final evaluation's episode records (one row per episode, as the
+    run's ``eval/episodes.csv``), with ``attrs`` ``run_id``, ``tracking_uri``,
+    ``out_dir`` and ``model`` (the saved model zip). ``resume=<run id>``
+    continues a run from its last checkpoint, as on the command line.
+    """
+    records = _run(cli.run_train_job, overrides_of(overrides, **kw), out_dir)
+    records.attrs["model"] = str(Path(records.attrs["out_dir"]) / "model.zip")
+    return records
+
+
+def evaluate(overrides: Sequence[str] | None = None, *, out_dir: str | Path | None = None, **kw: Any) -> pd.DataFrame:
+    """Run the job of ``uavexp-eval`` on ``model=PATH.zip``, ``run=<MLflow run id>`` or ``policy=NAME``.
+
+    Returns the episode records (one row per episode), with ``attrs`` ``run_id``
+    (the evaluation's own MLflow run), ``tracking_uri`` and ``out_dir``.
+    """
+    return _run(cli.run_eval_job, overrides_of(overrides, **kw), out_dir)
