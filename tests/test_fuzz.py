@@ -717,7 +717,6 @@ def test_garbage_scenarios_raise_value_error_or_nothing(env, fields, keep, extra
         assert np.all(np.isfinite(obs))
 
 
-@pytest.mark.xfail(strict=True, reason="uavexp/sim/world.py takes numeric strings and booleans as coordinates")
 @pytest.mark.parametrize(
     ("field", "value"),
     [("start", ["500", "500", "80"]), ("target", [True, 900.0, 80.0]), ("obstacles", [["10", 10, 20, 20, 30]])],

@@ -137,9 +137,19 @@ def sample_scenario(rng: np.random.Generator, world: WorldConfig, n_obstacles: i
     return Scenario(obstacles=obstacles, start=start, target=target, charging_station=cs)
 
 
+def _numbers(value: Any) -> np.ndarray:
+    """``value`` as floats, refusing what only converts to a number (strings, booleans): TypeError."""
+    if isinstance(value, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in value):
+        raise TypeError(f"not numbers: {value!r}")
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise TypeError(f"not numbers: {value!r}")
+    return raw.astype(float)
+
+
 def _point(name: str, value: Any, world: WorldConfig) -> np.ndarray:
     try:
-        p = np.asarray(value, dtype=float)
+        p = _numbers(value)
     except (TypeError, ValueError, OverflowError):
         raise ValueError(f"scenario.{name}={value!r}: expected [x, y, z] in metres") from None
     if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -165,7 +175,7 @@ def _obstacles(value: Any, world: WorldConfig) -> np.ndarray:
     for i, row in enumerate(value):
         name = f"scenario.obstacles[{i}]"
         try:
-            r = np.asarray(row, dtype=float)
+            r = _numbers(row)
         except (TypeError, ValueError, OverflowError):
             raise ValueError(f"{name}={row!r}: expected [x_min, y_min, length_x, width_y, height]") from None
         if r.shape != (5,) or not np.all(np.isfinite(r)):
