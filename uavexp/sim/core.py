@@ -322,9 +322,12 @@ class BatchSim:
         task_before = self.task_target
         new = np.minimum(np.maximum(old + self._moves[a], self.low), self.high)
         self.distance_m += np.abs(new - old).sum(axis=1)
-        # One batched test for the move (old -> new) and the line of sight (new -> target).
-        hits = segment_hits_boxes(np.stack([old, new]), np.stack([new, self.target]), self.boxes).any(axis=0)
-        collided, blocked = hits[0], hits[1]
+        if self._planner:  # eq. (9)'s line of sight is not needed
+            collided, blocked = segment_hits_boxes(old, new, self.boxes).any(axis=0), None
+        else:
+            # One batched test for the move (old -> new) and the line of sight (new -> target).
+            hits = segment_hits_boxes(np.stack([old, new]), np.stack([new, self.target]), self.boxes).any(axis=0)
+            collided, blocked = hits[0], hits[1]
         self.pos = new
 
         # 4. success, 5. low battery, 6. charging
