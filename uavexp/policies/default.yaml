@@ -14,8 +14,8 @@ world:
   n_rays: 16
   r_fov_m: 100.0
   max_steps: null
-  observation: extended
-  near_field_m: 100.0
+  observation: lookahead
+  near_field_m: 30.0
 energy:
   battery_preset: paper
   capacity_mah: 4000.0
@@ -39,6 +39,7 @@ reward:
     empty_battery: 100.0
     charge: 50.0
   progress_gamma: 1.0
+  goal_distance: euclidean
 selector:
   delta: 0.5
   metric: planner
@@ -56,14 +57,18 @@ algo:
     gae_lambda: 0.95
     ent_coef: 0.0
     clip_range: 0.2
+    policy_kwargs:
+      net_arch:
+      - 128
+      - 128
 train:
-  timesteps: 300000
+  timesteps: 600000
   n_envs: 16
   obstacles: null
   eval_freq: 50000
   eval_episodes: 200
   checkpoint_freq: 50000
-  torch_threads: 1
+  torch_threads: null
   progress_bar: false
 eval:
   obstacles:
@@ -75,9 +80,10 @@ eval:
   deterministic: true
   batch_size: 500
   trajectories: 4
+  spl: true
 tracking:
   uri: null
-  experiment: uavexp
+  experiment: recipe
   run_name: null
   log_model: true
 model: null
