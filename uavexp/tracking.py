@@ -15,6 +15,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import platform
 import socket
 import subprocess
 import sys
@@ -247,8 +248,22 @@ def versions() -> dict[str, str]:
     return found
 
 
+def machine() -> str:
+    """The CPU model and core count, e.g. ``AMD EPYC 7B13, 2 cores`` (for comparing timings)."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores"
+
+
 def provenance_tags() -> dict[str, str]:
     tags = {f"version.{k}": v for k, v in versions().items()}
+    tags["uavexp.machine"] = machine()
     commit = git_commit()
     if commit:
         tags["mlflow.source.git.commit"] = commit
