@@ -10,6 +10,7 @@ defaults:
   - train: default
   - eval: default
   - tracking: default
+  - render: default
   - _self_
 
 seed: 0

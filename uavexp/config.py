@@ -2,7 +2,7 @@
 
 The groups ``world``, ``energy``, ``reward`` and ``selector`` use the
 simulation's own dataclasses (:mod:`uavexp.sim.config`); this module adds
-``algo``, ``train``, ``eval`` and ``tracking`` and the top-level
+``algo``, ``train``, ``eval``, ``tracking`` and ``render`` and the top-level
 :class:`ExperimentConfig`. Composition checks keys and types; :func:`to_typed`
 then builds the dataclasses, whose ``__post_init__`` checks every value for
 meaning, so a bad value fails before anything runs.
@@ -162,6 +162,17 @@ class TrackingConfig:
 
 
 @dataclass
+class RenderConfig:
+    """Episode replays of the evaluation (:mod:`uavexp.replays`): a GIF and a 3D PNG each, under ``replays/``."""
+
+    #: Episodes per obstacle count (0: none); the first success and each failure cause that occurred are included.
+    episodes: int = 2
+
+    def __post_init__(self) -> None:
+        _int_at_least("render.episodes", self.episodes, 0)
+
+
+@dataclass
 class ExperimentConfig:
     """The whole experiment, as composed from ``conf/``."""
 
@@ -175,6 +186,7 @@ class ExperimentConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
     #: uavexp-eval: a model zip, an MLflow run id, or a baseline policy (random, heuristic, oracle).
     model: str | None = None
     run: str | None = None
@@ -245,6 +257,7 @@ def to_typed(cfg: DictConfig) -> ExperimentConfig:
         "train": TrainConfig,
         "eval": EvalConfig,
         "tracking": TrackingConfig,
+        "render": RenderConfig,
     }
     try:
         built = {name: cls(**plain.pop(name, {})) for name, cls in groups.items()}

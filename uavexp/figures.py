@@ -1,4 +1,4 @@
-"""Figures: training curves (the paper's Fig. 4) and trajectory top views (Fig. 5).
+"""Figures: training curves (the paper's Fig. 4), trajectory top views (Fig. 5) and episodes flown again.
 
 Example:
     >>> fig = training_curves({"rollout/ep_rew_mean": [(0, -5.0), (100, 3.0)],
@@ -9,13 +9,18 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from gymnasium.utils import seeding
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from uavexp.envs.render import draw_top_view
+from uavexp.sim.config import SimConfig
 from uavexp.sim.core import OUTCOMES, BatchSim
 
 
@@ -59,24 +64,64 @@ def trajectories(episodes: Sequence[tuple[BatchSim, np.ndarray, str]]) -> Figure
     return fig
 
 
-def replay(policy, config, n_obstacles: int, seed: int, deterministic: bool = True) -> tuple[BatchSim, np.ndarray, str]:
-    """Fly episode ``seed`` again in a single world, recording the path."""
-    import dataclasses
+@dataclass
+class Flight:
+    """One episode flown alone: the world (``sim``, world 0, in its final state) and its per-step trace.
 
-    from gymnasium.utils import seeding
+    ``path`` is (T + 1, 3) positions, ``battery`` (T + 1,) fractions and ``task_target`` (T + 1,) the task
+    flag (True: target, False: charge), from the start to the end of a T-step episode.
+    """
 
-    cfg = dataclasses.replace(config, world=dataclasses.replace(config.world, n_obstacles=n_obstacles))
+    sim: BatchSim
+    n_obstacles: int
+    seed: int
+    path: np.ndarray
+    battery: np.ndarray
+    task_target: np.ndarray
+    outcome: str
+
+    @property
+    def steps(self) -> int:
+        return len(self.path) - 1
+
+    @property
+    def title(self) -> str:
+        return f"{self.n_obstacles} obstacles, seed {self.seed}: {self.outcome}, {self.steps} steps"
+
+
+def fly(policy: Any, config: SimConfig, n_obstacles: int, seed: int, deterministic: bool = True) -> Flight:
+    """Fly episode ``seed`` again in a single world (as :func:`uavexp.evaluate.run_episodes` does), tracing it."""
+    cfg = dataclasses.replace(
+        config,
+        world=dataclasses.replace(config.world, n_obstacles=n_obstacles),
+        reward=dataclasses.replace(config.reward, goal_distance="euclidean"),  # rewards do not change the flight
+    )
     sim = BatchSim(cfg, 1)
     obs = sim.reset_worlds([0], rngs=[seeding.np_random(seed)[0]])
     if getattr(policy, "needs_world", False):
         policy.start(sim, [0])
-    path = [sim.pos[0].copy()]
+    path, battery, task = [sim.pos[0].copy()], [sim.battery_j[0]], [bool(sim.task_target[0])]
     while True:
         action, _ = policy.predict(obs, deterministic=deterministic)
         res = sim.step(np.asarray(action).reshape(1))
         obs = res.obs
         path.append(sim.pos[0].copy())
+        battery.append(sim.battery_j[0])
+        task.append(bool(sim.task_target[0]))
         if res.terminated[0] or res.truncated[0]:
             break
-    outcome = OUTCOMES[int(res.outcome[0])]
-    return sim, np.array(path), f"{n_obstacles} obstacles, seed {seed}: {outcome}, {int(sim.steps[0])} steps"
+    return Flight(
+        sim,
+        n_obstacles,
+        seed,
+        np.array(path),
+        np.array(battery) / sim.energy.capacity_j,
+        np.array(task),
+        str(OUTCOMES[int(res.outcome[0])]),
+    )
+
+
+def replay(policy, config, n_obstacles: int, seed: int, deterministic: bool = True) -> tuple[BatchSim, np.ndarray, str]:
+    """Fly episode ``seed`` again in a single world: (sim, (T, 3) path, title) for :func:`trajectories`."""
+    f = fly(policy, config, n_obstacles, seed, deterministic)
+    return f.sim, f.path, f.title

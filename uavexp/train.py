@@ -25,7 +25,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from uavexp import figures, tracking
+from uavexp import figures, replays, tracking
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.sb3 import UAVNavVecEnv
@@ -145,7 +145,7 @@ def seed_train_env(env: VecEnv, cfg: ExperimentConfig) -> None:
 
 
 def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int | None = None) -> pd.DataFrame:
-    """The full evaluation, logged: metrics, records, breakdown table, trajectory figure. Returns the summary."""
+    """The full evaluation, logged: metrics, records, breakdown table, trajectories, replays. Returns the summary."""
     e = cfg.eval
     t0 = time.perf_counter()
     records = evaluate(
@@ -173,6 +173,7 @@ def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int
             for r in picks.itertuples()
         ]
         mlflow.log_figure(figures.trajectories(eps), "figures/trajectories.png")
+    replays.log_replays(model, sim_config(cfg), records, cfg.render.episodes, out_dir / "replays", e.deterministic)
     return summary
 
 

@@ -1,0 +1,190 @@
+"""Episode replays: a few evaluation episodes flown again, as an animated top view (GIF) and a 3D plot (PNG).
+
+Per obstacle count, :func:`select_episodes` picks ``k`` episodes of the records:
+the first success and the first episode of every failure cause that occurred,
+then more in seed order, alternating successes and failures, up to ``k`` (so at
+most ``k`` + the number of causes). Each is flown again alone
+(:func:`uavexp.figures.fly`; a seed fixes its world, and a deterministic policy
+its flight) and rendered; :func:`log_replays` logs the files under ``replays/``
+of the active MLflow run, named ``obstacles_{N}-seed_{S}-{outcome}.gif|png``.
+
+Example:
+    >>> import pandas as pd
+from PIL import Image
+    >>> recs = pd.DataFrame({"obstacles": [5] * 4, "episode_seed": [1, 2, 3, 4],
+    ...                      "outcome": ["success", "success", "stuck", "collision"]})
+    >>> select_episodes(recs, 1)["episode_seed"].tolist()
+    [1, 3, 4]
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.text import Annotation
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from PIL import Image
+
+from uavexp.envs.render import draw_top_view
+from uavexp.evaluate import OUTCOME_NAMES
+from uavexp.figures import Flight, _figure, fly
+from uavexp.sim.config import SimConfig
+
+#: Frames of a GIF at most (the path is subsampled; the last frame is always the end).
+MAX_FRAMES = 40
+FAILURES = tuple(o for o in OUTCOME_NAMES if o != "success")
+
+
+def select_episodes(records: pd.DataFrame, k: int) -> pd.DataFrame:
+    """Per obstacle count: ``k`` episodes, the first success and the first of each failure cause among them."""
+    if k <= 0 or records.empty:
+        return records.iloc[0:0]
+    picks = []
+    for _, group in records.sort_values(["obstacles", "episode_seed"], kind="stable").groupby("obstacles", sort=True):
+        chosen = [
+            group.index[group["outcome"] == o][0] for o in ("success", *FAILURES) if (group["outcome"] == o).any()
+        ]
+        rest = {
+            True: [i for i in group.index[group["outcome"] == "success"] if i not in chosen],
+            False: [i for i in group.index[group["outcome"] != "success"] if i not in chosen],
+        }
+        while len(chosen) < k and (rest[True] or rest[False]):
+            n_success = sum(group.at[i, "outcome"] == "success" for i in chosen)
+            want_success = n_success < len(chosen) - n_success  # the kind that is short, failures on ties
+            kind = want_success if rest[want_success] else not want_success
+            chosen.append(rest[kind].pop(0))
+        picks.append(group.loc[sorted(chosen, key=lambda i: group.at[i, "episode_seed"])])
+    return pd.concat(picks)
+
+
+def frame_steps(steps: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
+    """Steps 0..``steps`` shown as frames: all when few, else evenly spaced, first and last included."""
+    return np.unique(np.linspace(0, steps, min(steps + 1, max_frames)).round().astype(int))
+
+
+def _frame_title(f: Flight, t: int) -> str:
+    task = "target" if f.task_target[t] else "charge"
+    title = f"{f.n_obstacles} obstacles, seed {f.seed}\nstep {t}  battery {f.battery[t]:.0%}  task {task}"
+    return title + (f"  → {f.outcome}" if t == f.steps else "")
+
+
+def write_gif(f: Flight, path: Path, max_frames: int = MAX_FRAMES, size_in: float = 4.2, dpi: int = 72) -> Path:
+    """The animated top view: the world as :func:`uavexp.envs.render.draw_top_view` draws it, the path so far.
+
+    The world is drawn once; each frame redraws only the moving artists over it (blitting), so that a GIF of
+    :data:`MAX_FRAMES` frames takes well under a second rather than a full figure draw per frame.
+    """
+    fig = _figure(size_in, size_in * 1.2)
+    fig.set_dpi(dpi)
+    ax = fig.add_subplot()
+    draw_top_view(ax, f.sim, 0, f.path[:1])
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7, frameon=False)  # fits the width
+    ax.set_title(_frame_title(f, 0), fontsize=8)
+    fig.tight_layout()
+    # draw_top_view's artists that move: the path line, the UAV marker, its altitude label; and the title.
+    line = next(a for a in ax.lines if a.get_label() == "path")
+    uav = ax.lines[-1]
+    label = [t for t in ax.texts if isinstance(t, Annotation)][-1]
+    moving = (line, uav, label, ax.title)
+    for artist in moving:
+        artist.set_animated(True)
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    frames = []
+    for t in frame_steps(f.steps, max_frames):
+        line.set_data(f.path[: t + 1, 0], f.path[: t + 1, 1])
+        uav.set_data([f.path[t, 0]], [f.path[t, 1]])
+        label.xy = tuple(f.path[t, :2])
+        label.set_text(f"z={f.path[t, 2]:.0f} m")
+        ax.title.set_text(_frame_title(f, int(t)))
+        canvas.restore_region(background)
+        for artist in moving:
+            ax.draw_artist(artist)
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]))
+    # One palette, of the last frame (which holds every colour), for all: small and fast to map.
+    palette = frames[-1].quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+    frames = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in frames]
+    # 100 ms a frame, the last one held for 2 s.
+    durations = [100] * (len(frames) - 1) + [2000]
+    frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:], duration=durations, loop=0)
+    return path
+
+
+def _box_faces(x: float, y: float, lx: float, wy: float, h: float) -> list[np.ndarray]:
+    c = np.array([[x, y, 0], [x + lx, y, 0], [x + lx, y + wy, 0], [x, y + wy, 0]], dtype=float)
+    top = c + np.array([0.0, 0.0, h])
+    sides = [np.array([c[j], c[(j + 1) % 4], top[(j + 1) % 4], top[j]]) for j in range(4)]
+    return [top, *sides]
+
+
+def write_3d(f: Flight, path: Path, dpi: int = 80) -> Path:
+    """The 3D trajectory with the boxes, start (red), charging station (purple) and target (green)."""
+    sim, w = f.sim, f.sim.world
+    fig = _figure(6, 5)
+    ax = fig.add_subplot(projection="3d")
+    faces = [face for box in sim.scenario(0).obstacles for face in _box_faces(*box)]
+    if faces:
+        ax.add_collection3d(Poly3DCollection(faces, facecolor="#4a78c8", edgecolor="#1f3f7a", alpha=0.35, lw=0.3))
+    ax.plot(f.path[:, 0], f.path[:, 1], f.path[:, 2], color="black", lw=1.2, label="path")
+    for point, color, name in ((f.path[0], "red", "start"), (sim.cs[0], "purple", "charging station")):
+        ax.scatter(*point, color=color, s=30, label=name)
+    ax.scatter(*sim.target[0], color="green", s=30, label="target")
+    ax.scatter(*f.path[-1], color="black", marker="^", s=30, label=f"end: {f.outcome}")
+    ax.set_xlim(0, w.size_m)
+    ax.set_ylim(0, w.size_m)
+    ax.set_zlim(0, w.h_max_m)
+    ax.set_box_aspect((1, 1, 0.4))
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(f.title, fontsize=9)
+    ax.legend(loc="upper left", fontsize=7, frameon=False)
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def render_replays(
+    policy: Any,
+    config: SimConfig,
+    records: pd.DataFrame,
+    k: int,
+    out_dir: Path,
+    deterministic: bool = True,
+) -> list[Path]:
+    """Fly and render the episodes :func:`select_episodes` picks; the files written (GIF and PNG for each)."""
+    files: list[Path] = []
+    picks = select_episodes(records, k)
+    if picks.empty:
+        return files
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for r in picks.itertuples():
+        f = fly(policy, config, int(r.obstacles), int(r.episode_seed), deterministic)
+        stem = f"obstacles_{f.n_obstacles}-seed_{f.seed}-{f.outcome}"
+        files += [write_gif(f, out_dir / f"{stem}.gif"), write_3d(f, out_dir / f"{stem}.png")]
+    return files
+
+
+def log_replays(
+    policy: Any,
+    config: SimConfig,
+    records: pd.DataFrame,
+    k: int,
+    out_dir: Path,
+    deterministic: bool = True,
+) -> Sequence[Path]:
+    """:func:`render_replays`, each file logged under ``replays/`` of the active MLflow run."""
+    import mlflow
+
+    t0 = time.perf_counter()
+    files = render_replays(policy, config, records, k, out_dir, deterministic)
+    for p in files:
+        mlflow.log_artifact(str(p), artifact_path="replays")
+    if files:
+        mlflow.log_metric("eval/replays_wall_time_s", time.perf_counter() - t0)
+    return files
