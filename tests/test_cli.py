@@ -213,8 +213,7 @@ def _signal_after_checkpoint(tmp_path: Path, args: list[str], sig: int) -> tuple
     )
     try:
         _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
-        time.sleep(1.5)
-        proc.send_signal(sig)
+        proc.send_signal(sig)  # at once: the run has 15 rollouts left, seconds even on a fast machine
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -225,7 +224,7 @@ def _signal_after_checkpoint(tmp_path: Path, args: list[str], sig: int) -> tuple
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, sig):
     uri = uri_of(tmp_path)
-    planned = 8192
+    planned = 16384
     args = [
         *QUICK,
         f"train.timesteps={planned}",
