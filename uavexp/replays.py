@@ -10,7 +10,6 @@ of the active MLflow run, named ``obstacles_{N}-seed_{S}-{outcome}.gif|png``.
 
 Example:
     >>> import pandas as pd
-from PIL import Image
     >>> recs = pd.DataFrame({"obstacles": [5] * 4, "episode_seed": [1, 2, 3, 4],
     ...                      "outcome": ["success", "success", "stuck", "collision"]})
     >>> select_episodes(recs, 1)["episode_seed"].tolist()
