@@ -201,8 +201,17 @@ def _wait_for(predicate, timeout: float, what: str) -> None:
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def _signal_after_checkpoint(tmp_path: Path, args: list[str], sig: int) -> tuple[int, str]:
-    """Start training, wait for its first checkpoint, send ``sig``; returns (exit status, stderr)."""
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _signal_after_checkpoint(
+    tmp_path: Path, args: list[str], sig: int, sigint_ignored: bool = False
+) -> tuple[int, str]:
+    """Start training, wait for its first checkpoint, send ``sig``; returns (exit status, stderr).
+
+    ``sigint_ignored`` starts it with SIGINT ignored, as some launchers leave their children.
+    """
     proc = subprocess.Popen(
         [str(BIN / "uavexp-train"), *args],
         cwd=tmp_path,
@@ -210,6 +219,7 @@ def _signal_after_checkpoint(tmp_path: Path, args: list[str], sig: int) -> tuple
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_ignore_sigint if sigint_ignored else None,
     )
     try:
         _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
@@ -221,8 +231,12 @@ def _signal_after_checkpoint(tmp_path: Path, args: list[str], sig: int) -> tuple
     return proc.returncode, err
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, sig):
+@pytest.mark.parametrize(
+    ("sig", "sigint_ignored"),
+    [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True)],
+    ids=["SIGINT", "SIGTERM", "SIGINT-inherited-ignored"],
+)
+def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, sig, sigint_ignored):
     uri = uri_of(tmp_path)
     planned = 16384
     args = [
@@ -233,7 +247,7 @@ def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, s
         "eval.trajectories=0",
         f"tracking.uri={uri}",
     ]
-    code, err = _signal_after_checkpoint(tmp_path, args, sig)
+    code, err = _signal_after_checkpoint(tmp_path, args, sig, sigint_ignored)
     assert code == 130, err[-2000:]
     (run,) = runs_of(uri)
     assert run.info.status == "KILLED"

@@ -110,16 +110,22 @@ class PeriodicEvalCallback(BaseCallback):
 
 @contextmanager
 def interrupts_as_keyboard_interrupt() -> Iterator[None]:
-    """SIGTERM raises KeyboardInterrupt, as SIGINT does, for the duration."""
+    """SIGINT and SIGTERM raise KeyboardInterrupt for the duration.
+
+    SIGINT too: a process started with SIGINT ignored (a launcher or a test
+    runner may leave it so, and children inherit it) gets no KeyboardInterrupt
+    from Python, and would train on instead of checkpointing and stopping.
+    """
 
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def make_train_env(cfg: ExperimentConfig) -> VecMonitor:
