@@ -11,6 +11,7 @@ from uavexp.sim import BatchSim, make_config, parse_scenario
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import columns, points_in_boxes, segment_hits_boxes, to_boxes
 from uavexp.sim.planner import DIRECTIONS, UNREACHED, Grid, moves_lower_bound, plan_task
+from uavexp.sim.world import sample_scenario
 
 # A small airspace keeps the reference graph cheap.
 WORLD = WorldConfig(size_m=200.0, h_max_m=60.0, n_obstacles=4, obstacle_size_min_m=20.0, obstacle_size_max_m=60.0,
@@ -95,6 +96,45 @@ def test_lower_bound_never_exceeds_the_shortest_path():
         (n,) = grid.search([grid.goal_nodes(centre, 10.0)])
         if n != UNREACHED:
             assert moves_lower_bound(origin, centre, 10.0, 10.0) <= n
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_allowed_moves_are_free_pairs_of_neighbours_minus_the_thin_box_crossings(seed):
+    rng = np.random.default_rng(300 + seed)
+    cols = random_boxes(rng, 4, thin=seed % 2 == 1)
+    grid = Grid(np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)]), cols, WORLD)
+    for d, o in enumerate(grid.offsets):
+        pairs = grid.free & np.roll(grid.free, -int(o))
+        assert not (grid.allowed[d] & ~pairs).any()
+        if seed % 2 == 0:  # no thin box: every free pair
+            assert np.array_equal(grid.allowed[d], pairs)
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_a_straight_path_that_fits_means_the_search_finds_one_within_the_limit(seed):
+    rng = np.random.default_rng(200 + seed)
+    cols = random_boxes(rng, 4, thin=seed % 2 == 1)
+    origin = np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)])
+    grid = Grid(origin, cols, WORLD)
+    goal = grid.goal_nodes(np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)]), 10.0)
+    (n,) = grid.search([goal])
+    for limit in (None, *range(0, 60, 3)):
+        if grid.straight_path_fits(goal, limit):
+            assert n != UNREACHED and (limit is None or n <= limit)
+    if n != UNREACHED and not any(cols[4, :, 0] > 0):
+        assert grid.straight_path_fits(goal, n)  # open sky: the monotone path is a shortest one
+
+
+@pytest.mark.parametrize("n_obstacles", [0, 4, 8])
+def test_the_planners_shortcut_decides_as_the_search_alone(n_obstacles):
+    world = WorldConfig(**{**WORLD.__dict__, "n_obstacles": n_obstacles})
+    rng = np.random.default_rng(n_obstacles)
+    for k in range(40):
+        sc = sample_scenario(np.random.default_rng(k), world)
+        cols = columns(sc.boxes[None])
+        for moves in rng.uniform(5, 60, 4):
+            args = (sc.start, sc.target, sc.charging_station, cols, world, float(moves), 0.1)
+            assert plan_task(*args) == plan_task(*args, shortcut=False)
 
 
 WALL = {"start": [100, 100, 50], "target": [300, 100, 50], "charging_station": [100, 200, 50],

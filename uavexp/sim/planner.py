@@ -68,8 +68,14 @@ class Grid:
         strides = np.array([padded[1] * padded[2], padded[2], 1])
         #: Flat-index offset of each direction.
         self.offsets = DIRECTIONS @ strides
-        #: Per direction, the nodes from which that move is allowed.
-        self.allowed = [self.free & np.roll(self.free, -int(o)) for o in self.offsets]
+        #: Per direction (rows), the nodes from which that move is allowed: (6, nodes).
+        self.allowed = np.empty((len(self.offsets), len(self.free)), dtype=bool)
+        n = len(self.free)
+        for d, o in enumerate(self.offsets):
+            # free & np.roll(free, -o), without the copy: node i and node (i + o) mod n.
+            o = int(o) % n
+            np.logical_and(self.free[: n - o], self.free[o:], out=self.allowed[d, : n - o])
+            np.logical_and(self.free[n - o :], self.free[:o], out=self.allowed[d, n - o :])
         if thin:
             self._block_thin(np.array(thin, dtype=float).T[:, :, None])
 
@@ -116,16 +122,77 @@ class Grid:
         visited[frontier] = True
         owner = np.empty(len(visited), dtype=np.int64)
         layer = 0
+        step = self.offsets[:, None]
         while len(frontier) and (limit is None or layer <= limit):
             yield layer, frontier
             layer += 1
-            nxt = np.concatenate([frontier[a[frontier]] + o for a, o in zip(self.allowed, self.offsets)])
+            # One gather for the six directions; row-major, so in the same order as direction by direction.
+            nxt = (frontier + step)[self.allowed[:, frontier]]
             nxt = nxt[~visited[nxt]]
             visited[nxt] = True
             # Drop duplicates without sorting: keep the entry that wrote its index last.
             order = np.arange(len(nxt))
             owner[nxt] = order
             frontier = nxt[owner[nxt] == order]
+
+    def straight_path_fits(self, goals: np.ndarray, limit: int | None = None) -> bool:
+        """Whether one of a few paths of straight legs from the origin into ``goals`` is allowed in <= ``limit`` moves.
+
+        The paths, per goal node: the six axis orders of the monotone path (as many moves as the L1 distance),
+        and for each altitude of the lattice, the climb or descent to it, the two horizontal legs (x first or y
+        first) and the vertical leg onto the goal node. Each move is checked against :attr:`allowed`, the rule
+        of :meth:`search`, so True means ``search([goals], limit=limit)`` would find a path; False says
+        nothing (search then).
+        """
+        goals = np.asarray(goals, dtype=np.int64)
+        if not len(goals):
+            return False
+        start = np.array(np.unravel_index(self.node_of(self.origin), self.padded))
+        ends = np.stack(np.unravel_index(goals, self.padded), axis=-1)  # (K, 3)
+        k = len(ends)
+        # Waypoints (K, C, 5, 3): each candidate is four legs, along one axis each (some of length 0).
+        perms = ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))
+        levels = np.arange(1, self.shape[2] + 1)
+        n_cand = len(perms) + 2 * len(levels)
+        way = np.empty((k, n_cand, 5, 3), dtype=np.int64)
+        way[:, :, 0] = start
+        for c, perm in enumerate(perms):
+            w = way[:, c]
+            w[:, 1:] = start
+            for leg, axis in enumerate(perm):
+                w[:, leg + 1 :, axis] = ends[:, None, axis]
+            w[:, 4] = ends
+        for first, second, base in ((0, 1, len(perms)), (1, 0, len(perms) + len(levels))):
+            w = way[:, base : base + len(levels)]
+            w[:, :, 1] = start
+            w[:, :, 1, 2] = levels
+            w[:, :, 2] = w[:, :, 1]
+            w[:, :, 2, first] = ends[:, None, first]
+            w[:, :, 3] = w[:, :, 2]
+            w[:, :, 3, second] = ends[:, None, second]
+            w[:, :, 4] = ends[:, None]
+        way = way.reshape(-1, 5, 3)
+        delta = np.diff(way, axis=1)  # (C, 4, 3)
+        lengths = np.abs(delta).sum(axis=2)  # (C, 4): moves per leg
+        if limit is not None:
+            fits = lengths.sum(axis=1) <= limit
+            way, delta, lengths = way[fits], delta[fits], lengths[fits]
+            if not len(way):
+                return False
+        if (lengths.sum(axis=1) == 0).any():  # the origin is a goal node
+            return True
+        axis = np.abs(delta).argmax(axis=2)
+        # DIRECTIONS: 0 +z, 1 -z, 2 +x, 3 -x, 4 +y, 5 -y.
+        direction = np.array([2, 4, 0])[axis] + (np.take_along_axis(delta, axis[..., None], 2)[..., 0] < 0)
+        strides = np.array([self.padded[1] * self.padded[2], self.padded[2], 1])
+        leg_start = (way[:, :4] * strides).sum(axis=2)  # (C, 4) flat
+        n = lengths.ravel()
+        leg = np.repeat(np.arange(n.size), n)
+        j = np.arange(leg.size) - np.repeat(np.cumsum(n) - n, n)
+        d = direction.ravel()[leg]
+        nodes = leg_start.ravel()[leg] + j * self.offsets[d]
+        blocked_legs = np.bincount(leg[~self.allowed[d, nodes]], minlength=n.size).reshape(lengths.shape)
+        return bool((blocked_legs == 0).all(axis=1).any())
 
     def search(self, goals: list[np.ndarray], start: int | None = None, limit: int | None = None) -> list[int]:
         """Fewest moves from ``start`` (default: the origin) into each goal set; UNREACHED beyond ``limit``."""
@@ -198,6 +265,7 @@ def plan_task(
     world: WorldConfig,
     battery_moves: float,
     margin: float,
+    shortcut: bool = True,
 ) -> bool:
     """The planner's task decision: True (target) or False (charging station first).
 
@@ -206,7 +274,9 @@ def plan_task(
     margin) fits; else to whichever of the two fits without the margin, the
     target first (also when neither fits). ``battery_moves`` is the battery over
     one move's energy. When even the over-the-top path fits with the margin, no
-    search runs.
+    search runs; nor does one where a path of straight legs fits
+    (:meth:`Grid.straight_path_fits`, unless ``shortcut`` is False: the
+    decision is the same either way, only slower without).
     """
 
     def longest(m: float) -> int:
@@ -229,7 +299,8 @@ def plan_task(
         if moves_lower_bound(pos, goal, r, world.stride_m) > limit:
             continue
         grid = grid or Grid(pos, cols, world)
-        if grid.search([grid.goal_nodes(goal, r)], limit=limit)[0] != UNREACHED:
+        goals = grid.goal_nodes(goal, r)
+        if (shortcut and grid.straight_path_fits(goals, limit)) or grid.search([goals], limit=limit)[0] != UNREACHED:
             return go_to_target
     return True
 
