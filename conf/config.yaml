@@ -11,6 +11,7 @@ defaults:
   - eval: default
   - tracking: default
   - render: default
+  - resources: default
   - _self_
 
 seed: 0

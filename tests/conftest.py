@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import runner_helpers
 
 import uavexp  # noqa: F401  (registers uavexp/UAVNav-v0)
 from uavexp.envs.uav_env import UAVNavEnv
@@ -218,3 +219,10 @@ SMALL_WORLD = {
     "battery_preset": "literal",
     "max_steps": 60,
 }
+
+
+@pytest.fixture
+def mlflow_server(tmp_path):
+    """A local `mlflow server` on 127.0.0.1 and a free port, backed by a temporary SQLite file: (URL, backend URI)."""
+    with runner_helpers.mlflow_server(tmp_path) as server:
+        yield server

@@ -8,19 +8,13 @@ breakdown table, the breakdown equal to its episode records).
 from __future__ import annotations
 
 import math
-import os
-import signal
-import socket
-import subprocess
-import time
-import urllib.request
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
 from mlflow.tracking import MlflowClient
-from runner_helpers import BIN, QUICK, artifact_paths, env, run_cli, runs_of, uri_of
+from runner_helpers import QUICK, artifact_paths, run_cli, runs_of, uri_of
 
 from uavexp.agents.learned import load_model
 
@@ -121,59 +115,6 @@ def test_four_parallel_jobs_on_one_sqlite_store(tmp_path):
     children = _check_sweep(uri, tmp_path)
     # artifacts beside the SQLite file, where the store says they are
     assert all(c.info.artifact_uri.startswith((tmp_path / "mlartifacts").as_uri()) for c in children)
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def mlflow_server(tmp_path):
-    """A local `mlflow server` on 127.0.0.1 and a free port, backed by a temporary SQLite file: (URL, backend URI)."""
-    port = _free_port()
-    backend = f"sqlite:///{tmp_path / 'server.db'}"
-    log = open(tmp_path / "server.log", "w")  # noqa: SIM115 (closed below, after the server)
-    cmd = [
-        str(BIN / "mlflow"),
-        "server",
-        "--host",
-        "127.0.0.1",
-        "--port",
-        str(port),
-        "--workers",
-        "1",
-        "--backend-store-uri",
-        backend,
-        "--artifacts-destination",
-        str(tmp_path / "server-artifacts"),
-    ]
-    server = subprocess.Popen(
-        cmd, cwd=tmp_path, env=env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        t0 = time.time()
-        while True:
-            assert server.poll() is None, (tmp_path / "server.log").read_text()[-3000:]
-            assert time.time() - t0 < 90, "the mlflow server did not answer in 90 s"
-            try:
-                with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                time.sleep(0.5)
-        yield url, backend
-    finally:
-        if server.poll() is None:
-            os.killpg(server.pid, signal.SIGTERM)  # the server and its workers: the group it leads
-            try:
-                server.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(server.pid, signal.SIGKILL)
-                server.wait(timeout=20)
-        log.close()
 
 
 @pytest.mark.slow

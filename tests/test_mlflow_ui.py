@@ -17,8 +17,7 @@ from typing import Any
 
 import pytest
 from mlflow.tracking import MlflowClient
-from runner_helpers import BIN, QUICK, artifact_paths, env, run_cli, runs_of, uri_of
-from test_concurrency import _free_port
+from runner_helpers import BIN, QUICK, artifact_paths, env, free_port, run_cli, runs_of, uri_of
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
@@ -93,7 +92,7 @@ def ui(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     uri = uri_of(tmp)
     # The schema first, so that the server and the run can open the store at once (the server takes ~10 s to start).
     MlflowClient(uri).search_experiments()
-    port = _free_port()
+    port = free_port()
     log = open(tmp / "server.log", "w")  # noqa: SIM115 (closed below, after the server)
     cmd = [
         str(BIN / "mlflow"),

@@ -33,7 +33,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.utils import JobReturn
 from hydra.errors import OverrideParseException
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, read_write
 
 from uavexp import tracking
 from uavexp.config import ExperimentConfig, load_typed, register_configs, to_typed
@@ -101,8 +101,7 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
         key = o.get_key_element()
         if o.is_sweep_override():
             if not o.is_discrete_sweep():
-                lists.append([f"{key}={o.get_value_element_as_str()}"])  # range/interval: left to the sweeper
-                continue
+                continue  # interval(a,b): a sweeper's (e.g. Optuna's) to sample; composed without it here
             lists.append([f"{key}={v}" for v in o.sweep_string_iterator()])
         else:
             lists.append([f"{key}={o.get_value_element_as_str()}"])
@@ -156,6 +155,24 @@ def _parallel_jobs() -> int:
     return os.cpu_count() or 1 if int(n) < 0 else int(n)
 
 
+def _on_cluster() -> bool:
+    """Whether this job runs under a launcher that reserves CPUs per job (Ray, submitit)."""
+    hc = HydraConfig.get()
+    target = str(hc.launcher.get("_target_", "")) if hc.mode is not None and hc.mode.name == "MULTIRUN" else ""
+    return "hydra_ray_launcher" in target or "hydra_submitit_launcher" in target
+
+
+def with_job_threads(cfg: ExperimentConfig) -> ExperimentConfig:
+    """Under the Ray or submitit launchers, torch threads follow ``resources`` unless ``train.torch_threads`` is set.
+
+    (Locally and under joblib, :func:`uavexp.train.set_threads` divides this machine's cores among parallel jobs.)
+    """
+    if cfg.train.torch_threads is not None or not _on_cluster():
+        return cfg
+    threads = cfg.resources.torch_threads or cfg.resources.cpus_per_job
+    return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, torch_threads=threads))
+
+
 def _job_config_yaml(dcfg: DictConfig) -> str:
     plain = OmegaConf.to_container(dcfg, resolve=True)
     assert isinstance(plain, dict)
@@ -186,7 +203,8 @@ def _start_run(client: Any, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, 
             file=sys.stderr,
         )
     hc = HydraConfig.get()
-    parent = os.environ.get(tracking.PARENT_ENV) if hc.mode is not None and hc.mode.name == "MULTIRUN" else None
+    multirun = hc.mode is not None and hc.mode.name == "MULTIRUN"
+    parent = cfg.tracking.parent_run or (os.environ.get(tracking.PARENT_ENV) if multirun else None)
     tags = {
         **tracking.provenance_tags(),
         **tracking.process_tags(),
@@ -238,7 +256,7 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
     """The job of ``uavexp-train`` (in a Hydra job context): train, evaluate and log in one MLflow run."""
     from uavexp.train import train
 
-    cfg = to_typed(dcfg)
+    cfg = with_job_threads(to_typed(dcfg))
     client = tracking.connect(cfg.tracking.uri)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     if cfg.resume:
@@ -249,8 +267,10 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
         with tempfile.TemporaryDirectory() as tmp:
             path = mlflow.artifacts.download_artifacts(run_id=cfg.resume, artifact_path="config.yaml", dst_path=tmp)
             stored = load_typed(path)
-        cfg = dataclasses.replace(
-            stored, tracking=dataclasses.replace(stored.tracking, uri=cfg.tracking.uri), resume=cfg.resume
+        cfg = with_job_threads(
+            dataclasses.replace(
+                stored, tracking=dataclasses.replace(stored.tracking, uri=cfg.tracking.uri), resume=cfg.resume
+            )
         )
         mlflow.start_run(run_id=old.info.run_id)
         mlflow.set_tags({**tracking.process_tags(), "uavexp.resumed_in": str(out_dir)})
@@ -302,7 +322,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     from uavexp.envs.sb3 import UAVNavVecEnv
     from uavexp.train import evaluate_and_log, set_threads, sim_config
 
-    cfg = to_typed(dcfg)
+    cfg = with_job_threads(to_typed(dcfg))
     set_threads(cfg, _parallel_jobs())  # torch's default, all cores per job, oversubscribes a sweep
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     tmp = tempfile.TemporaryDirectory()
@@ -375,7 +395,11 @@ def report_main(argv: Sequence[str] | None = None) -> None:
 
 # ------------------------------------------------------------------------------------------ sweep
 class SweepCallback(Callback):
-    """A multirun gets one parent MLflow run; its jobs find it through the environment."""
+    """A multirun gets one parent MLflow run; its jobs find it in their environment, wherever they run.
+
+    The parent's id travels in each job's config as ``hydra.job.env_set``, which Hydra applies in the job's
+    own process: on this machine (basic, joblib), a Ray worker or a SLURM node alike.
+    """
 
     def __init__(self) -> None:
         self.parent: str | None = None
@@ -398,12 +422,13 @@ class SweepCallback(Callback):
             },
         )
         self.parent = run.info.run_id
-        os.environ[tracking.PARENT_ENV] = self.parent
+        # Every job's config is composed from these overrides (Hydra's load_sweep_config).
+        with read_write(config.hydra.overrides):
+            config.hydra.overrides.hydra.append(f"++hydra.job.env_set.{tracking.PARENT_ENV}={self.parent}")
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if self.parent is not None:
             self.client.set_terminated(self.parent, "FINISHED")
-            os.environ.pop(tracking.PARENT_ENV, None)
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         pass

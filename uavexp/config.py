@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
+from hydra.core.plugins import Plugins
 from omegaconf import DictConfig, OmegaConf
 
 from uavexp.sim.config import MAX_GROUND_FILL, EnergyConfig, RewardConfig, SelectorConfig, WorldConfig, invalid
@@ -147,6 +148,8 @@ class TrackingConfig:
     experiment: str = "uavexp"
     run_name: str | None = None
     log_model: bool = True
+    #: Log the run as a child of this MLflow run (``uavexp-tune`` sets it; a ``-m`` sweep's jobs find theirs alone).
+    parent_run: str | None = None
 
     def __post_init__(self) -> None:
         if self.uri is not None:
@@ -173,6 +176,31 @@ class RenderConfig:
 
 
 @dataclass
+class ResourcesConfig:
+    """What one job of a sweep asks a cluster for: the Ray and submitit launchers in ``conf/hydra/launcher`` read it.
+
+    Local runs and joblib sweeps ignore it (they divide this machine's cores among the parallel jobs).
+    """
+
+    #: CPUs reserved per job (Ray ``num_cpus``, SLURM ``cpus_per_task``).
+    cpus_per_job: int = 1
+    #: Torch threads of a job under the Ray or submitit launchers (null: ``cpus_per_job``).
+    #: ``train.torch_threads``, when set, wins.
+    torch_threads: int | None = None
+    #: Memory per job in GB (SLURM and submitit ``mem_gb``; Ray schedules by CPUs only here).
+    mem_gb: int = 4
+    #: Wall-clock limit per job in minutes (SLURM ``timeout_min``, submitit's local executor too).
+    timeout_min: int = 120
+
+    def __post_init__(self) -> None:
+        _int_at_least("resources.cpus_per_job", self.cpus_per_job, 1)
+        if self.torch_threads is not None:
+            _int_at_least("resources.torch_threads", self.torch_threads, 1)
+        _int_at_least("resources.mem_gb", self.mem_gb, 1)
+        _int_at_least("resources.timeout_min", self.timeout_min, 1)
+
+
+@dataclass
 class ExperimentConfig:
     """The whole experiment, as composed from ``conf/``."""
 
@@ -187,6 +215,7 @@ class ExperimentConfig:
     eval: EvalConfig = field(default_factory=EvalConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
+    resources: ResourcesConfig = field(default_factory=ResourcesConfig)
     #: uavexp-eval: a model zip, an MLflow run id, or a baseline policy (random, heuristic, oracle).
     model: str | None = None
     run: str | None = None
@@ -231,9 +260,32 @@ def schema(obj: Any) -> DictConfig:
     return node
 
 
+#: The launcher plugins whose configs ``conf/hydra/launcher/<name>.yaml`` replace (adding per-job ``resources``),
+#: and the distribution that provides each.
+LAUNCHER_PLUGINS = {
+    "ray": "hydra-ray-launcher",
+    "submitit_local": "hydra-submitit-launcher",
+    "submitit_slurm": "hydra-submitit-launcher",
+}
+
+
 def register_configs() -> None:
-    """Register the schema ``base_config`` that the main config starts from."""
-    ConfigStore.instance().store(name="base_config", node=schema(ExperimentConfig))
+    """Register the schema ``base_config`` that the main config starts from, and the launcher plugins' schemas.
+
+    The project's ``hydra/launcher=ray`` (and ``submitit_*``) files take the place of the plugins' configs of
+    that name and extend the plugin's schema, moved here from ``<name>`` to ``_<name>``: Hydra would otherwise
+    match a file to the stored config of the same name (deprecated automatic schema matching) and fail to merge.
+    Without the plugin (the ``distributed`` extra) nothing is moved, and the file names a missing ``_<name>``.
+    """
+    store = ConfigStore.instance()
+    store.store(name="base_config", node=schema(ExperimentConfig))
+    # Hydra's plugin discovery executes the plugins' modules (again), storing their configs: let it run first.
+    Plugins.instance()
+    launchers = store.repo.get("hydra", {}).get("launcher", {})
+    for name in LAUNCHER_PLUGINS:
+        entry = launchers.pop(f"{name}.yaml", None)
+        if entry is not None:
+            store.store(group="hydra/launcher", name=f"_{name}", node=entry.node, provider=entry.provider)
 
 
 def to_typed(cfg: DictConfig) -> ExperimentConfig:
@@ -258,6 +310,7 @@ def to_typed(cfg: DictConfig) -> ExperimentConfig:
         "eval": EvalConfig,
         "tracking": TrackingConfig,
         "render": RenderConfig,
+        "resources": ResourcesConfig,
     }
     try:
         built = {name: cls(**plain.pop(name, {})) for name, cls in groups.items()}

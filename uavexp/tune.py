@@ -1,0 +1,356 @@
+"""``uavexp-tune``: hyperparameter search with Optuna, every trial a tracked MLflow run.
+
+A trial samples a value for each key of the search space (``conf/tune/ppo.yaml``
+by default), trains one run per tuning seed with those values, and scores the
+mean completion rate of those runs on the tuning evaluation worlds. Tuning
+seeds and worlds are kept apart from the test protocol's: training seeds
+``50, 51`` (worlds from 500,000; the recipe's test seeds are 0–4) and
+evaluation worlds from ``eval.seed=2000000`` (the test worlds start at
+1,000,000). Nothing tuned ever sees a test world.
+
+In MLflow (``tracking.experiment``, ``tune`` by default): one run for the study
+(kind ``tune``), a child run per trial (kind ``trial``: the sampled values as
+params, the metric ``tune/objective``), and under each trial its training runs,
+the very runs of ``uavexp-train``. The best trial is written out as an
+experiment file that ``uavexp-train`` composes::
+
+    uavexp-tune --trials 20 train.timesteps=200000
+    uavexp-train --config-dir outputs/tune/<study> +experiment=tuned
+
+Trials run one after another in this process; ``--storage sqlite:///study.db``
+keeps the study, so that a second command continues it (``--study NAME``).
+
+Why not ``hydra/sweeper=optuna``: hydra-optuna-sweeper 1.3.0 requires
+optuna < 3 (pip resolves 2.10.1, from 2021), which cannot share an
+environment with a current Optuna; its trial is one job (one seed), and it
+writes the best values as ``optimization_results.yaml``, not a config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import tempfile
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import OmegaConf
+
+from uavexp import api, tracking
+from uavexp.cli import _one_line, die
+
+PROG = "uavexp-tune"
+#: Training seeds of tuning: apart from the test protocol's 0–4 (their worlds start at seed * 10000).
+TUNE_SEEDS = (50, 51)
+#: Evaluation worlds of tuning: apart from the test worlds (eval.seed 1000000 and up).
+TUNE_EVAL_SEED = 2_000_000
+#: What a trial sets for itself (its seeds, evaluation, replays, tracking): the best config leaves them to the
+#: test protocol's defaults.
+_TRIAL_KEYS = ("seed", "eval", "render", "tracking", "hydra")
+_GROUPS = ("world", "energy", "reward", "selector", "algo", "train", "eval", "tracking", "render", "resources")
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """One key of the search space: a range (``low``, ``high``, ``log``) or a list of ``choices``."""
+
+    key: str
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    choices: tuple[Any, ...] = ()
+
+    def suggest(self, trial: Any) -> Any:
+        if self.choices:
+            return trial.suggest_categorical(self.key, list(self.choices))
+        assert self.low is not None and self.high is not None
+        if isinstance(self.low, int) and isinstance(self.high, int) and not self.log:
+            return trial.suggest_int(self.key, self.low, self.high)
+        return trial.suggest_float(self.key, float(self.low), float(self.high), log=self.log)
+
+    def examples(self) -> list[Any]:
+        """Values to check the key with before any trial runs."""
+        return list(self.choices) if self.choices else [self.low, self.high]
+
+
+def load_space(path: str | Path | None) -> list[Param]:
+    """The search space of a YAML file (``None``: the shipped ``conf/tune/ppo.yaml``); ValueError names a bad entry.
+
+    >>> [p.key for p in load_space(None)][:2]
+    ['algo.kwargs.learning_rate', 'algo.kwargs.n_epochs']
+    """
+    if path is None:
+        text = resources.files("uavexp.conf").joinpath("tune/ppo.yaml").read_text()
+    else:
+        try:
+            text = Path(path).read_text()
+        except OSError as e:
+            raise ValueError(f"invalid --space {str(path)!r}: {e.strerror}") from None
+    raw = OmegaConf.to_container(OmegaConf.create(text))
+    if not isinstance(raw, dict) or not raw:
+        raise ValueError(f"invalid --space {str(path)!r}: expected a mapping of config keys to ranges or choices")
+    space = []
+    for key, spec in raw.items():
+        where = f"search space entry {key!r}"
+        if not isinstance(spec, dict) or not (set(spec) <= {"low", "high", "log", "choices"}):
+            raise ValueError(f"invalid {where}: {spec!r}; expected {{low, high[, log]}} or {{choices: [...]}}")
+        if "choices" in spec:
+            if set(spec) != {"choices"} or not isinstance(spec["choices"], list) or not spec["choices"]:
+                raise ValueError(f"invalid {where}: choices must be a non-empty list, alone")
+            space.append(Param(str(key), choices=tuple(spec["choices"])))
+            continue
+        low, high, log = spec.get("low"), spec.get("high"), spec.get("log", False)
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (low, high))
+        if not numbers or not low < high or not isinstance(log, bool) or (log and low <= 0):
+            raise ValueError(f"invalid {where}: {spec!r}; needs numbers low < high (low > 0 with log: true)")
+        space.append(Param(str(key), low=low, high=high, log=log))
+    return space
+
+
+def _value(v: Any) -> str:
+    return api.overrides_of(**{"k": v})[0].split("=", 1)[1]
+
+
+def trial_overrides(values: dict[str, Any]) -> list[str]:
+    """``key=value`` overrides of a trial's sampled values.
+
+    >>> trial_overrides({"algo.kwargs.learning_rate": 0.0003, "algo.kwargs.n_epochs": 4})
+    ['algo.kwargs.learning_rate=0.0003', 'algo.kwargs.n_epochs=4']
+    """
+    return [f"{k}={_value(v)}" for k, v in values.items()]
+
+
+def best_experiment(base: Sequence[str], values: dict[str, Any], header: str) -> str:
+    """An experiment file (``# @package _global_``) of the base overrides and the best values, for ``uavexp-train``.
+
+    Group choices (``reward=shaped``) become defaults-list overrides, ``+experiment=X`` an included experiment;
+    what a trial sets for itself (seeds, evaluation worlds, tracking) is left out.
+
+    >>> print(best_experiment(["reward=shaped", "train.timesteps=1000", "seed=50"], {"algo.kwargs.gamma": 0.98}, "#"))
+    # @package _global_
+    #
+    defaults:
+      - override /reward: shaped
+      - _self_
+    train:
+      timesteps: 1000
+    algo:
+      kwargs:
+        gamma: 0.98
+    <BLANKLINE>
+    """
+    defaults, dotlist = [], []
+    for o in base:
+        key, _, value = o.partition("=")
+        bare = key.lstrip("+~")
+        if key.startswith("~") or bare.split(".")[0].split("/")[0] in _TRIAL_KEYS:
+            continue
+        if bare == "experiment":
+            defaults.append(f"  - /experiment/{value}")
+        elif bare in _GROUPS:
+            defaults.append(f"  - override /{bare}: {value}")
+        else:
+            dotlist.append(f"{bare}={value}")
+    dotlist += trial_overrides(values)
+    body = OmegaConf.to_yaml(OmegaConf.from_dotlist(dotlist)) if dotlist else ""
+    lines = ["# @package _global_", header, "defaults:", *defaults, "  - _self_"]
+    return "\n".join(lines) + "\n" + body
+
+
+def _completion(records: pd.DataFrame) -> float:
+    return float((records["outcome"] == "success").mean())
+
+
+class Tuner:
+    """One study: samples trials, trains and scores them, logs each to MLflow."""
+
+    def __init__(self, args: argparse.Namespace, base: list[str], space: list[Param]) -> None:
+        self.args, self.base, self.space = args, base, space
+        self.out = Path(args.out).absolute()
+        self.client: Any = None
+        self.exp_id = ""
+        self.study_run: str | None = None
+
+    def job_overrides(self, values: dict[str, Any], seed: int, parent: str) -> list[str]:
+        return [
+            *self.base,
+            *trial_overrides(values),
+            f"seed={seed}",
+            f"eval.seed={self.args.eval_seed}",
+            f"eval.episodes={self.args.eval_episodes}",
+            f"tracking.experiment={self.args.experiment}",
+            f"tracking.parent_run={parent}",
+        ]
+
+    def check(self) -> None:
+        """Compose every job a trial could run (each key at its ends or choices) before anything is tracked."""
+        cfg = api.config([*self.base, f"tracking.experiment={self.args.experiment}"])
+        tracking.check_uri(cfg.tracking.uri)
+        for p in self.space:
+            for v in p.examples():
+                for seed in self.args.seeds:
+                    api.config(self.job_overrides({p.key: v}, seed, "check"))
+
+    def objective(self, trial: Any) -> float:
+        values = {p.key: p.suggest(trial) for p in self.space}
+        assert self.study_run is not None
+        run = self.client.create_run(
+            self.exp_id,
+            run_name=f"trial-{trial.number}",
+            tags={
+                **tracking.provenance_tags(),
+                "mlflow.parentRunId": self.study_run,
+                "uavexp.kind": "trial",
+                "uavexp.study": self.args.experiment,
+                "uavexp.trial": str(trial.number),
+            },
+        )
+        rid = run.info.run_id
+        trial.set_user_attr("mlflow_run_id", rid)
+        for k, v in values.items():
+            self.client.log_param(rid, k, v)
+        self.client.log_param(rid, "tune.seeds", ",".join(map(str, self.args.seeds)))
+        status = "FAILED"
+        try:
+            rates = []
+            for seed in self.args.seeds:
+                out_dir = self.out / "trials" / f"{trial.number:03d}" / f"s{seed}"
+                records = api.train(self.job_overrides(values, seed, rid), out_dir=out_dir)
+                rates.append(_completion(records))
+                self.client.log_metric(rid, f"tune/completion_s{seed}", rates[-1])
+            score = sum(rates) / len(rates)
+            self.client.log_metric(rid, "tune/objective", score)
+            status = "FINISHED"
+            return score
+        except KeyboardInterrupt:
+            status = "KILLED"
+            raise
+        finally:
+            self.client.set_terminated(rid, status)
+
+    def run(self) -> int:
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        cfg = api.config([*self.base, f"tracking.experiment={self.args.experiment}"])
+        self.client = tracking.connect(cfg.tracking.uri)
+        self.exp_id = tracking.experiment_id(self.client, cfg.tracking.experiment)
+        sampler = optuna.samplers.TPESampler(seed=self.args.sampler_seed)
+        study = optuna.create_study(
+            study_name=self.args.study,
+            storage=self.args.storage,
+            load_if_exists=self.args.storage is not None,
+            direction="maximize",
+            sampler=sampler,
+        )
+        run = self.client.create_run(
+            self.exp_id,
+            run_name=f"tune-{study.study_name}",
+            tags={
+                **tracking.provenance_tags(),
+                "uavexp.kind": "tune",
+                "uavexp.study": self.args.experiment,
+                "uavexp.overrides": " ".join(self.base),
+            },
+        )
+        self.study_run = run.info.run_id
+        for key, value in {
+            "tune.trials": self.args.trials,
+            "tune.seeds": ",".join(map(str, self.args.seeds)),
+            "tune.eval_seed": self.args.eval_seed,
+            "tune.eval_episodes": self.args.eval_episodes,
+            "tune.sampler_seed": self.args.sampler_seed,
+            "tune.space": ", ".join(p.key for p in self.space),
+        }.items():
+            self.client.log_param(self.study_run, key, value)
+        status = "FAILED"
+        try:
+            study.optimize(self.objective, n_trials=self.args.trials)
+            status = "FINISHED"
+        except KeyboardInterrupt:
+            status = "KILLED"
+            print(f"{PROG}: interrupted; study run {self.study_run} marked KILLED", file=sys.stderr)
+            return 130
+        finally:
+            self._finish(study, status)
+        return 0
+
+    def _finish(self, study: Any, status: str) -> None:
+        done = [t for t in study.trials if t.value is not None and not math.isnan(t.value)]
+        table = study.trials_dataframe()
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "trials.csv"
+            table.to_csv(path, index=False)
+            self.client.log_artifact(self.study_run, str(path))
+        if done:
+            best = study.best_trial
+            self.client.log_metric(self.study_run, "tune/best_objective", best.value)
+            self.client.set_tag(self.study_run, "uavexp.best_trial_run", best.user_attrs.get("mlflow_run_id", ""))
+            header = (
+                f"# Written by uavexp-tune: study {study.study_name!r}, best trial {best.number} of {len(done)}, "
+                f"mean completion {best.value:.3f}\n# on seeds {list(self.args.seeds)}, tuning worlds from "
+                f"eval.seed={self.args.eval_seed} ({self.args.eval_episodes} per obstacle count); MLflow run "
+                f"{self.study_run}.\n# Train it: uavexp-train --config-dir {self.out} +experiment=tuned"
+            )
+            target = self.out / "experiment" / "tuned.yaml"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp_target = target.with_suffix(".yaml.tmp")
+            tmp_target.write_text(best_experiment(self.base, best.params, header))
+            tmp_target.replace(target)
+            self.client.log_artifact(self.study_run, str(target))
+            print(f"best trial {best.number}: mean completion {best.value:.3f} with {best.params}")
+            print(f"best config: {target}\ntrain it: uavexp-train --config-dir {self.out} +experiment=tuned")
+        self.client.set_terminated(self.study_run, status)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Hyperparameter search with Optuna; every trial an MLflow run; the best config written out.",
+        epilog="Overrides are uavexp-train's (e.g. train.timesteps=200000 reward=shaped). "
+        "Example: uavexp-tune --trials 20 train.timesteps=200000",
+    )
+    p.add_argument("overrides", nargs="*", help="config overrides of every trial's training runs")
+    p.add_argument("--trials", type=int, default=20, help="trials to run (default 20)")
+    p.add_argument("--seeds", type=int, nargs="+", default=list(TUNE_SEEDS), help="training seeds per trial")
+    p.add_argument("--eval-seed", type=int, default=TUNE_EVAL_SEED, help="first tuning evaluation world")
+    p.add_argument("--eval-episodes", type=int, default=200, help="tuning episodes per obstacle count")
+    p.add_argument("--space", default=None, help="search space YAML (default: the shipped conf/tune/ppo.yaml)")
+    p.add_argument("--study", default=None, help="Optuna study name (default: generated)")
+    p.add_argument("--storage", default=None, help="Optuna storage URL, e.g. sqlite:///study.db (default: memory)")
+    p.add_argument("--sampler-seed", type=int, default=0, help="seed of Optuna's TPE sampler")
+    p.add_argument("--experiment", default="tune", help="MLflow experiment of the study (default: tune)")
+    p.add_argument("--out", default=None, help="output directory (default: outputs/tune/<study>)")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(sys.argv[1:] if argv is None else argv)
+    if args.trials < 1:
+        die(PROG, f"invalid --trials {args.trials}: must be >= 1")
+    if args.eval_episodes < 1:
+        die(PROG, f"invalid --eval-episodes {args.eval_episodes}: must be >= 1")
+    if len(set(args.seeds)) != len(args.seeds) or min(args.seeds) < 0:
+        die(PROG, f"invalid --seeds {args.seeds}: distinct integers >= 0")
+    if args.study is None:
+        import uuid
+
+        args.study = f"study-{uuid.uuid4().hex[:8]}"
+    if args.out is None:
+        args.out = str(Path("outputs") / "tune" / args.study)
+    try:
+        space = load_space(args.space)
+        tuner = Tuner(args, list(args.overrides), space)
+        tuner.check()
+    except ValueError as e:
+        die(PROG, _one_line(e))
+    return tuner.run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
