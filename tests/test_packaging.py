@@ -37,6 +37,10 @@ def test_wheel_ships_configs_and_experiments(tmp_path):
         "uavexp/conf/reward/paper.yaml",
         "uavexp/conf/experiment/paper_table2.yaml",
         "uavexp/conf/experiment/reward_ablation.yaml",
+        "uavexp/conf/hydra/launcher/ray.yaml",
+        "uavexp/conf/hydra/launcher/submitit_slurm.yaml",
+        "uavexp/conf/resources/default.yaml",
+        "uavexp/conf/tune/ppo.yaml",
         "uavexp/sim/core.py",
         "uavexp/cli.py",
         "uavexp/sim/planner.py",
@@ -48,5 +52,5 @@ def test_wheel_ships_configs_and_experiments(tmp_path):
     assert expected <= names, sorted(expected - names)
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry_points).decode()
-    for script in ("uavexp-train", "uavexp-eval", "uavexp-report", "uavexp-bench"):
+    for script in ("uavexp-train", "uavexp-eval", "uavexp-report", "uavexp-bench", "uavexp-tune"):
         assert script in text
