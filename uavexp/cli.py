@@ -17,6 +17,7 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import itertools
 import os
 import sys
@@ -36,7 +37,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, read_write
 
 from uavexp import tracking
-from uavexp.config import ExperimentConfig, load_typed, register_configs, to_typed
+from uavexp.config import LAUNCHER_PLUGINS, ExperimentConfig, load_typed, register_configs, to_typed
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -125,12 +126,22 @@ def compose(config_name: str, overrides: list[str], return_hydra_config: bool = 
         return hydra.compose(config_name=config_name, overrides=overrides, return_hydra_config=return_hydra_config)
 
 
+def _check_launcher(prog: str, overrides: list[str]) -> None:
+    """``hydra/launcher=ray`` (or ``submitit_*``) without its plugin: say which extra installs it."""
+    for o in overrides:
+        key, _, value = o.lstrip("+").partition("=")
+        dist = LAUNCHER_PLUGINS.get(value) if key == "hydra/launcher" else None
+        if dist is not None and importlib.util.find_spec(f"hydra_plugins.{dist.replace('-', '_')}") is None:
+            die(prog, f"invalid {key}={value}: needs {dist}; install it with: pip install -e '.[distributed]'")
+
+
 def check_command_line(prog: str, config_name: str, argv: Sequence[str]) -> None:
     """Compose and type-check every job of the command line; exit 2 with one line on the first error."""
     flags, overrides = split_argv(argv)
     if any(f in _NO_CHECK_FLAGS for f in flags):
         return
     multirun = "-m" in flags or "--multirun" in flags
+    _check_launcher(prog, overrides)
     overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
     try:
         jobs = expand_sweep(overrides) if multirun else [overrides]
