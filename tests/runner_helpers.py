@@ -59,48 +59,58 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@contextmanager
-def mlflow_server(tmp_path: Path) -> Iterator[tuple[str, str]]:
-    """A local `mlflow server` on 127.0.0.1 and a free port, backed by a temporary SQLite file: (URL, backend URI)."""
-    port = free_port()
-    backend = f"sqlite:///{tmp_path / 'server.db'}"
-    log = open(tmp_path / "server.log", "w")  # noqa: SIM115 (closed below, after the server)
-    cmd = [
-        str(BIN / "mlflow"),
-        "server",
-        "--host",
-        "127.0.0.1",
-        "--port",
-        str(port),
-        "--workers",
-        "1",
-        "--backend-store-uri",
-        backend,
-        "--artifacts-destination",
-        str(tmp_path / "server-artifacts"),
-    ]
-    server = subprocess.Popen(
-        cmd, cwd=tmp_path, env=env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
+class MlflowServer:
+    """A real ``mlflow server`` on 127.0.0.1 and a free port, in its own process group; its log in ``server.log``."""
+
+    def __init__(self, tmp: Path, backend: str, artifacts: list[str]) -> None:
+        self.tmp, self.backend = tmp, backend
+        self.url = f"http://127.0.0.1:{free_port()}"
+        port = self.url.rsplit(":", 1)[1]
+        cmd = [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", port, "--workers", "1"]
+        self.log = open(tmp / "server.log", "w")  # noqa: SIM115 (closed in stop(), after the server)
+        self.process = subprocess.Popen(
+            [*cmd, "--backend-store-uri", backend, *artifacts],
+            cwd=tmp,
+            env=env(),
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+    def log_tail(self) -> str:
+        return (self.tmp / "server.log").read_text()[-3000:]
+
+    def wait_healthy(self, timeout: float = 90) -> None:
         t0 = time.time()
         while True:
-            assert server.poll() is None, (tmp_path / "server.log").read_text()[-3000:]
-            assert time.time() - t0 < 90, "the mlflow server did not answer in 90 s"
+            assert self.process.poll() is None, self.log_tail()
+            assert time.time() - t0 < timeout, f"the mlflow server did not answer in {timeout:.0f} s"
             try:
-                with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
+                with urllib.request.urlopen(f"{self.url}/health", timeout=2) as r:
                     if r.status == 200:
-                        break
+                        return
             except OSError:
-                time.sleep(0.5)
-        yield url, backend
-    finally:
-        if server.poll() is None:
-            os.killpg(server.pid, signal.SIGTERM)  # the server and its workers: the group it leads
+                time.sleep(0.3)
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGTERM)  # the server and its workers: the group it leads
             try:
-                server.wait(timeout=20)
+                self.process.wait(timeout=20)
             except subprocess.TimeoutExpired:
-                os.killpg(server.pid, signal.SIGKILL)
-                server.wait(timeout=20)
-        log.close()
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(timeout=20)
+        self.log.close()
+
+
+@contextmanager
+def mlflow_server(tmp_path: Path) -> Iterator[tuple[str, str]]:
+    """A healthy server on a temporary SQLite file with proxied artifacts (uploaded through it): (URL, backend URI)."""
+    server = MlflowServer(
+        tmp_path, f"sqlite:///{tmp_path / 'server.db'}", ["--artifacts-destination", str(tmp_path / "server-artifacts")]
+    )
+    try:
+        server.wait_healthy()
+        yield server.url, server.backend
+    finally:
+        server.stop()

@@ -6,18 +6,14 @@
 from __future__ import annotations
 
 import os
-import signal
 import struct
-import subprocess
-import time
-import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from mlflow.tracking import MlflowClient
-from runner_helpers import BIN, QUICK, artifact_paths, env, free_port, run_cli, runs_of, uri_of
+from runner_helpers import QUICK, MlflowServer, artifact_paths, run_cli, runs_of, uri_of
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
@@ -71,16 +67,6 @@ def _png_size(path: Path) -> tuple[int, int]:
     return struct.unpack(">II", path.read_bytes()[16:24])
 
 
-def _stop(server: subprocess.Popen) -> None:
-    if server.poll() is None:
-        os.killpg(server.pid, signal.SIGTERM)  # the server and its workers: the group it leads
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait(timeout=20)
-
-
 @pytest.fixture(scope="module")
 def ui(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     """A tiny run in a SQLite store, `mlflow server` on that store, and a headless chromium: their facts and driver."""
@@ -92,24 +78,8 @@ def ui(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     uri = uri_of(tmp)
     # The schema first, so that the server and the run can open the store at once (the server takes ~10 s to start).
     MlflowClient(uri).search_experiments()
-    port = free_port()
-    log = open(tmp / "server.log", "w")  # noqa: SIM115 (closed below, after the server)
-    cmd = [
-        str(BIN / "mlflow"),
-        "server",
-        "--host",
-        "127.0.0.1",
-        "--port",
-        str(port),
-        "--workers",
-        "1",
-        "--backend-store-uri",
-        uri,
-        "--default-artifact-root",
-        (tmp / "mlartifacts").as_uri(),  # where a run into this SQLite file puts its artifacts
-        "--no-serve-artifacts",
-    ]
-    server = subprocess.Popen(cmd, cwd=tmp, env=env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    # where a run into this SQLite file puts its artifacts
+    server = MlflowServer(tmp, uri, ["--default-artifact-root", (tmp / "mlartifacts").as_uri(), "--no-serve-artifacts"])
     driver = None
     try:
         proc = run_cli("uavexp-train", [*TINY, f"tracking.uri={uri}"], tmp, timeout=240)
@@ -119,17 +89,8 @@ def ui(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
         assert run.info.artifact_uri.startswith((tmp / "mlartifacts").as_uri())
         assert FIGURE in artifact_paths(MlflowClient(uri), run_id)
         figure = Path(MlflowClient(uri).download_artifacts(run_id, FIGURE, str(tmp)))
-        url = f"http://127.0.0.1:{port}"
-        t0 = time.time()
-        while True:
-            assert server.poll() is None, (tmp / "server.log").read_text()[-3000:]
-            assert time.time() - t0 < 90, "the mlflow server did not answer in 90 s"
-            try:
-                with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                time.sleep(0.3)
+        url = server.url
+        server.wait_healthy()
         options = webdriver.ChromeOptions()
         options.binary_location = str(CHROMIUM)
         for flag in [*CHROMIUM_FLAGS, f"--user-data-dir={tmp / 'chromium-profile'}"]:
@@ -146,8 +107,7 @@ def ui(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     finally:
         if driver is not None:
             driver.quit()
-        _stop(server)
-        log.close()
+        server.stop()
 
 
 def _wait(ui: dict[str, Any], until: Any, what: str, name: str) -> Any:
