@@ -20,6 +20,20 @@ BIN = Path(sys.executable).parent
 QUICK = ["train=quick", "eval=quick", "eval.episodes=12", "eval.trajectories=2", "train.n_envs=4"]
 
 
+#: What every training run logs, whatever its figures (the concurrency, CLI and distributed tests check them).
+TRAIN_ARTIFACTS = frozenset(
+    {
+        "config.yaml",
+        "overrides.txt",
+        "model/model.zip",
+        "checkpoints/last.zip",
+        "eval/episodes.csv",
+        "eval/breakdown.csv",
+        "eval/breakdown.md",
+    }
+)
+
+
 def env() -> dict[str, str]:
     e = dict(os.environ)
     e.pop("HYDRA_FULL_ERROR", None)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 from mlflow.tracking import MlflowClient
-from runner_helpers import BIN, QUICK, artifact_paths, env, run_cli, runs_of, uri_of
+from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, run_cli, runs_of, uri_of
 
 from uavexp.agents.learned import load_model
 
@@ -52,18 +52,8 @@ def test_train_end_to_end_logs_metrics_params_and_artifacts(trained):
     assert "mlflow.source.git.commit" in tags and "version.stable-baselines3" in tags
     assert "| obstacles | episodes | completion %" in tags["mlflow.note.content"]  # the run page's description
     arts = artifact_paths(client, run_id)
-    for a in (
-        "config.yaml",
-        "overrides.txt",
-        "model/model.zip",
-        "checkpoints/last.zip",
-        "eval/episodes.csv",
-        "eval/breakdown.csv",
-        "eval/breakdown.md",
-        "figures/trajectories.png",
-        "figures/training_curves.png",
-    ):
-        assert a in arts, f"{a} missing from {sorted(arts)}"
+    want = TRAIN_ARTIFACTS | {"figures/trajectories.png", "figures/training_curves.png"}
+    assert arts >= want, f"{sorted(want - arts)} missing from {sorted(arts)}"
     local = Path(client.download_artifacts(run_id, "eval/episodes.csv", str(tmp)))
     import pandas as pd
 

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 import yaml
 from mlflow.tracking import MlflowClient
-from runner_helpers import QUICK, artifact_paths, run_cli, runs_of, uri_of
+from runner_helpers import QUICK, TRAIN_ARTIFACTS, artifact_paths, run_cli, runs_of, uri_of
 
 from uavexp.agents.learned import load_model
 
@@ -38,15 +38,6 @@ RATES = ("completion", "collision", "low_battery", "stuck")
 OUTCOME_OF = {"completion": "success", "collision": "collision", "low_battery": "low_battery", "stuck": "stuck"}
 EVAL_METRICS = {f"eval/obstacles_{n}/{r}_rate{s}" for n in OBSTACLES for r in RATES for s in ("", "_lo", "_hi")} | {
     f"eval/obstacles_{n}/mean_path_length_m" for n in OBSTACLES
-}
-ARTIFACTS = {
-    "config.yaml",
-    "overrides.txt",
-    "model/model.zip",
-    "checkpoints/last.zip",
-    "eval/episodes.csv",
-    "eval/breakdown.csv",
-    "eval/breakdown.md",
 }
 
 
@@ -86,7 +77,7 @@ def _check_sweep(uri: str, tmp: Path) -> list:
         assert m["time/total_timesteps"] >= TIMESTEPS
         assert c.data.params["train.torch_threads_used"] == "1"
         arts = artifact_paths(client, run_id)
-        assert arts >= ARTIFACTS, sorted(ARTIFACTS - arts)
+        assert arts >= TRAIN_ARTIFACTS, sorted(TRAIN_ARTIFACTS - arts)
         got = {}
         for a in ("config.yaml", "eval/episodes.csv", "eval/breakdown.csv", "model/model.zip"):
             dst = tmp / "downloads" / run_id / a.replace("/", "_")

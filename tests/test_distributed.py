@@ -18,14 +18,13 @@ import pandas as pd
 import pytest
 import yaml
 from mlflow.tracking import MlflowClient
-from runner_helpers import BIN, QUICK, artifact_paths, env, free_port, run_cli, runs_of, uri_of
+from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, free_port, run_cli, runs_of, uri_of
 
 from uavexp import api
 from uavexp.cli import compose, expand_sweep
 from uavexp.tune import best_experiment, load_space
 
 TINY = [*QUICK, "train.n_envs=2", "train.timesteps=256", "eval.episodes=2", "eval.trajectories=0", "render.episodes=0"]
-JOB_ARTIFACTS = {"config.yaml", "model/model.zip", "eval/episodes.csv", "eval/breakdown.md"}
 
 
 # ---------------------------------------------------------------------------------------------- fast
@@ -111,7 +110,7 @@ def _check_children(url: str, tmp: Path, n: int, threads: str) -> list:
         assert {"eval/obstacles_0/completion_rate", "eval/obstacles_10/stuck_rate"} <= set(c.data.metrics)
         assert c.data.params["train.torch_threads_used"] == threads
         assert c.info.artifact_uri.startswith("mlflow-artifacts:")  # uploaded through the server
-        assert artifact_paths(client, c.info.run_id) >= JOB_ARTIFACTS
+        assert artifact_paths(client, c.info.run_id) >= TRAIN_ARTIFACTS
         dst = tmp / "dl" / c.info.run_id
         dst.mkdir(parents=True)
         records = pd.read_csv(client.download_artifacts(c.info.run_id, "eval/episodes.csv", str(dst)))
