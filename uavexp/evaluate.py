@@ -19,8 +19,10 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import sys
 from collections.abc import Iterable, Sequence
 from typing import Any, Protocol
 
@@ -72,7 +74,13 @@ def run_episodes(
 
     ``shortest_paths`` adds ``shortest_path_m``, the oracle's planned path length
     (charging detour included; NaN where the episode is infeasible), for SPL.
+
+    An SB3 actor-critic model (or a shipped policy) acting deterministically is
+    run through :func:`~uavexp.agents.learned.deterministic_actor` on the slots
+    still flying only: the same actions as its ``predict``, cheaper.
     """
+    from uavexp.agents.oracle import plan_episode
+
     seeds = [int(s) for s in seeds]
     # Rewards are not recorded: the geodesic distance fields would only cost time.
     cfg = dataclasses.replace(
@@ -99,8 +107,6 @@ def run_episodes(
             start["d_start_cs"][take] = np.linalg.norm(sim.cs[take] - sim.pos[take], axis=1)
             start["d_cs_target"][take] = np.linalg.norm(sim.target[take] - sim.cs[take], axis=1)
             if shortest_paths:
-                from uavexp.agents.oracle import plan_episode
-
                 for i in take:
                     plan = plan_episode(sim, i)
                     shortest[i] = plan.moves * sim.world.stride_m if plan.feasible else np.nan
@@ -112,38 +118,50 @@ def run_episodes(
 
     obs = np.zeros((b, sim.obs_dim), dtype=np.float32)
     obs = fill(np.arange(b))
+    actor = None
+    threads: Any = contextlib.nullcontext()
+    if deterministic and "stable_baselines3" in sys.modules:  # else the policy is no SB3 model
+        from uavexp.agents.learned import deterministic_actor, torch_threads
+
+        actor = deterministic_actor(policy)
+        threads = torch_threads(1) if actor is not None else threads
     limit = max_batch_steps or (len(seeds) // b + 2) * (sim.max_steps + 1)
-    for _ in range(limit):
-        active = slot_seed >= 0
-        if not active.any():
-            break
-        actions, _ = policy.predict(obs, deterministic=deterministic)
-        actions = np.where(active, np.asarray(actions).reshape(b), HOVER)
-        res = sim.step(actions)
-        obs = res.obs
-        done = np.flatnonzero((res.terminated | res.truncated) & active)
-        for i in done:
-            records.append(
-                {
-                    "episode_seed": int(slot_seed[i]),
-                    "obstacles": n_obstacles,
-                    "outcome": OUTCOMES[int(res.outcome[i])],
-                    "steps": int(sim.steps[i]),
-                    "path_length_m": float(sim.distance_m[i]),
-                    "energy_used_j": float(sim.energy_used_j[i]),
-                    "charges": int(sim.charges[i]),
-                    "initial_battery": float(start["battery"][i]),
-                    "d_start_target_m": float(start["d_start_target"][i]),
-                    "d_start_cs_m": float(start["d_start_cs"][i]),
-                    "d_cs_target_m": float(start["d_cs_target"][i]),
-                }
-            )
-            if shortest_paths:
-                records[-1]["shortest_path_m"] = float(shortest[i])
-        if done.size:
-            obs = fill(done)
-    else:
-        raise RuntimeError("evaluation did not finish; an episode exceeded its step limit")
+    with threads:  # the one-thread choice of torch_threads
+        for _ in range(limit):
+            active = slot_seed >= 0
+            if not active.any():
+                break
+            if actor is not None:
+                actions = np.full(b, HOVER, dtype=np.int64)
+                actions[active] = actor(obs[active])
+            else:
+                actions, _ = policy.predict(obs, deterministic=deterministic)
+                actions = np.where(active, np.asarray(actions).reshape(b), HOVER)
+            res = sim.step(actions)
+            obs = res.obs
+            done = np.flatnonzero((res.terminated | res.truncated) & active)
+            for i in done:
+                records.append(
+                    {
+                        "episode_seed": int(slot_seed[i]),
+                        "obstacles": n_obstacles,
+                        "outcome": OUTCOMES[int(res.outcome[i])],
+                        "steps": int(sim.steps[i]),
+                        "path_length_m": float(sim.distance_m[i]),
+                        "energy_used_j": float(sim.energy_used_j[i]),
+                        "charges": int(sim.charges[i]),
+                        "initial_battery": float(start["battery"][i]),
+                        "d_start_target_m": float(start["d_start_target"][i]),
+                        "d_start_cs_m": float(start["d_start_cs"][i]),
+                        "d_cs_target_m": float(start["d_cs_target"][i]),
+                    }
+                )
+                if shortest_paths:
+                    records[-1]["shortest_path_m"] = float(shortest[i])
+            if done.size:
+                obs = fill(done)
+        else:
+            raise RuntimeError("evaluation did not finish; an episode exceeded its step limit")
     return pd.DataFrame.from_records(records).sort_values("episode_seed", kind="stable").reset_index(drop=True)
 
 

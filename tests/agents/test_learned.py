@@ -62,3 +62,79 @@ def test_eval_of_a_model_for_another_observation_refuses_before_running(model_zi
     proc = run_cli("uavexp-eval", args, tmp_path)
     assert proc.returncode == 2 and "(28,)" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "mlflow.db").exists()
+
+
+# ------------------------------------------------------------------ fast paths: the same numbers as SB3's
+def _policy_params(model):
+    return [p.detach().clone() for p in model.policy.parameters()]
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"policy_kwargs": {"net_arch": [128, 128]}}, {"policy_kwargs": {"net_arch": [32], "activation_fn": "relu"}}],
+    ids=["default", "128x128", "relu"],
+)
+def test_the_deterministic_actor_gives_the_actions_of_predict(kwargs):
+    import numpy as np
+    import torch
+
+    from uavexp.agents.learned import deterministic_actor
+
+    if kwargs.get("policy_kwargs", {}).get("activation_fn") == "relu":
+        kwargs = {"policy_kwargs": {"net_arch": [32], "activation_fn": torch.nn.ReLU}}
+    env = UAVNavVecEnv(2, observation="lookahead")
+    model = make_model(AlgoConfig(name="ppo", kwargs={"n_steps": 16, **kwargs}), env, seed=0)
+    actor = deterministic_actor(model)
+    assert actor is not None
+    rng = np.random.default_rng(0)
+    for b in (1, 7, 500):
+        # Wide logits make near-ties between actions likely: the normalisation and softmax must match too.
+        obs = (rng.normal(size=(b, env.observation_space.shape[0])) * 50).astype(np.float32)
+        expected, _ = model.predict(obs, deterministic=True)
+        assert np.array_equal(actor(obs), expected)
+
+
+def test_the_deterministic_actor_is_none_where_predict_could_differ():
+    from uavexp.agents.learned import deterministic_actor
+
+    assert deterministic_actor(make_model(AlgoConfig(name="dqn"), UAVNavVecEnv(1), seed=0)) is None
+    assert deterministic_actor(object()) is None
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c"])
+def test_the_fast_rollouts_and_foreach_optimizer_train_bit_for_bit_as_sb3(algo):
+    import torch
+
+    from uavexp.config import algo_class
+
+    def trained(make):
+        model = make()  # seeds torch's global generator, which learn() then draws from: build and train in turn
+        model.env.seed(0)
+        model.learn(4 * 32 * 3)
+        return model
+
+    kwargs = {"n_steps": 32, "seed": 3, "device": "cpu", "verbose": 0}
+    reference = trained(lambda: algo_class(algo)("MlpPolicy", UAVNavVecEnv(4, observation="lookahead"), **kwargs))
+    fast = trained(
+        lambda: make_model(AlgoConfig(name=algo, kwargs={"n_steps": 32}), UAVNavVecEnv(4, observation="lookahead"), 3)
+    )
+    assert "forward" in vars(fast.policy) and "forward" not in vars(reference.policy)
+    assert all(g["foreach"] for g in fast.policy.optimizer.param_groups)
+    assert all(torch.equal(a, b) for a, b in zip(_policy_params(reference), _policy_params(fast)))
+
+
+def test_evaluation_with_the_deterministic_actor_equals_evaluation_with_predict():
+    from uavexp.evaluate import run_episodes
+    from uavexp.sim import make_config
+
+    cfg = make_config(observation="lookahead", selector={"metric": "planner"})
+    model = make_model(AlgoConfig(name="ppo", kwargs={"n_steps": 16}), UAVNavVecEnv(2, config=cfg), seed=1)
+
+    class PredictOnly:  # no fast path: SB3's predict on every slot
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return model.predict(obs, deterministic=deterministic)
+
+    seeds = range(5_000, 5_030)
+    fast = run_episodes(model, cfg, 5, seeds, batch_size=8)
+    slow = run_episodes(PredictOnly(), cfg, 5, seeds, batch_size=8)
+    assert fast.equals(slow)

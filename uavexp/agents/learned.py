@@ -6,10 +6,15 @@ SB3 model zips contain pickles: load them only from sources you trust.
 from __future__ import annotations
 
 import zipfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.distributions import CategoricalDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv
 
 from uavexp.config import AlgoConfig, algo_class
@@ -18,7 +23,20 @@ from uavexp.config import AlgoConfig, algo_class
 def make_model(cfg: AlgoConfig, env: VecEnv, seed: int, device: str = "cpu") -> BaseAlgorithm:
     """A fresh SB3 model; ``cfg.kwargs`` go to its constructor (SB3 defaults otherwise)."""
     kwargs: dict[str, Any] = dict(cfg.kwargs)
-    return algo_class(cfg.name)(cfg.policy, env, seed=seed, device=device, verbose=0, **kwargs)
+    model = algo_class(cfg.name)(cfg.policy, env, seed=seed, device=device, verbose=0, **kwargs)
+    speed_up(model)
+    return model
+
+
+def speed_up(model: BaseAlgorithm) -> None:
+    """Faster training with bit-identical results: the rollout forward of :func:`fast_rollouts`, and the
+    optimizer's multi-tensor (``foreach``) step where the config left it unset (torch uses it on GPUs only
+    by default; on the CPU its updates are the same, measured bit for bit in tests/agents/test_learned.py)."""
+    fast_rollouts(model)
+    optimizer = getattr(model.policy, "optimizer", None)
+    for group in getattr(optimizer, "param_groups", []):
+        if "foreach" in group and group["foreach"] is None and not group.get("fused"):
+            group["foreach"] = True
 
 
 def load_model(
@@ -64,4 +82,167 @@ def load_model(
         )
     if env is not None:
         model.set_env(env)
+        speed_up(model)
     return model
+
+
+def _layers_as_functions(seq: Any) -> Callable[[Any], Any] | None:
+    """A ``Sequential`` of ``Linear``, ``Tanh`` and ``ReLU`` modules as the torch calls their ``forward`` makes,
+    without the per-module call overhead; None for anything else (or modules with hooks)."""
+    import torch as th
+    import torch.nn.functional as F
+    from torch import nn
+
+    if type(seq) is not nn.Sequential:
+        return None
+    steps: list[Callable[[Any], Any]] = []
+    for m in [seq, *seq]:
+        if m._forward_hooks or m._forward_pre_hooks or m._backward_hooks:
+            return None
+    for m in seq:
+        if type(m) is nn.Linear:
+            steps.append(lambda x, w=m.weight, b=m.bias: F.linear(x, w, b))
+        elif type(m) is nn.Tanh:
+            steps.append(th.tanh)
+        elif type(m) is nn.ReLU and not m.inplace:
+            steps.append(th.relu)
+        else:
+            return None
+
+    def run(x: Any) -> Any:
+        for f in steps:
+            x = f(x)
+        return x
+
+    return run
+
+
+def _fast_parts(net: Any) -> tuple[Callable[[Any], Any], Callable[[Any], Any], Callable[[Any], Any]] | None:
+    """Features, actor latent and action logits of an SB3 actor-critic policy with discrete actions, as functions
+    that make the same torch calls as its modules; None where the policy is of another kind."""
+    from gymnasium import spaces
+    from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
+    from torch import nn
+
+    cls = type(net)
+    if (
+        not isinstance(net, ActorCriticPolicy)
+        or not isinstance(net.action_dist, CategoricalDistribution)
+        or cls.predict is not BasePolicy.predict
+        or cls._predict is not ActorCriticPolicy._predict
+        or cls.forward is not ActorCriticPolicy.forward
+        or cls.get_distribution is not ActorCriticPolicy.get_distribution
+        or cls._get_action_dist_from_latent is not ActorCriticPolicy._get_action_dist_from_latent
+        or cls.extract_features is not ActorCriticPolicy.extract_features
+        or type(net.mlp_extractor) is not MlpExtractor
+        or net.device.type != "cpu"
+    ):
+        return None
+    actor = _layers_as_functions(net.mlp_extractor.policy_net)
+    action = _layers_as_functions(nn.Sequential(net.action_net))
+    if actor is None or action is None:
+        return None
+    space, extractor = net.observation_space, net.pi_features_extractor
+    if type(extractor) is FlattenExtractor and isinstance(space, spaces.Box) and len(space.shape) == 1:
+        # preprocess_obs of a Box is .float(); flattening (B, D) leaves it as it is.
+        def features(x: Any) -> Any:
+            return x.float()
+    else:
+
+        def features(x: Any) -> Any:
+            return BaseModel.extract_features(net, x, extractor)
+
+    return features, actor, action
+
+
+def deterministic_actor(policy: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The deterministic actions of an SB3 actor-critic model with discrete actions, as a plain function.
+
+    ``actor(obs)`` for (B, obs_dim) observations returns what ``policy.predict(obs, deterministic=True)[0]``
+    returns, by the same torch operations on the same weights (features, actor network, action logits, the
+    normalisation and softmax of torch's categorical distribution, argmax), under ``torch.inference_mode``,
+    without SB3's per-call checks, module calls and distribution objects. ``policy`` is an SB3 model or a
+    shipped policy (which holds one as ``.model``); None when it is neither or when its predict could differ
+    (another distribution or network, an overridden method): use ``policy.predict`` then.
+    """
+    import torch as th
+    import torch.nn.functional as F
+
+    from uavexp.policies import ShippedPolicy
+
+    model = policy.model if isinstance(policy, ShippedPolicy) else policy
+    if not isinstance(model, BaseAlgorithm) or type(model).predict is not BaseAlgorithm.predict:
+        return None
+    net = model.policy
+    parts = _fast_parts(net)
+    if parts is None:
+        return None
+    features, latent, action = parts
+    shape = net.observation_space.shape
+
+    def actor(obs: np.ndarray) -> np.ndarray:
+        net.set_training_mode(False)
+        with th.inference_mode():
+            logits = action(latent(features(th.as_tensor(np.asarray(obs).reshape((-1, *shape))))))
+            if th.isnan(logits).any():  # torch's Categorical refuses these: let SB3 raise its error
+                return model.predict(obs, deterministic=True)[0]
+            # Categorical(logits=...): normalised logits and their softmax; SB3's mode: the argmax.
+            probs = F.softmax(logits - logits.logsumexp(dim=-1, keepdim=True), dim=-1)
+            return th.argmax(probs, dim=1).numpy()
+
+    return actor
+
+
+def fast_rollouts(model: BaseAlgorithm) -> bool:
+    """Replace the rollout forward of an SB3 actor-critic model (discrete actions) by the same torch calls
+    without module and distribution overhead: the same actions (the same ``torch.multinomial`` draw on the
+    same probabilities), values and log-probabilities, so training is unchanged, only faster. False (and
+    nothing changed) where the policy is of another kind."""
+    import torch as th
+    import torch.nn.functional as F
+
+    net = model.policy
+    parts = _fast_parts(net)
+    if parts is None or not net.share_features_extractor:
+        return False
+    critic = _layers_as_functions(net.mlp_extractor.value_net)
+    value = _layers_as_functions(th.nn.Sequential(net.value_net))
+    if critic is None or value is None:
+        return False
+    features, latent_pi, action = parts
+    reference = ActorCriticPolicy.forward.__get__(net)
+
+    def forward(obs: Any, deterministic: bool = False) -> tuple[Any, Any, Any]:
+        x = features(obs)
+        logits = action(latent_pi(x))
+        if deterministic or th.is_grad_enabled() or th.isnan(logits).any():
+            return reference(obs, deterministic)
+        values = value(critic(x))
+        # torch.distributions.Categorical(logits=...): normalise; sample() draws from softmax(logits).
+        logits = logits - logits.logsumexp(dim=-1, keepdim=True)
+        actions = th.multinomial(F.softmax(logits, dim=-1), 1, True).T.reshape(-1)
+        log_prob = logits.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
+        return actions.reshape((-1, *net.action_space.shape)), values, log_prob
+
+    net.forward = forward
+    return True
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Torch's intra-op threads set to ``n`` for the duration, then restored.
+
+    Evaluation runs its per-step forward with one thread (``uavexp.evaluate``): on this project's
+    2-core machine two threads were 1.5x faster per batch of 500 when nothing else ran, and 20 to 50
+    times slower when another process was busy on a core (BENCHMARKS.md).
+    """
+    import torch as th
+
+    before = th.get_num_threads()
+    if before != n:
+        th.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if th.get_num_threads() != before:
+            th.set_num_threads(before)
