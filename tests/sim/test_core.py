@@ -520,6 +520,42 @@ def test_batch_worlds_evolve_like_single_worlds():
     assert not alive.all()
 
 
+@pytest.mark.parametrize("selector", ["planner", "euclidean"])
+@pytest.mark.parametrize("n_obstacles", [0, 10, 40])
+def test_collisions_from_the_lookahead_bits_equal_the_segment_test(selector, n_obstacles):
+    # The step takes its collision from the lookahead observation's touch bits; a twin sim is made to run the
+    # segment test every step (its bits marked stale). Both must give the same numbers, resets included.
+    cfg = make_config(n_obstacles=n_obstacles, observation="lookahead", selector={"metric": selector}, max_steps=80)
+    n = 24
+    sims = [BatchSim(cfg, n) for _ in range(2)]
+    for sim in sims:
+        sim.reset_worlds(range(n), rngs=[np.random.default_rng(i) for i in range(n)])
+    rng = np.random.default_rng(n_obstacles)
+    hits = 0
+    for _ in range(400):
+        a = rng.choice(7, size=n, p=[0.1, 0.25, 0.2, 0.1, 0.15, 0.1, 0.1])
+        sims[1]._touch_boxes = None
+        fast, ref = (sim.step(a) for sim in sims)
+        for k in ("obs", "reward", "terminated", "truncated", "outcome"):
+            np.testing.assert_array_equal(getattr(fast, k), getattr(ref, k))
+        hits += int((fast.outcome == 2).sum())
+        done = np.flatnonzero(fast.terminated | fast.truncated)
+        if done.size:
+            np.testing.assert_array_equal(*(sim.reset_worlds(done) for sim in sims))
+    assert n_obstacles == 0 or hits > 10
+
+
+def test_a_position_written_from_outside_is_tested_for_collision_not_taken_from_stale_bits():
+    cfg = make_config(n_obstacles=1, observation="lookahead", selector={"metric": "planner"})
+    sim = BatchSim(cfg, 1)
+    scenario = {"start": [50, 500, 20], "target": [900, 500, 20], "charging_station": [50, 900, 20],
+                "obstacles": [WALL], "battery": 1.0}  # fmt: skip
+    sim.reset_worlds([0], rngs=[np.random.default_rng(0)], scenarios=[parse_scenario(scenario, cfg.world)])
+    assert not sim.step(np.array([FORWARD])).terminated[0]  # 60 m from the wall: no touch
+    sim.pos[0] = [95.0, 500.0, 20.0]  # 5 m before it
+    assert OUTCOMES[sim.step(np.array([FORWARD])).outcome[0]] == "collision"
+
+
 def test_step_rejects_bad_actions():
     sim = BatchSim(make_config(), 2)
     sim.reset_worlds(range(2), rngs=[np.random.default_rng(0), np.random.default_rng(1)])

@@ -218,3 +218,70 @@ def test_general_segments_match_sampling(obstacle, p0, p1):
         dy = np.maximum(np.maximum(b[1] - pts[:, 1], pts[:, 1] - b[3]), 0)
         dz = np.maximum(pts[:, 2] - b[4], 0)
         assert np.min(np.maximum(np.maximum(dx, dy), dz)) <= step + 1e-6
+
+
+def _ray_distances_before(origins, directions, cols, r_max):
+    """ray_distances as it was before it shared its slab arithmetic with the segment test (the reference)."""
+    n_rays = directions.shape[0]
+    n, b = cols.shape[1], cols.shape[2]
+    if n == 0:
+        return np.full((b, n_rays), float(r_max))
+    half = n_rays // 2 if n_rays % 2 == 0 else n_rays
+    inv = 1.0 / np.where(directions[:half] == 0.0, 1e-300, directions[:half])
+    ix, iy = inv[:, 0, None], inv[:, 1, None]
+    ox, oy = origins[:, 0], origins[:, 1]
+    x0 = (cols[0] - (ox + 1e-9))[:, None, :] * ix
+    x1 = (cols[2] - (ox - 1e-9))[:, None, :] * ix
+    y0 = (cols[1] - (oy + 1e-9))[:, None, :] * iy
+    y1 = (cols[3] - (oy - 1e-9))[:, None, :] * iy
+    near = np.maximum(np.minimum(x0, x1), np.minimum(y0, y1))
+    far = np.minimum(np.maximum(x0, x1), np.maximum(y0, y1))
+    shorter = (cols[4] <= origins[:, 2])[:, None, :]
+    fwd = np.maximum(near, 0.0)
+    np.copyto(fwd, r_max, where=(far < fwd) | shorter)
+    out = fwd.min(axis=0)
+    if half != n_rays:
+        bwd = np.maximum(-far, 0.0)
+        np.copyto(bwd, r_max, where=(-near < bwd) | shorter)
+        out = np.concatenate([out, bwd.min(axis=0)], axis=0)
+    return np.ascontiguousarray(np.minimum(out, r_max).T)
+
+
+@pytest.mark.parametrize("b", [64, 400])  # one slab array, and two passes (FUSED_MAX)
+@pytest.mark.parametrize("n_rays", [16, 7, 2])
+@pytest.mark.parametrize("n_boxes", [0, 1, 6])
+def test_sensors_and_touches_equal_the_ray_and_segment_functions_bit_for_bit(n_rays, n_boxes, b):
+    from uavexp.sim.core import MOVES
+    from uavexp.sim.geometry import ray_inverse, sensors_and_touches
+
+    rng = np.random.default_rng(n_rays * 10 + n_boxes)
+    # Integer coordinates put many origins exactly on faces, edges and roofs, where EPS decides.
+    parts = [
+        rng.integers(0, 80, (b, n_boxes, 2)),
+        rng.integers(1, 30, (b, n_boxes, 2)),
+        rng.integers(1, 40, (b, n_boxes, 1)),
+    ]
+    obstacles = np.concatenate(parts, axis=-1).astype(float)
+    cols = columns(np.stack([to_boxes(o) for o in obstacles])) if n_boxes else np.zeros((5, 0, b))
+    origins = rng.integers(0, 100, (b, 3)).astype(float)
+    if n_boxes:  # half of the worlds start on, or a stride or half a stride before, a face of their first box
+        h = b // 2
+        origins[:h, 0] = obstacles[:h, 0, 0] - rng.choice([0.0, 5.0, 10.0], h)
+        origins[:h, 1] = obstacles[:h, 0, 1] + rng.choice([0.0, 1.0], h)
+        origins[:h, 2] = np.minimum(obstacles[:h, 0, 4], rng.integers(0, 40, h))
+    origins[::3] += rng.uniform(-1e-9, 1e-9, origins[::3].shape) * rng.integers(0, 2, (len(origins[::3]), 1))
+    low, high = np.zeros(3), np.full(3, 100.0)
+    ends = np.minimum(np.maximum(origins[:, None, :] + MOVES[None] * 10.0, low), high).transpose(1, 0, 2)
+    ends = np.concatenate([ends, rng.uniform(0, 100, (3, b, 3))])  # and some oblique segments
+    directions = ray_directions(n_rays)
+    expected_rays = _ray_distances_before(origins, directions, cols, 30.0)
+    expected_touch = segment_hits_boxes(np.broadcast_to(origins, ends.shape), ends, cols).any(axis=0)
+    for inv in (None, ray_inverse(directions)):
+        rays, touch = sensors_and_touches(origins, directions, cols, 30.0, ends, inv)
+        np.testing.assert_array_equal(rays, expected_rays)
+        np.testing.assert_array_equal(touch, expected_touch)
+        np.testing.assert_array_equal(ray_distances(origins, directions, cols, 30.0, inv), expected_rays)
+        assert sensors_and_touches(origins, directions, cols, 30.0, None, inv)[1] is None
+    np.testing.assert_array_equal(segment_hits_boxes(origins, ends, cols), segment_hits_boxes(
+        np.broadcast_to(origins, ends.shape), ends, cols))  # fmt: skip
+    assert n_boxes == 0 or 0 < expected_touch.sum() < expected_touch.size

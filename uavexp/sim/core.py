@@ -30,7 +30,7 @@ import numpy as np
 
 from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
-from uavexp.sim.geometry import PAD_HEIGHT, ray_directions, ray_distances, segment_hits_boxes
+from uavexp.sim.geometry import PAD_HEIGHT, ray_directions, ray_inverse, segment_hits_boxes, sensors_and_touches
 from uavexp.sim.planner import GoalDistances, moves_lower_bound, plan_task
 from uavexp.sim.reward import RewardFunction, StepEvents
 from uavexp.sim.world import Scenario, sample_scenario
@@ -89,6 +89,7 @@ class BatchSim:
         self.reward_fn = RewardFunction(config.reward)
         self.max_steps = w.episode_steps
         self.directions = ray_directions(w.n_rays)
+        self._ray_inv = ray_inverse(self.directions)
         self.low = np.array([0.0, 0.0, w.h_min_m])
         self.high = np.array([w.size_m, w.size_m, w.h_max_m])
         self.layout = observation_layout(w.observation, w.n_rays)
@@ -127,6 +128,12 @@ class BatchSim:
         self._drain = np.where(np.arange(N_ACTIONS) == HOVER, self.energy.hover_energy_j, self.energy.move_energy_j)
         self._drain[UP] += self.energy.climb_extra_w * self.energy.dt_s
         self._range_per_joule = float(self.energy.reachable_distance_m(1.0))
+        #: The lookahead observation's box-touch bits of every action (hover too) at the positions in
+        #: ``_touch_pos``, for ``_touch_boxes``: the next step's collision test is the bit of its action.
+        self._touch = np.zeros((b, N_ACTIONS), dtype=bool)
+        self._touch_pos = np.full((b, 3), np.nan)
+        self._touch_boxes: np.ndarray | None = None
+        self._rows = np.arange(b)
 
     # ----------------------------------------------------------------- bounds
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -209,8 +216,7 @@ class BatchSim:
         else:
             goal = np.where(task[:, None], self.target[idx], self.cs[idx])
             self._d_goal[idx] = _norm(goal - self.pos[idx])
-        sensors = ray_distances(self.pos[idx], self.directions, self.boxes[:, :, idx], self.world.r_fov_m)
-        return self._observe(idx, sensors)
+        return self._observe(idx, *self._sense(idx))
 
     # --------------------------------------------------------------- selector
     def _task_rule(
@@ -257,7 +263,24 @@ class BatchSim:
         return self.battery_j <= (lb - 1.0) * self.energy.move_energy_j
 
     # ------------------------------------------------------------ observation
-    def _observe(self, sel: np.ndarray | slice, sensors_m: np.ndarray) -> np.ndarray:
+    def _sense(self, sel: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Range readings of worlds ``sel`` (B', R); with the lookahead observation also where each action
+        would end (B', 7, 3), as step() computes it, and whether its segment touches a box (B', 7)."""
+        w = self.world
+        pos = self.pos[sel]
+        cols = self.boxes[:, :, sel]
+        if w.observation != "lookahead":
+            return sensors_and_touches(pos, self.directions, cols, w.r_fov_m, None, self._ray_inv)[0], None, None
+        # Hover's (zero-length) segment is tested too: with the moves' bits it is the next step's collision test.
+        ends = np.minimum(np.maximum(pos[:, None, :] + self._moves[None], self.low), self.high)
+        sensors, touch = sensors_and_touches(
+            pos, self.directions, cols, w.r_fov_m, ends.transpose(1, 0, 2), self._ray_inv
+        )
+        return sensors, touch.T, ends
+
+    def _observe(
+        self, sel: np.ndarray | slice, sensors_m: np.ndarray, touch: np.ndarray | None, ends: np.ndarray | None
+    ) -> np.ndarray:
         w = self.world
         pos = self.pos[sel]
         obs = np.empty((pos.shape[0], self.obs_dim), dtype=np.float32)
@@ -273,24 +296,32 @@ class BatchSim:
             # The current goal's offset resolved at metre scale near it: the last strides need it.
             task = self.task_target[sel]
             goal = np.where(task[:, None], self.target[sel], self.cs[sel])
-            np.clip((goal - pos) * (1.0 / w.near_field_m), -1.0, 1.0, out=obs[:, r + 9 : r + 12], casting="unsafe")
+            # np.clip's value, without its Python wrapper's cost.
+            near = np.maximum((goal - pos) * (1.0 / w.near_field_m), -1.0)
+            np.minimum(near, 1.0, out=obs[:, r + 9 : r + 12], casting="unsafe")
         if w.observation == "lookahead":
+            assert touch is not None and ends is not None  # from _sense
             # Per move action, how far outside the goal sphere it would end, in strides (<= 0: it arrives).
-            after = np.minimum(np.maximum(pos[:, None, :] + self._moves[None, :HOVER], self.low), self.high)
-            gap = np.sqrt(((after - goal[:, None, :]) ** 2).sum(axis=2)) - w.goal_radius_m
-            np.clip(gap * (1.0 / w.stride_m), -1.0, 1.0, out=obs[:, r + 12 : r + 18], casting="unsafe")
+            gap = np.sqrt(((ends[:, :HOVER] - goal[:, None, :]) ** 2).sum(axis=2)) - w.goal_radius_m
+            np.minimum(np.maximum(gap * (1.0 / w.stride_m), -1.0), 1.0, out=obs[:, r + 12 : r + 18], casting="unsafe")
             # Per move action, whether its segment would touch a box (a bump sensor one stride out, up and down too).
-            if self.boxes.shape[1]:
-                starts = np.broadcast_to(pos, (HOVER, *pos.shape))
-                hits = segment_hits_boxes(starts, after.transpose(1, 0, 2), self.boxes[:, :, sel]).any(axis=0)
-                obs[:, r + 18 : r + 24] = hits.T
-            else:
-                obs[:, r + 18 : r + 24] = 0.0
+            obs[:, r + 18 : r + 24] = touch[:, :HOVER]
+            self._touch[sel] = touch
+            self._touch_pos[sel] = pos
+            if isinstance(sel, slice):  # every world: the bits are for these boxes
+                self._touch_boxes = self.boxes
         return obs
+
+    def _collisions(self, old: np.ndarray, new: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Whether each world's move old -> new touches a box: the lookahead's bit of the action where it was
+        computed for these positions and boxes (the same segment test on the same numbers), else the test."""
+        if self._touch_boxes is self.boxes and (self._touch_pos == old).all():  # NaN rows (never seen): never
+            return self._touch[self._rows, a]
+        return segment_hits_boxes(old, new, self.boxes).any(axis=0)
 
     def observe(self) -> np.ndarray:
         """Observations of all worlds, (B, obs_dim) float32."""
-        return self._observe(slice(None), ray_distances(self.pos, self.directions, self.boxes, self.world.r_fov_m))
+        return self._observe(slice(None), *self._sense(slice(None)))
 
     # ------------------------------------------------------------------- step
     def _check_actions(self, actions: np.ndarray) -> np.ndarray:
@@ -323,7 +354,10 @@ class BatchSim:
         new = np.minimum(np.maximum(old + self._moves[a], self.low), self.high)
         self.distance_m += np.abs(new - old).sum(axis=1)
         if self._planner:  # eq. (9)'s line of sight is not needed
-            collided, blocked = segment_hits_boxes(old, new, self.boxes).any(axis=0), None
+            collided, blocked = self._collisions(old, new, a), None
+        elif self._touch_boxes is self.boxes:
+            collided = self._collisions(old, new, a)
+            blocked = segment_hits_boxes(new, self.target, self.boxes).any(axis=0)
         else:
             # One batched test for the move (old -> new) and the line of sight (new -> target).
             hits = segment_hits_boxes(np.stack([old, new]), np.stack([new, self.target]), self.boxes).any(axis=0)
@@ -356,11 +390,15 @@ class BatchSim:
         # 8. step limit
         self.steps += 1
         truncated = (self.steps >= self.max_steps) & ~terminated
-        self.outcome = outcome = (
-            success * SUCCESS + collided * COLLISION + low_battery * LOW_BATTERY + truncated * STUCK
-        ).astype(np.int8)
+        # The four flags exclude each other: each world gets the code of the one it has, if any.
+        outcome = np.where(success, np.int8(SUCCESS), np.int8(RUNNING))
+        outcome[collided] = COLLISION
+        outcome[low_battery] = LOW_BATTERY
+        outcome[truncated] = STUCK
+        self.outcome = outcome
 
-        sensors = ray_distances(new, self.directions, self.boxes, w.r_fov_m)
+        sensed = self._sense(slice(None))
+        sensors = sensed[0]
         geo = self._geodesic
         events = StepEvents(
             d_goal_before=self._d_goal,
@@ -375,7 +413,7 @@ class BatchSim:
         reward = self.reward_fn(events)
         self._d_goal = np.where(self.task_target, d_t, d_cs) if geo is None else geo(new, self.task_target)
         return StepResult(
-            obs=self._observe(slice(None), sensors),
+            obs=self._observe(slice(None), *sensed),
             reward=reward,
             terminated=terminated,
             truncated=truncated,

@@ -30,6 +30,9 @@ _TINY = 1e-300
 #: ray lying exactly on a face (a 0 direction component) still counts as
 #: touching the closed box.
 EPS = 1e-9
+#: :func:`sensors_and_touches` shares one slab array between rays and segments up to this many entries
+#: (boxes x (rays + segments) x worlds), and computes them apart beyond (measured in BENCHMARKS.md).
+FUSED_MAX = 1 << 14
 
 
 def to_boxes(obstacles: np.ndarray) -> np.ndarray:
@@ -55,12 +58,13 @@ def points_in_boxes(points: np.ndarray, cols: np.ndarray) -> np.ndarray:
 def segment_hits_boxes(p0: np.ndarray, p1: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Whether each segment p0[b]→p1[b] touches each box: (B, 3), (B, 3), (5, N, B) -> (N, B).
 
-    Several segments per world at once: (K, B, 3) endpoints give (N, K, B).
+    Several segments per world at once: (K, B, 3) endpoints give (N, K, B)
+    (either end may be (B, 3), shared by the world's K segments).
     A slab test in the ground plane gives the part t ∈ [t_enter, t_exit] ⊂ [0, 1]
     of the segment above the closed footprint; the segment hits the box if it
     is below the roof somewhere on that part (z is linear in t: check the ends).
     """
-    if p0.ndim == 3:
+    if max(p0.ndim, p1.ndim) == 3:
         cols = cols[:, :, None, :]
     d = p1 - p0
     # Sub-picometre components count as 0 (1/d would overflow).
@@ -84,37 +88,91 @@ def ray_directions(n_rays: int) -> np.ndarray:
     return np.stack([np.cos(angles), np.sin(angles)], axis=-1)
 
 
-def ray_distances(origins: np.ndarray, directions: np.ndarray, cols: np.ndarray, r_max: float) -> np.ndarray:
+def ray_inverse(directions: np.ndarray) -> np.ndarray:
+    """The (H, 2) inverse components of the rays whose slabs :func:`ray_distances` computes (H = R/2 when R is
+    even, else R), 0 components replaced by the tiny number; pass it as ``inv`` to skip its computation."""
+    n_rays = directions.shape[0]
+    half = n_rays // 2 if n_rays % 2 == 0 else n_rays
+    return 1.0 / np.where(directions[:half] == 0.0, _TINY, directions[:half])
+
+
+def ray_distances(
+    origins: np.ndarray, directions: np.ndarray, cols: np.ndarray, r_max: float, inv: np.ndarray | None = None
+) -> np.ndarray:
     """Horizontal range readings: (B, 3) origins, (R, 2) directions, (5, N, B) boxes -> (B, R).
 
     Each reading is the distance along the ray, at the origin's altitude, to the
     nearest box taller than the origin, capped at ``r_max``. When R is even, ray
     i + R/2 is ray i reversed, and its slab interval is the negated interval of
-    ray i: the slab arithmetic runs for half of the rays only.
+    ray i: the slab arithmetic runs for half of the rays only. ``inv`` is
+    :func:`ray_inverse` of the directions, when the caller keeps it.
+    """
+    return sensors_and_touches(origins, directions, cols, r_max, None, inv)[0]
+
+
+def sensors_and_touches(
+    origins: np.ndarray,
+    directions: np.ndarray,
+    cols: np.ndarray,
+    r_max: float,
+    ends: np.ndarray | None,
+    inv: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`ray_distances` from the origins and, for segments from the origins to ``ends`` (K, B, 3),
+    ``segment_hits_boxes(origins, ends, cols).any(axis=0)`` (K, B): whether each touches a box.
+
+    The two share the slab arithmetic (the footprint offsets from the origins, the slab intervals of rays
+    and segments in one array): the same operations on the same numbers as the two functions, in fewer
+    numpy calls. With ``ends`` None only the readings are computed (and None returned for the touches).
     """
     n_rays = directions.shape[0]
     n, b = cols.shape[1], cols.shape[2]
-    if n == 0:
-        return np.full((b, n_rays), float(r_max))
     half = n_rays // 2 if n_rays % 2 == 0 else n_rays
-    inv = 1.0 / np.where(directions[:half] == 0.0, _TINY, directions[:half])  # (H, 2)
-    ix, iy = inv[:, 0, None], inv[:, 1, None]
-    ox, oy = origins[:, 0], origins[:, 1]
-    x0 = (cols[0] - (ox + EPS))[:, None, :] * ix  # (N, H, B)
+    k = 0 if ends is None else ends.shape[0]
+    if n == 0:
+        return np.full((b, n_rays), float(r_max)), (None if ends is None else np.zeros((k, b), dtype=bool))
+    if inv is None:
+        inv = ray_inverse(directions)  # (H, 2)
+    if ends is not None and n * (half + k) * b > FUSED_MAX:
+        # Large batches: two passes over smaller temporaries (which stay in cache) beat one over a big one.
+        rays = sensors_and_touches(origins, directions, cols, r_max, None, inv)[0]
+        return rays, segment_hits_boxes(origins, ends, cols).any(axis=0)
+    ox, oy, oz = origins[:, 0], origins[:, 1], origins[:, 2]
+    if ends is None:
+        ix, iy = inv[:, 0, None], inv[:, 1, None]
+    else:
+        d = ends - origins
+        # Sub-picometre components count as 0 (1/d would overflow), as in segment_hits_boxes.
+        inv_seg = 1.0 / np.where(np.abs(d) < 1e-12, _TINY, d)  # (K, B, 3)
+        both = np.empty((2, half + k, b))  # x and y inverse components: the H rays, then the K segments
+        both[:, :half] = inv.T[:, :, None]
+        both[:, half:] = np.moveaxis(inv_seg[..., :2], 2, 0)
+        ix, iy = both[0], both[1]
+    x0 = (cols[0] - (ox + EPS))[:, None, :] * ix  # (N, H + K, B)
     x1 = (cols[2] - (ox - EPS))[:, None, :] * ix
     y0 = (cols[1] - (oy + EPS))[:, None, :] * iy
     y1 = (cols[3] - (oy - EPS))[:, None, :] * iy
     near = np.maximum(np.minimum(x0, x1), np.minimum(y0, y1))
     far = np.minimum(np.maximum(x0, x1), np.maximum(y0, y1))
-    shorter = (cols[4] <= origins[:, 2])[:, None, :]  # (N, 1, B): cannot block
+    touches = None
+    if ends is not None:
+        # Segments: the part t in [max(near, 0), min(far, 1)] above the footprint; below the roof there?
+        t_enter = np.maximum(near[:, half:], 0.0)
+        t_exit = np.minimum(far[:, half:], 1.0)
+        dz = d[..., 2]
+        z_low = oz + np.minimum(np.minimum(t_enter, 1.0) * dz, np.maximum(t_exit, 0.0) * dz)
+        touches = ((t_enter <= t_exit) & (z_low < cols[4][:, None, :])).any(axis=0)
+        near, far = near[:, :half], far[:, :half]
+    shorter = (cols[4] <= oz)[:, None, :]  # (N, 1, B): cannot block
+    out = np.empty((n_rays, b))
     # Forward ray: entry at max(near, 0), a hit if far >= that.
     fwd = np.maximum(near, 0.0)
     np.copyto(fwd, r_max, where=(far < fwd) | shorter)
-    out = fwd.min(axis=0)
+    np.min(fwd, axis=0, out=out[:half])
     if half != n_rays:
         # Reversed ray: near' = -far, far' = -near.
         bwd = np.maximum(-far, 0.0)
         np.copyto(bwd, r_max, where=(-near < bwd) | shorter)
-        out = np.concatenate([out, bwd.min(axis=0)], axis=0)
+        np.min(bwd, axis=0, out=out[half:])
     # Row-major (B, R), so that sums over a world's rays add in the same order whatever B is.
-    return np.ascontiguousarray(np.minimum(out, r_max).T)
+    return np.ascontiguousarray(np.minimum(out, r_max, out=out).T), touches

@@ -60,7 +60,8 @@ class RewardFunction:
 
     def __call__(self, ev: StepEvents) -> np.ndarray:
         w = self.weights
-        flying = np.zeros_like(ev.d_goal_after)
+        after = np.asarray(ev.d_goal_after)
+        flying = np.zeros(after.shape, after.dtype)  # np.zeros_like's value, without its Python wrapper's cost
         if "distance" in w:
             flying -= w["distance"] * ev.d_goal_after
         if "proximity" in w:
