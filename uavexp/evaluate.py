@@ -160,6 +160,15 @@ def run_episodes(
                     records[-1]["shortest_path_m"] = float(shortest[i])
             if done.size:
                 obs = fill(done)
+                if actor is not None and not queue:
+                    # No episode left to start: shrink the batch to the worlds still flying (the actor's
+                    # actions depend on each world's observation only, so the episodes are unchanged).
+                    flying = np.flatnonzero(slot_seed >= 0)
+                    if 0 < len(flying) <= b // 2:
+                        sim.keep_worlds(flying)
+                        b = len(flying)
+                        slot_seed, obs, shortest = slot_seed[flying], obs[flying], shortest[flying]
+                        start = {k: v[flying] for k, v in start.items()}
         else:
             raise RuntimeError("evaluation did not finish; an episode exceeded its step limit")
     return pd.DataFrame.from_records(records).sort_values("episode_seed", kind="stable").reset_index(drop=True)

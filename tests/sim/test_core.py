@@ -556,6 +556,36 @@ def test_a_position_written_from_outside_is_tested_for_collision_not_taken_from_
     assert OUTCOMES[sim.step(np.array([FORWARD])).outcome[0]] == "collision"
 
 
+@pytest.mark.parametrize("observation", ["default", "lookahead"])
+def test_kept_worlds_go_on_as_in_the_whole_batch(observation):
+    cfg = make_config(n_obstacles=10, observation=observation, selector={"metric": "planner"}, max_steps=60)
+    n, kept = 10, [7, 2, 5]
+    whole, part = BatchSim(cfg, n), BatchSim(cfg, n)
+    for sim in (whole, part):
+        sim.reset_worlds(range(n), rngs=[np.random.default_rng(i) for i in range(n)])
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        a = rng.integers(0, 7, n)
+        whole.step(a)
+        part.step(a)
+    part.keep_worlds(kept)
+    assert part.num_worlds == 3 and part.boxes.shape[2] == 3
+    for _ in range(120):
+        a = rng.integers(0, 7, n)
+        w, p = whole.step(a), part.step(a[kept])
+        for k in ("obs", "reward", "terminated", "truncated", "outcome"):
+            np.testing.assert_array_equal(getattr(w, k)[kept], getattr(p, k))
+        assert [whole.info(i) for i in kept] == [part.info(j) for j in range(3)]
+        done = np.flatnonzero(w.terminated | w.truncated)
+        if done.size:  # each world draws its next episode from its own generator
+            whole.reset_worlds(done)
+            mine = [j for j, i in enumerate(kept) if i in set(done)]
+            if mine:
+                part.reset_worlds(mine)
+    with pytest.raises(ValueError, match="at least one"):
+        part.keep_worlds([])
+
+
 def test_step_rejects_bad_actions():
     sim = BatchSim(make_config(), 2)
     sim.reset_worlds(range(2), rngs=[np.random.default_rng(0), np.random.default_rng(1)])

@@ -218,6 +218,34 @@ class BatchSim:
             self._d_goal[idx] = _norm(goal - self.pos[idx])
         return self._observe(idx, *self._sense(idx))
 
+    #: Per-world state, first axis the world (boxes: the last axis).
+    _WORLD_ARRAYS = (
+        "pos", "target", "cs", "battery_j", "energy_used_j", "distance_m", "steps", "charges", "task_target",
+        "in_cs", "outcome", "_d_goal", "_touch", "_touch_pos",
+    )  # fmt: skip
+
+    def keep_worlds(self, idx: Sequence[int] | np.ndarray) -> None:
+        """Keep only worlds ``idx``, renumbered 0, 1, ... in that order, each in the state it is in.
+
+        A world evolves the same whatever the batch (its own generator, elementwise arithmetic), so a
+        batch whose other worlds are done can shrink and step only the ones still flying.
+        """
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        if not len(idx):
+            raise ValueError("invalid idx: keep at least one world")
+        if self._geodesic is not None:
+            raise ValueError("keep_worlds: not with reward.goal_distance=geodesic (its fields are per world)")
+        for name in self._WORLD_ARRAYS:
+            setattr(self, name, getattr(self, name)[idx])
+        touch_valid = self._touch_boxes is self.boxes
+        self.boxes = np.ascontiguousarray(self.boxes[:, :, idx])
+        self._touch_boxes = self.boxes if touch_valid else None
+        self.rngs = [self.rngs[int(i)] for i in idx]
+        if self.obstacle_counts is not None:
+            self.obstacle_counts = self.obstacle_counts[idx]
+        self.num_worlds = len(idx)
+        self._rows = np.arange(self.num_worlds)
+
     # --------------------------------------------------------------- selector
     def _task_rule(
         self,
