@@ -30,7 +30,28 @@ def test_train_benchmark_compares_dummy_with_batched(capsys):
     assert re.search(r"batched / DummyVecEnv: \d+\.\d\dx", out)
 
 
-@pytest.mark.parametrize("argv", [["env", "--num-envs", "0"], ["eval", "--episodes", "0"], ["train", "--steps", "0"]])
+def test_train_benchmark_measures_each_thread_count_on_both_envs(capsys):
+    import torch
+
+    before = torch.get_num_threads()
+    assert main(["train", "--steps", "64", "--torch-threads", "1", "2"]) == 0
+    out = capsys.readouterr().out
+    assert torch.get_num_threads() == before
+    rows = [line for line in out.splitlines() if line.startswith("| DummyVecEnv") or line.startswith("| batched")]
+    assert [r.split("|")[2].strip() for r in rows] == ["1", "1", "2", "2"]
+    assert re.search(r"batched / DummyVecEnv \(1 torch thread\): \d+\.\d\dx", out)
+    assert re.search(r"batched / DummyVecEnv \(2 torch threads\): \d+\.\d\dx", out)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["env", "--num-envs", "0"],
+        ["eval", "--episodes", "0"],
+        ["train", "--steps", "0"],
+        ["train", "--torch-threads", "0"],
+    ],
+)
 def test_bad_arguments_exit_2(argv):
     with pytest.raises(SystemExit) as exc:
         main(argv)

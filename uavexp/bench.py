@@ -159,23 +159,55 @@ def _warm_model(cfg: Any, env: Any) -> Any:
     return model
 
 
-def bench_train(steps: int) -> list[dict[str, Any]]:
-    """PPO env steps/s with the default recipe's hyperparameters, on both kinds of vectorised env."""
+def bench_train(steps: int, threads: Sequence[int] | None = None) -> list[dict[str, Any]]:
+    """PPO env steps/s with the default recipe's hyperparameters, on both kinds of vectorised env.
+
+    ``threads``: torch thread counts to measure, each on both envs (default: one per core).
+    """
     import torch
 
     cfg = _recipe()
-    torch.set_num_threads(os.cpu_count() or 1)
+    before = torch.get_num_threads()
     rows = []
-    for name, make in _train_makers(cfg).items():
-        env = _TimedVecEnv(make())
-        model = _warm_model(cfg, env)
-        env.seconds = 0.0
-        t0 = time.perf_counter()
-        model.learn(steps, reset_num_timesteps=False)
-        wall = time.perf_counter() - t0
-        rows.append({"env": name, "steps_per_s": steps / wall, "env_share": env.seconds / wall, "wall_s": wall})
-        env.close()
+    try:
+        for n in threads or [os.cpu_count() or 1]:
+            torch.set_num_threads(n)
+            for name, make in _train_makers(cfg).items():
+                env = _TimedVecEnv(make())
+                model = _warm_model(cfg, env)
+                env.seconds = 0.0
+                t0 = time.perf_counter()
+                model.learn(steps, reset_num_timesteps=False)
+                wall = time.perf_counter() - t0
+                rows.append(
+                    {
+                        "threads": n,
+                        "env": name,
+                        "steps_per_s": steps / wall,
+                        "env_share": env.seconds / wall,
+                        "wall_s": wall,
+                    }
+                )
+                env.close()
+    finally:
+        torch.set_num_threads(before)
     return rows
+
+
+def format_train_table(rows: list[dict[str, Any]]) -> str:
+    """The PPO table, one row per (torch threads, env), and the batched / DummyVecEnv ratio per thread count."""
+    cells = [
+        [r["env"], f"{r['threads']}", f"{r['steps_per_s']:,.0f}", f"{r['env_share']:.0%}", f"{r['wall_s']:.1f}"]
+        for r in rows
+    ]
+    header = ["vectorised env", "torch threads", "PPO env steps/s", "env share of training time", "wall (s)"]
+    lines = [markdown_table(header, cells), ""]
+    counts = list(dict.fromkeys(r["threads"] for r in rows))
+    for n in counts:
+        dummy, batched = (r["steps_per_s"] for r in rows if r["threads"] == n)
+        label = "" if len(counts) == 1 else f" ({n} torch thread{'s' if n != 1 else ''})"
+        lines.append(f"batched / DummyVecEnv{label}: {batched / dummy:.2f}x")
+    return "\n".join(lines)
 
 
 def _eval_setup(cfg: Any) -> tuple[Any, Any]:
@@ -545,6 +577,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     env.add_argument("--repeats", type=int, default=3, help="best of this many timings")
     train = sub.add_parser("train", help="PPO env steps/s: DummyVecEnv of single envs vs the batched VecEnv")
     train.add_argument("--steps", type=int, default=32_768, help="timed env steps per variant (after a warm-up)")
+    train.add_argument(
+        "--torch-threads", type=int, nargs="+", default=None, help="thread counts to measure (default: one per core)"
+    )
     ev = sub.add_parser("eval", help="evaluation episodes/s: one at a time vs batched")
     ev.add_argument("--episodes", type=int, default=200)
     scale = sub.add_parser("scale", help="batched env steps/s against batch size and against obstacle count")
@@ -574,11 +609,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.what == "train":
         if args.steps < 1:
             parser.error("--steps must be >= 1")
-        rows = bench_train(args.steps)
+        if args.torch_threads is not None and min(args.torch_threads) < 1:
+            parser.error("--torch-threads must be >= 1")
+        rows = bench_train(args.steps, args.torch_threads)
         print(f"# uavexp-bench train ({machine()}; the default recipe, {args.steps} timed steps each)")
-        cells = [[r["env"], f"{r['steps_per_s']:,.0f}", f"{r['env_share']:.0%}", f"{r['wall_s']:.1f}"] for r in rows]
-        print(markdown_table(["vectorised env", "PPO env steps/s", "env share of training time", "wall (s)"], cells))
-        print(f"\nbatched / DummyVecEnv: {rows[1]['steps_per_s'] / rows[0]['steps_per_s']:.2f}x")
+        print(format_train_table(rows))
     elif args.what == "eval":
         if args.episodes < 1:
             parser.error("--episodes must be >= 1")
