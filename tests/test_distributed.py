@@ -9,6 +9,7 @@ disk for results), and submitit's local executor.
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import subprocess
 import tempfile
@@ -20,9 +21,10 @@ import yaml
 from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, free_port, run_cli, runs_of, uri_of
 
-from uavexp import api
-from uavexp.cli import compose, expand_sweep
-from uavexp.tune import best_experiment, load_space
+from uavexp import api, tune
+from uavexp.cli import check_command_line, compose, expand_sweep
+from uavexp.config import ExperimentConfig
+from uavexp.tune import load_space
 
 TINY = [*QUICK, "train.n_envs=2", "train.timesteps=256", "eval.episodes=2", "eval.trajectories=0", "render.episodes=0"]
 
@@ -52,8 +54,27 @@ def test_bad_resources_name_the_key():
     assert proc.returncode == 2 and "resources.cpus_per_job" in proc.stderr, proc.stderr
 
 
-def test_an_interval_sweep_is_left_to_the_sweeper():
-    assert expand_sweep(["seed=0,1", "algo.kwargs.learning_rate=interval(0.0001,0.001)"]) == [["seed=0"], ["seed=1"]]
+def test_an_interval_sweep_is_checked_at_its_start():
+    jobs = expand_sweep(
+        ["seed=0,1", "algo.kwargs.learning_rate=interval(0.0001,0.001)", "algo.kwargs.n_epochs=int(interval(3,9))"]
+    )
+    assert jobs[1] == ["seed=1", "algo.kwargs.learning_rate=0.0001", "algo.kwargs.n_epochs=3"]
+
+
+def test_a_misspelt_interval_key_is_refused_before_the_sweep(tmp_path):
+    proc = run_cli("uavexp-train", ["-m", "algo.kwargs.bogus=interval(0,1)"], tmp_path, timeout=120)
+    assert proc.returncode == 2 and "bogus" in proc.stderr, proc.stderr
+
+
+def test_a_launcher_without_its_plugin_names_the_extra(monkeypatch, capsys):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if "ray_launcher" in name else real(name, *a)
+    )
+    with pytest.raises(SystemExit) as stop:
+        check_command_line("uavexp-train", "config", ["-m", "hydra/launcher=ray", "seed=0,1"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "hydra-ray-launcher" in err and ".[distributed]" in err, err
 
 
 def test_search_space_errors_name_the_entry(tmp_path):
@@ -69,29 +90,83 @@ def test_search_space_errors_name_the_entry(tmp_path):
             load_space(bad)
 
 
-def test_tune_rejects_a_key_the_config_lacks_before_tracking_anything(tmp_path):
-    space = tmp_path / "space.yaml"
-    space.write_text("algo.kwargs.bogus_rate: {low: 0.1, high: 0.2}\n")
+def _tune_error(capsys, args: list[str]) -> str:
+    """uavexp-tune's one-line error (exit 2, no traceback) for ``args``, in this process."""
+    with pytest.raises(SystemExit) as stop:
+        tune.main(args)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.startswith("uavexp-tune: error:") and err.count("\n") == 1, err
+    return err
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--space", "SPACE"], "bogus_rate"),
+        (["--seeds", "3"], "--seeds 3"),  # a test seed
+        (["--seeds", "100"], "--seeds 100"),  # its training worlds from 1,000,000: the test worlds
+        (["--eval-seed", "1000500"], "--eval-seed 1000500"),
+        (["~algo.kwargs.clip_range"], "~algo.kwargs.clip_range"),
+        (["--sampler-seed", "-1"], "--sampler-seed"),
+        (["--storage", "bogus://x"], "--storage"),
+        (["--space", "NOT_YAML"], "--space"),
+    ],
+)
+def test_tune_refuses_bad_input_in_one_line_before_tracking_anything(tmp_path, capsys, args, needle):
+    (tmp_path / "space.yaml").write_text("algo.kwargs.bogus_rate: {low: 0.1, high: 0.2}\n")
+    (tmp_path / "bad.yaml").write_text("a: [1, 2\n")
+    args = [
+        str(tmp_path / "space.yaml") if a == "SPACE" else str(tmp_path / "bad.yaml") if a == "NOT_YAML" else a
+        for a in args
+    ]
     uri = uri_of(tmp_path)
-    proc = run_cli("uavexp-tune", ["--space", str(space), "--trials", "1", f"tracking.uri={uri}"], tmp_path, 120)
-    assert proc.returncode == 2, proc.stderr
-    assert "bogus_rate" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    err = _tune_error(capsys, [*args, "--trials", "1", "--out", str(tmp_path / "out"), *TINY, f"tracking.uri={uri}"])
+    assert needle in err
     assert not (tmp_path / "mlflow.db").exists() or runs_of(uri, "tune") == []
 
 
-def test_the_best_config_composes_for_uavexp_train(tmp_path):
-    text = best_experiment(
-        ["reward=shaped", "train.timesteps=1000", "seed=50", "eval.episodes=3", "tracking.uri=sqlite:///x.db"],
-        {"algo.kwargs.learning_rate": 0.0005, "algo.kwargs.n_epochs": 4},
-        "# test",
-    )
-    (tmp_path / "experiment").mkdir()
-    (tmp_path / "experiment" / "tuned.yaml").write_text(text)
-    cfg = api.config([f"hydra.searchpath=['file://{tmp_path}']", "+experiment=tuned"])
-    assert cfg.algo.kwargs["learning_rate"] == 0.0005 and cfg.algo.kwargs["n_epochs"] == 4
-    assert cfg.train.timesteps == 1000 and cfg.reward.terms == api.config(["reward=shaped"]).reward.terms
+def _best_matches_trial(tmp_path: Path, base: list[str], values: dict) -> ExperimentConfig:
+    """Write the best config of ``base`` and ``values``; it composes and trains what the trial trained."""
+    overrides = [*base, *tune.trial_overrides(values)]
+    tune.write_best(tmp_path, overrides, "# test")
+    best = tune.compose_best(tmp_path)
+    trial = api.config(overrides)
+    for group in ("world", "energy", "reward", "selector", "algo", "train", "resources"):
+        assert getattr(best, group) == getattr(trial, group), group
+    return best
+
+
+@pytest.mark.parametrize(
+    ("base", "values"),
+    [
+        (["reward=shaped", "train.timesteps=1000"], {"algo.kwargs.learning_rate": 0.0005, "algo.kwargs.n_epochs": 4}),
+        (["reward=shaped", "+experiment=recipe"], {"algo.kwargs.gamma": 0.98}),  # a group before an experiment
+        (["algo.kwargs.policy_kwargs.net_arch=[32,32]", "world.observation=extended"], {"reward": "paper"}),
+        (["train.obstacles=[0,5,10]", "++reward.terms.success=50"], {"algo.kwargs.ent_coef": 0.001}),
+    ],
+)
+def test_the_best_config_composes_and_trains_what_the_trial_trained(tmp_path, base, values):
+    best = _best_matches_trial(tmp_path, [*base, "seed=50", "eval.episodes=3", "tracking.uri=sqlite:///x.db"], values)
     # the trial's own seed, evaluation and store are not carried into the config to train
-    assert cfg.seed == 0 and cfg.eval.episodes == api.config().eval.episodes and cfg.tracking.uri is None
+    assert best.seed == 0 and best.eval.seed == api.config().eval.seed and best.tracking.uri is None
+
+
+def test_the_best_config_brings_an_experiment_of_the_users_config_dir(tmp_path):
+    mine = tmp_path / "mine" / "experiment"
+    mine.mkdir(parents=True)
+    (mine / "small.yaml").write_text(
+        "# @package _global_\ntrain:\n  n_envs: 4\nhydra:\n  sweeper:\n    params:\n      seed: 0,1\n"
+    )
+    search = f"hydra.searchpath=['file://{tmp_path / 'mine'}']"
+    best = _best_matches_trial(tmp_path / "out", [search, "+experiment=small"], {"algo.kwargs.n_epochs": 3})
+    assert best.train.n_envs == 4 and (tmp_path / "out" / "experiment" / "small.yaml").exists()
+    full = compose("config", ["hydra.searchpath=['file://%s']" % (tmp_path / "out"), "+experiment=tuned"], True)
+    assert full.hydra.sweeper.params is None  # the trials did not sweep the experiment's seeds
+
+
+def test_tune_reads_overrides_between_options():
+    args = tune.parser().parse_intermixed_args(["a=1", "--trials", "2", "b=2"])
+    assert args.overrides == ["a=1", "b=2"] and args.trials == 2
 
 
 # ---------------------------------------------------------------------------------------------- slow
@@ -169,29 +244,34 @@ def test_a_submitit_local_sweep_lands_in_one_tracking_server(tmp_path, mlflow_se
 
 
 @pytest.mark.slow
-def test_a_short_optuna_search_tracks_every_trial_and_writes_a_config_that_trains(tmp_path):
+def test_a_short_optuna_search_tracks_every_trial_and_writes_a_config_that_composes(tmp_path):
     uri = uri_of(tmp_path)
     out = tmp_path / "tune"
-    args = ["--trials", "2", "--seeds", "50", "--eval-episodes", "2", "--out", str(out), "--study", "t"]
-    proc = run_cli("uavexp-tune", [*args, *TINY, "eval.obstacles=[0,5]", f"tracking.uri={uri}"], tmp_path, 400)
+    args = ["--trials", "2", "--seeds", "50", "51", "--eval-episodes", "2", "--out", str(out), "--study", "t"]
+    proc = run_cli("uavexp-tune", [*args, *TINY, "eval.obstacles=[0,5]", f"tracking.uri={uri}"], tmp_path, 600)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     runs = runs_of(uri, "tune")
     kinds = {k: [r for r in runs if r.data.tags.get("uavexp.kind") == k] for k in ("tune", "trial", "train")}
-    assert [len(kinds[k]) for k in ("tune", "trial", "train")] == [1, 2, 2], [r.info.run_name for r in runs]
+    assert [len(kinds[k]) for k in ("tune", "trial", "train")] == [1, 2, 4], [r.info.run_name for r in runs]
     assert {r.info.status for r in runs} == {"FINISHED"}
     study = kinds["tune"][0]
     assert {t.data.tags["mlflow.parentRunId"] for t in kinds["trial"]} == {study.info.run_id}
     client = MlflowClient(uri)
     scores = {}
     for trial in kinds["trial"]:
-        (job,) = [r for r in kinds["train"] if r.data.tags.get("mlflow.parentRunId") == trial.info.run_id]
-        assert job.data.params["seed"] == "50" and job.data.params["eval.seed"] == "2000000"  # not the test worlds
-        for key in ("algo.kwargs.learning_rate", "algo.kwargs.n_epochs"):
-            assert float(job.data.params[key]) == float(trial.data.params[key])  # trained with the trial's values
-        dst = tmp_path / "dl" / job.info.run_id
-        dst.mkdir(parents=True)
-        records = pd.read_csv(client.download_artifacts(job.info.run_id, "eval/episodes.csv", str(dst)))
-        assert trial.data.metrics["tune/objective"] == pytest.approx((records["outcome"] == "success").mean())
+        jobs = [r for r in kinds["train"] if r.data.tags.get("mlflow.parentRunId") == trial.info.run_id]
+        assert sorted(j.data.params["seed"] for j in jobs) == ["50", "51"]  # several seeds per trial
+        rates = []
+        for job in jobs:
+            assert job.data.params["eval.seed"] == "2000000"  # the tuning worlds, not the test worlds
+            for key in ("algo.kwargs.learning_rate", "algo.kwargs.n_epochs"):
+                assert float(job.data.params[key]) == float(trial.data.params[key])  # trained with the trial's values
+            dst = tmp_path / "dl" / job.info.run_id
+            dst.mkdir(parents=True)
+            records = pd.read_csv(client.download_artifacts(job.info.run_id, "eval/episodes.csv", str(dst)))
+            assert len(records) == 2 * 2
+            rates.append((records["outcome"] == "success").mean())
+        assert trial.data.metrics["tune/objective"] == pytest.approx(sum(rates) / 2)  # the mean over the seeds
         scores[trial.info.run_id] = trial.data.metrics["tune/objective"]
     assert study.data.metrics["tune/best_objective"] == max(scores.values())
     assert scores[study.data.tags["uavexp.best_trial_run"]] == max(scores.values())
@@ -200,7 +280,7 @@ def test_a_short_optuna_search_tracks_every_trial_and_writes_a_config_that_train
     best = client.get_run(study.data.tags["uavexp.best_trial_run"]).data.params
     text = (out / "experiment" / "tuned.yaml").read_text()
     assert text.startswith("# @package _global_")
-    cfg = api.config([f"hydra.searchpath=['file://{out}']", "+experiment=tuned"])
+    cfg = tune.compose_best(out)
     assert cfg.algo.kwargs["n_epochs"] == int(best["algo.kwargs.n_epochs"])
     assert cfg.algo.kwargs["learning_rate"] == pytest.approx(float(best["algo.kwargs.learning_rate"]))
     assert yaml.safe_load(text)["train"]["timesteps"] == 256

@@ -101,8 +101,10 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
     for o in parsed:
         key = o.get_key_element()
         if o.is_sweep_override():
-            if not o.is_discrete_sweep():
-                continue  # interval(a,b): a sweeper's (e.g. Optuna's) to sample; composed without it here
+            if not o.is_discrete_sweep():  # interval(a,b): a sweeper's (e.g. Optuna's) to sample; checked at a
+                start = o.value().start
+                lists.append([f"{key}={int(start) if float(start).is_integer() else start}"])
+                continue
             lists.append([f"{key}={v}" for v in o.sweep_string_iterator()])
         else:
             lists.append([f"{key}={o.get_value_element_as_str()}"])
@@ -156,10 +158,16 @@ def check_command_line(prog: str, config_name: str, argv: Sequence[str]) -> None
         GlobalHydra.instance().clear()
 
 
-def _parallel_jobs() -> int:
+def _multirun() -> bool:
+    """Whether this Hydra job is one job of a ``-m`` sweep."""
     hc = HydraConfig.get()
-    if hc.mode is None or hc.mode.name != "MULTIRUN":
+    return hc.mode is not None and hc.mode.name == "MULTIRUN"
+
+
+def _parallel_jobs() -> int:
+    if not _multirun():
         return 1
+    hc = HydraConfig.get()
     n = hc.launcher.get("n_jobs") if "launcher" in hc else None
     if n is None:
         return 1
@@ -168,9 +176,8 @@ def _parallel_jobs() -> int:
 
 def _on_cluster() -> bool:
     """Whether this job runs under a launcher that reserves CPUs per job (Ray, submitit)."""
-    hc = HydraConfig.get()
-    target = str(hc.launcher.get("_target_", "")) if hc.mode is not None and hc.mode.name == "MULTIRUN" else ""
-    return "hydra_ray_launcher" in target or "hydra_submitit_launcher" in target
+    target = str(HydraConfig.get().launcher.get("_target_", "")) if _multirun() else ""
+    return any(f"hydra_plugins.{dist.replace('-', '_')}." in target for dist in LAUNCHER_PLUGINS.values())
 
 
 def with_job_threads(cfg: ExperimentConfig) -> ExperimentConfig:
@@ -214,8 +221,7 @@ def _start_run(client: Any, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, 
             file=sys.stderr,
         )
     hc = HydraConfig.get()
-    multirun = hc.mode is not None and hc.mode.name == "MULTIRUN"
-    parent = cfg.tracking.parent_run or (os.environ.get(tracking.PARENT_ENV) if multirun else None)
+    parent = cfg.tracking.parent_run or (os.environ.get(tracking.PARENT_ENV) if _multirun() else None)
     tags = {
         **tracking.provenance_tags(),
         **tracking.process_tags(),
@@ -426,6 +432,7 @@ class SweepCallback(Callback):
             run_name=f"sweep-{Path(str(config.hydra.sweep.dir)).name}",
             tags={
                 **tracking.provenance_tags(),
+                **tracking.process_tags(),  # a sweep whose process dies is marked FAILED by the next start here
                 "uavexp.kind": "sweep",
                 "uavexp.study": cfg.tracking.experiment,
                 "uavexp.overrides": overrides,

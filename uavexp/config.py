@@ -242,6 +242,19 @@ class ExperimentConfig:
 
 
 BASELINES = ("random", "heuristic", "oracle")
+#: The config groups (``conf/<group>/``) and their schemas.
+GROUPS: dict[str, type] = {
+    "world": WorldConfig,
+    "energy": EnergyConfig,
+    "reward": RewardConfig,
+    "selector": SelectorConfig,
+    "algo": AlgoConfig,
+    "train": TrainConfig,
+    "eval": EvalConfig,
+    "tracking": TrackingConfig,
+    "render": RenderConfig,
+    "resources": ResourcesConfig,
+}
 
 
 def schema(obj: Any) -> DictConfig:
@@ -300,20 +313,8 @@ def to_typed(cfg: DictConfig) -> ExperimentConfig:
             if OmegaConf.is_config(node) and not isinstance(node._value(), (int, float, str, bool, type(None)))
             else cfg[key]
         )
-    groups = {
-        "world": WorldConfig,
-        "energy": EnergyConfig,
-        "reward": RewardConfig,
-        "selector": SelectorConfig,
-        "algo": AlgoConfig,
-        "train": TrainConfig,
-        "eval": EvalConfig,
-        "tracking": TrackingConfig,
-        "render": RenderConfig,
-        "resources": ResourcesConfig,
-    }
     try:
-        built = {name: cls(**plain.pop(name, {})) for name, cls in groups.items()}
+        built = {name: cls(**plain.pop(name, {})) for name, cls in GROUPS.items()}
         return ExperimentConfig(**plain, **built)
     except TypeError as e:  # an unknown key in an unstructured config
         raise ValueError(f"invalid config: {e}") from None

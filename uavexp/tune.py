@@ -30,29 +30,37 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
+import shutil
 import sys
 import tempfile
+import uuid
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
 from uavexp import api, tracking
 from uavexp.cli import _one_line, die
+from uavexp.config import GROUPS, ExperimentConfig
 
 PROG = "uavexp-tune"
 #: Training seeds of tuning: apart from the test protocol's 0–4 (their worlds start at seed * 10000).
 TUNE_SEEDS = (50, 51)
+#: The recipe's test seeds (experiments/recipe.yaml and RESULTS.md): never tuned on.
+TEST_SEEDS = range(5)
 #: Evaluation worlds of tuning: apart from the test worlds (eval.seed 1000000 and up).
 TUNE_EVAL_SEED = 2_000_000
 #: What a trial sets for itself (its seeds, evaluation, replays, tracking): the best config leaves them to the
 #: test protocol's defaults.
 _TRIAL_KEYS = ("seed", "eval", "render", "tracking", "hydra")
-_GROUPS = ("world", "energy", "reward", "selector", "algo", "train", "eval", "tracking", "render", "resources")
+#: What the best config must reproduce of a trial's config.
+_TRAINED = ("world", "energy", "reward", "selector", "algo", "train", "resources")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,8 +77,8 @@ class Param:
         if self.choices:
             return trial.suggest_categorical(self.key, list(self.choices))
         assert self.low is not None and self.high is not None
-        if isinstance(self.low, int) and isinstance(self.high, int) and not self.log:
-            return trial.suggest_int(self.key, self.low, self.high)
+        if isinstance(self.low, int) and isinstance(self.high, int):
+            return trial.suggest_int(self.key, self.low, self.high, log=self.log)
         return trial.suggest_float(self.key, float(self.low), float(self.high), log=self.log)
 
     def examples(self) -> list[Any]:
@@ -91,7 +99,10 @@ def load_space(path: str | Path | None) -> list[Param]:
             text = Path(path).read_text()
         except OSError as e:
             raise ValueError(f"invalid --space {str(path)!r}: {e.strerror}") from None
-    raw = OmegaConf.to_container(OmegaConf.create(text))
+    try:
+        raw = OmegaConf.to_container(OmegaConf.create(text))
+    except Exception as e:  # YAML and OmegaConf parse errors
+        raise ValueError(f"invalid --space {str(path)!r}: not a YAML mapping ({_one_line(e)})") from None
     if not isinstance(raw, dict) or not raw:
         raise ValueError(f"invalid --space {str(path)!r}: expected a mapping of config keys to ranges or choices")
     space = []
@@ -112,26 +123,38 @@ def load_space(path: str | Path | None) -> list[Param]:
     return space
 
 
-def _value(v: Any) -> str:
-    return api.overrides_of(**{"k": v})[0].split("=", 1)[1]
-
-
 def trial_overrides(values: dict[str, Any]) -> list[str]:
     """``key=value`` overrides of a trial's sampled values.
 
     >>> trial_overrides({"algo.kwargs.learning_rate": 0.0003, "algo.kwargs.n_epochs": 4})
     ['algo.kwargs.learning_rate=0.0003', 'algo.kwargs.n_epochs=4']
     """
-    return [f"{k}={_value(v)}" for k, v in values.items()]
+    return api.overrides_of(**values)
 
 
-def best_experiment(base: Sequence[str], values: dict[str, Any], header: str) -> str:
-    """An experiment file (``# @package _global_``) of the base overrides and the best values, for ``uavexp-train``.
+def _search_dirs(overrides: Sequence[str]) -> list[Path]:
+    """The directories of ``hydra.searchpath=[...]`` among ``overrides`` (``--config-dir`` becomes one)."""
+    dirs: list[Path] = []
+    for o in OverridesParser.create().parse_overrides(list(overrides)):
+        if o.key_or_group == "hydra.searchpath" and isinstance(o.value(), list):
+            dirs += [Path(str(d).removeprefix("file://")) for d in o.value() if not str(d).startswith("pkg://")]
+    return dirs
 
-    Group choices (``reward=shaped``) become defaults-list overrides, ``+experiment=X`` an included experiment;
-    what a trial sets for itself (seeds, evaluation worlds, tracking) is left out.
 
-    >>> print(best_experiment(["reward=shaped", "train.timesteps=1000", "seed=50"], {"algo.kwargs.gamma": 0.98}, "#"))
+def write_best(out_dir: Path, overrides: Sequence[str], header: str) -> Path:
+    """Write ``out_dir/experiment/tuned.yaml``: an experiment file (``# @package _global_``) of ``overrides``.
+
+    ``overrides`` are a trial's (the command's and the sampled values). Included experiments (``+experiment=X``)
+    come first in the defaults list, then group choices (``reward=shaped``), then the values. An experiment
+    found only on a ``hydra.searchpath`` directory is copied beside the file, so that ``--config-dir out_dir``
+    finds it. What a trial sets for itself (seeds, evaluation, replays, tracking, hydra) is left out, and an
+    included experiment's sweep (``hydra.sweeper.params``) is cleared: the trials did not sweep it.
+    ValueError for what the file cannot say (a deletion ``~key``).
+
+    >>> import tempfile
+    >>> out = Path(tempfile.mkdtemp())
+    >>> print(write_best(out, ["reward=shaped", "train.timesteps=1000", "seed=50", "algo.kwargs.gamma=0.98"], "#")
+    ...       .read_text())
     # @package _global_
     #
     defaults:
@@ -144,26 +167,53 @@ def best_experiment(base: Sequence[str], values: dict[str, Any], header: str) ->
         gamma: 0.98
     <BLANKLINE>
     """
-    defaults, dotlist = [], []
-    for o in base:
-        key, _, value = o.partition("=")
-        bare = key.lstrip("+~")
-        if key.startswith("~") or bare.split(".")[0].split("/")[0] in _TRIAL_KEYS:
+    includes, groups, values = [], [], OmegaConf.create({})
+    for o in OverridesParser.create().parse_overrides(list(overrides)):
+        key = o.key_or_group
+        if key.split(".")[0].split("/")[0] in _TRIAL_KEYS:
             continue
-        if bare == "experiment":
-            defaults.append(f"  - /experiment/{value}")
-        elif bare in _GROUPS:
-            defaults.append(f"  - override /{bare}: {value}")
+        if o.is_delete():
+            raise ValueError(f"invalid override {o.input_line!r}: the best config cannot delete a key; set a value")
+        if o.package:
+            raise ValueError(f"invalid override {o.input_line!r}: a package (@...) is not carried into the best config")
+        if key == "experiment":
+            includes.append(str(o.value()))
+        elif key in GROUPS:
+            groups.append(f"  - override /{key}: {o.value()}")
         else:
-            dotlist.append(f"{bare}={value}")
-    dotlist += trial_overrides(values)
-    body = OmegaConf.to_yaml(OmegaConf.from_dotlist(dotlist)) if dotlist else ""
-    lines = ["# @package _global_", header, "defaults:", *defaults, "  - _self_"]
-    return "\n".join(lines) + "\n" + body
+            OmegaConf.update(values, key, o.value(), force_add=True)
+    target = out_dir / "experiment" / "tuned.yaml"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shipped = resources.files("uavexp.conf").joinpath("experiment")
+    for name in includes:
+        if not shipped.joinpath(f"{name}.yaml").is_file():
+            found = [d / "experiment" / f"{name}.yaml" for d in _search_dirs(overrides)]
+            for path in found:
+                if path.is_file() and path.resolve() != (target.parent / f"{name}.yaml").resolve():
+                    shutil.copyfile(path, target.parent / f"{name}.yaml")
+                    break
+    if includes:
+        OmegaConf.update(values, "hydra.sweeper.params", None, force_add=True)
+    body = OmegaConf.to_yaml(values) if len(values) else ""
+    lines = ["# @package _global_", header, "defaults:"]
+    lines += [f"  - /experiment/{name}" for name in includes] + groups + ["  - _self_"]
+    tmp = target.with_suffix(".yaml.tmp")
+    tmp.write_text("\n".join(lines) + "\n" + body)
+    tmp.replace(target)
+    return target
+
+
+def compose_best(out_dir: Path) -> ExperimentConfig:
+    """The config ``uavexp-train --config-dir out_dir +experiment=tuned`` trains."""
+    return api.config([f"hydra.searchpath=['file://{out_dir}']", "+experiment=tuned"])
 
 
 def _completion(records: pd.DataFrame) -> float:
     return float((records["outcome"] == "success").mean())
+
+
+def _differences(a: ExperimentConfig, b: ExperimentConfig) -> list[str]:
+    return [name for name in _TRAINED if getattr(a, name) != getattr(b, name)]
 
 
 class Tuner:
@@ -188,35 +238,63 @@ class Tuner:
         ]
 
     def check(self) -> None:
-        """Compose every job a trial could run (each key at its ends or choices) before anything is tracked."""
-        cfg = api.config([*self.base, f"tracking.experiment={self.args.experiment}"])
+        """Before anything is tracked: every job a trial could run composes (each key at its ends or choices),
+        tuning never touches the test worlds, and the best config would train what the trials trained."""
+        # The test protocol's worlds: the default one's (eval.seed, eval.episodes) and this command's.
+        protocols = [api.config().eval, api.config(self.base).eval]
+        test_worlds = (min(e.seed for e in protocols), max(e.seed + e.episodes for e in protocols))
+        tune_worlds = (self.args.eval_seed, self.args.eval_seed + self.args.eval_episodes)
+        if tune_worlds[0] < test_worlds[1] and test_worlds[0] < tune_worlds[1]:
+            raise ValueError(
+                f"invalid --eval-seed {self.args.eval_seed}: tuning worlds {tune_worlds[0]}..{tune_worlds[1] - 1} "
+                f"overlap the test worlds {test_worlds[0]}..{test_worlds[1] - 1} (eval.seed, eval.episodes)"
+            )
+        for seed in self.args.seeds:
+            cfg = api.config(self.job_overrides({}, seed, "check"))
+            lo, hi = seed * 10_000, seed * 10_000 + cfg.train.n_envs
+            if seed in TEST_SEEDS or (lo < test_worlds[1] and test_worlds[0] < hi):
+                raise ValueError(
+                    f"invalid --seeds {seed}: a test seed (0-4) or training worlds {lo}..{hi - 1} in the test worlds"
+                )
         tracking.check_uri(cfg.tracking.uri)
         for p in self.space:
             for v in p.examples():
                 for seed in self.args.seeds:
                     api.config(self.job_overrides({p.key: v}, seed, "check"))
+        example = {p.key: p.examples()[0] for p in self.space}
+        trial = api.config(self.job_overrides(example, self.args.seeds[0], "check"))
+        with tempfile.TemporaryDirectory() as tmp:
+            write_best(Path(tmp), [*self.base, *trial_overrides(example)], "# check")
+            try:
+                best = compose_best(Path(tmp))
+            except ValueError as e:
+                raise ValueError(f"the best config of these overrides would not compose: {_one_line(e)}") from None
+        if diff := _differences(trial, best):
+            raise ValueError(
+                f"the best config of these overrides would train other {', '.join(diff)} settings than the trials"
+            )
 
     def objective(self, trial: Any) -> float:
         values = {p.key: p.suggest(trial) for p in self.space}
         assert self.study_run is not None
-        run = self.client.create_run(
-            self.exp_id,
-            run_name=f"trial-{trial.number}",
-            tags={
-                **tracking.provenance_tags(),
-                "mlflow.parentRunId": self.study_run,
-                "uavexp.kind": "trial",
-                "uavexp.study": self.args.experiment,
-                "uavexp.trial": str(trial.number),
-            },
-        )
-        rid = run.info.run_id
-        trial.set_user_attr("mlflow_run_id", rid)
-        for k, v in values.items():
-            self.client.log_param(rid, k, v)
-        self.client.log_param(rid, "tune.seeds", ",".join(map(str, self.args.seeds)))
-        status = "FAILED"
+        rid, status = None, "FAILED"
         try:
+            rid = self.client.create_run(
+                self.exp_id,
+                run_name=f"trial-{trial.number}",
+                tags={
+                    **tracking.provenance_tags(),
+                    **tracking.process_tags(),
+                    "mlflow.parentRunId": self.study_run,
+                    "uavexp.kind": "trial",
+                    "uavexp.study": self.args.experiment,
+                    "uavexp.trial": str(trial.number),
+                },
+            ).info.run_id
+            trial.set_user_attr("mlflow_run_id", rid)
+            for k, v in values.items():
+                self.client.log_param(rid, k, v)
+            self.client.log_param(rid, "tune.seeds", ",".join(map(str, self.args.seeds)))
             rates = []
             for seed in self.args.seeds:
                 out_dir = self.out / "trials" / f"{trial.number:03d}" / f"s{seed}"
@@ -231,81 +309,109 @@ class Tuner:
             status = "KILLED"
             raise
         finally:
-            self.client.set_terminated(rid, status)
+            if rid is not None:
+                self.client.set_terminated(rid, status)
 
-    def run(self) -> int:
+    def _study(self) -> Any:
         import optuna
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
+        storage = self.args.storage
+        if storage is not None and storage.startswith("sqlite:///"):
+            Path(storage.removeprefix("sqlite:///")).absolute().parent.mkdir(parents=True, exist_ok=True)
+        setup = {
+            "base": self.base,
+            "space": [dataclasses.asdict(p) for p in self.space],
+            "seeds": list(self.args.seeds),
+            "eval_seed": self.args.eval_seed,
+            "eval_episodes": self.args.eval_episodes,
+        }
+        setup = json.loads(json.dumps(setup))  # tuples as lists, as a stored study gives them back
+        try:
+            study = optuna.create_study(
+                study_name=self.args.study,
+                storage=storage,
+                load_if_exists=storage is not None,
+                direction="maximize",
+                sampler=optuna.samplers.TPESampler(seed=self.args.sampler_seed),
+            )
+        except Exception as e:  # a bad URL, an unreachable database, a study of another direction
+            raise ValueError(f"invalid --storage {storage!r}: {_one_line(e)}") from None
+        stored = study.user_attrs.get("uavexp.setup")
+        if stored is None:
+            study.set_user_attr("uavexp.setup", setup)
+        elif stored != setup:
+            changed = [k for k in setup if stored.get(k) != setup[k]]
+            raise ValueError(
+                f"invalid --study {self.args.study!r}: it was started with other {', '.join(changed)}; "
+                "continue it with the same command, or start a new study"
+            )
+        return study
+
+    def run(self) -> int:
+        from uavexp.train import interrupts_as_keyboard_interrupt
+
+        study = self._study()
         cfg = api.config([*self.base, f"tracking.experiment={self.args.experiment}"])
         self.client = tracking.connect(cfg.tracking.uri)
         self.exp_id = tracking.experiment_id(self.client, cfg.tracking.experiment)
-        sampler = optuna.samplers.TPESampler(seed=self.args.sampler_seed)
-        study = optuna.create_study(
-            study_name=self.args.study,
-            storage=self.args.storage,
-            load_if_exists=self.args.storage is not None,
-            direction="maximize",
-            sampler=sampler,
-        )
-        run = self.client.create_run(
+        self.study_run = self.client.create_run(
             self.exp_id,
             run_name=f"tune-{study.study_name}",
             tags={
                 **tracking.provenance_tags(),
+                **tracking.process_tags(),
                 "uavexp.kind": "tune",
                 "uavexp.study": self.args.experiment,
                 "uavexp.overrides": " ".join(self.base),
             },
-        )
-        self.study_run = run.info.run_id
-        for key, value in {
-            "tune.trials": self.args.trials,
-            "tune.seeds": ",".join(map(str, self.args.seeds)),
-            "tune.eval_seed": self.args.eval_seed,
-            "tune.eval_episodes": self.args.eval_episodes,
-            "tune.sampler_seed": self.args.sampler_seed,
-            "tune.space": ", ".join(p.key for p in self.space),
-        }.items():
-            self.client.log_param(self.study_run, key, value)
+        ).info.run_id
         status = "FAILED"
         try:
-            study.optimize(self.objective, n_trials=self.args.trials)
+            for key, value in {
+                "tune.trials": self.args.trials,
+                "tune.seeds": ",".join(map(str, self.args.seeds)),
+                "tune.eval_seed": self.args.eval_seed,
+                "tune.eval_episodes": self.args.eval_episodes,
+                "tune.sampler_seed": self.args.sampler_seed,
+                "tune.space": ", ".join(p.key for p in self.space),
+            }.items():
+                self.client.log_param(self.study_run, key, value)
+            with interrupts_as_keyboard_interrupt():  # SIGTERM (a scheduler's) too
+                study.optimize(self.objective, n_trials=self.args.trials)
             status = "FINISHED"
         except KeyboardInterrupt:
             status = "KILLED"
             print(f"{PROG}: interrupted; study run {self.study_run} marked KILLED", file=sys.stderr)
             return 130
         finally:
-            self._finish(study, status)
+            try:
+                self._finish(study)
+            finally:
+                self.client.set_terminated(self.study_run, status)
         return 0
 
-    def _finish(self, study: Any, status: str) -> None:
+    def _finish(self, study: Any) -> None:
         done = [t for t in study.trials if t.value is not None and not math.isnan(t.value)]
-        table = study.trials_dataframe()
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "trials.csv"
-            table.to_csv(path, index=False)
+            study.trials_dataframe().to_csv(path, index=False)
             self.client.log_artifact(self.study_run, str(path))
-        if done:
-            best = study.best_trial
-            self.client.log_metric(self.study_run, "tune/best_objective", best.value)
-            self.client.set_tag(self.study_run, "uavexp.best_trial_run", best.user_attrs.get("mlflow_run_id", ""))
-            header = (
-                f"# Written by uavexp-tune: study {study.study_name!r}, best trial {best.number} of {len(done)}, "
-                f"mean completion {best.value:.3f}\n# on seeds {list(self.args.seeds)}, tuning worlds from "
-                f"eval.seed={self.args.eval_seed} ({self.args.eval_episodes} per obstacle count); MLflow run "
-                f"{self.study_run}.\n# Train it: uavexp-train --config-dir {self.out} +experiment=tuned"
-            )
-            target = self.out / "experiment" / "tuned.yaml"
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp_target = target.with_suffix(".yaml.tmp")
-            tmp_target.write_text(best_experiment(self.base, best.params, header))
-            tmp_target.replace(target)
-            self.client.log_artifact(self.study_run, str(target))
-            print(f"best trial {best.number}: mean completion {best.value:.3f} with {best.params}")
-            print(f"best config: {target}\ntrain it: uavexp-train --config-dir {self.out} +experiment=tuned")
-        self.client.set_terminated(self.study_run, status)
+        if not done:
+            return
+        best = study.best_trial
+        self.client.log_metric(self.study_run, "tune/best_objective", best.value)
+        self.client.set_tag(self.study_run, "uavexp.best_trial_run", best.user_attrs.get("mlflow_run_id", ""))
+        header = (
+            f"# Written by uavexp-tune: study {study.study_name!r}, best trial {best.number} of {len(done)}, "
+            f"mean completion {best.value:.3f}\n# on seeds {list(self.args.seeds)}, tuning worlds from "
+            f"eval.seed={self.args.eval_seed} ({self.args.eval_episodes} per obstacle count); MLflow run "
+            f"{self.study_run}.\n# Train it: uavexp-train --config-dir {self.out} +experiment=tuned"
+        )
+        target = write_best(self.out, [*self.base, *trial_overrides(best.params)], header)
+        self.client.log_artifact(self.study_run, str(target))
+        print(f"best trial {best.number}: mean completion {best.value:.3f} with {best.params}")
+        print(f"best config: {target}\ntrain it: uavexp-train --config-dir {self.out} +experiment=tuned")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -321,6 +427,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-seed", type=int, default=TUNE_EVAL_SEED, help="first tuning evaluation world")
     p.add_argument("--eval-episodes", type=int, default=200, help="tuning episodes per obstacle count")
     p.add_argument("--space", default=None, help="search space YAML (default: the shipped conf/tune/ppo.yaml)")
+    p.add_argument("--config-dir", default=None, help="a directory of your own config groups, as uavexp-train's")
     p.add_argument("--study", default=None, help="Optuna study name (default: generated)")
     p.add_argument("--storage", default=None, help="Optuna storage URL, e.g. sqlite:///study.db (default: memory)")
     p.add_argument("--sampler-seed", type=int, default=0, help="seed of Optuna's TPE sampler")
@@ -330,26 +437,31 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parser().parse_args(sys.argv[1:] if argv is None else argv)
+    args = parser().parse_intermixed_args(sys.argv[1:] if argv is None else argv)
     if args.trials < 1:
         die(PROG, f"invalid --trials {args.trials}: must be >= 1")
     if args.eval_episodes < 1:
         die(PROG, f"invalid --eval-episodes {args.eval_episodes}: must be >= 1")
     if len(set(args.seeds)) != len(args.seeds) or min(args.seeds) < 0:
         die(PROG, f"invalid --seeds {args.seeds}: distinct integers >= 0")
+    if not 0 <= args.sampler_seed < 2**32:
+        die(PROG, f"invalid --sampler-seed {args.sampler_seed}: an integer in [0, 2**32)")
     if args.study is None:
-        import uuid
-
         args.study = f"study-{uuid.uuid4().hex[:8]}"
     if args.out is None:
         args.out = str(Path("outputs") / "tune" / args.study)
+    if args.storage is None and Path(args.out).exists():
+        die(PROG, f"invalid --out {args.out}: exists (a study in memory starts afresh); give a new --out or --study")
+    base = list(args.overrides)
+    if args.config_dir is not None:
+        base.append(f"hydra.searchpath=['file://{Path(args.config_dir).absolute()}']")
     try:
-        space = load_space(args.space)
-        tuner = Tuner(args, list(args.overrides), space)
+        tuner = Tuner(args, base, load_space(args.space))
         tuner.check()
+        return tuner.run()
     except ValueError as e:
         die(PROG, _one_line(e))
-    return tuner.run()
+    return 2
 
 
 if __name__ == "__main__":
