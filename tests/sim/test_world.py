@@ -66,6 +66,20 @@ def test_sampling_is_deterministic_per_seed():
     assert not np.array_equal(a.obstacles, c.obstacles)
 
 
+def test_sampled_worlds_are_the_ones_sampled_before():
+    # A digest of 100 worlds as sample_scenario drew them before its sampling got cheaper: the same draws, the
+    # same worlds (training and evaluation seeds name worlds, so they must not change).
+    import hashlib
+
+    h = hashlib.sha256()
+    for n in (0, 5, 10, 40):
+        for k in range(25):
+            s = sample_scenario(np.random.default_rng(k), WorldConfig(n_obstacles=n))
+            for a in (s.obstacles, s.start, s.target, s.charging_station):
+                h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+    assert h.hexdigest() == "7673ffd20549205aaa703bc6f8b8cc7b707d47da6b52ada018d467b2f98eafec"
+
+
 def test_n_obstacles_override_and_dense_worlds():
     s = sample_scenario(np.random.default_rng(0), WORLD, n_obstacles=3)
     assert s.obstacles.shape == (3, 5)

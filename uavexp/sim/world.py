@@ -15,6 +15,7 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -58,6 +59,14 @@ def _overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+@functools.lru_cache(maxsize=64)
+def _below_diagonal(k: int) -> np.ndarray:
+    """(k, k) True strictly below the diagonal: ``np.tril(m, -1)`` is ``m & _below_diagonal(k)``."""
+    m = np.tri(k, k, -1, dtype=bool)
+    m.flags.writeable = False
+    return m
+
+
 def sample_obstacles(rng: np.random.Generator, world: WorldConfig, n: int) -> np.ndarray:
     """``n`` non-overlapping boxes, sizes uniform in the config's ranges, as obstacle rows.
 
@@ -87,7 +96,7 @@ def sample_obstacles(rng: np.random.Generator, world: WorldConfig, n: int) -> np
         cand[:, 0:2] = (w - cand[:, 2:4]) * u[:, 2:4]
         cand[:, 4] = h_min + (h_max - h_min) * u[:, 4]
         foot = np.concatenate([cand[:, 0:2], cand[:, 0:2] + cand[:, 2:4]], axis=1)
-        ok = ~np.tril(_overlap(foot, foot), -1).any(axis=1)
+        ok = ~(_overlap(foot, foot) & _below_diagonal(k)).any(axis=1)
         if len(kept):
             kept_foot = np.concatenate([kept[:, 0:2], kept[:, 0:2] + kept[:, 2:4]], axis=1)
             ok &= ~_overlap(foot, kept_foot).any(axis=1)
@@ -119,7 +128,9 @@ def _free_points(rng: np.random.Generator, world: WorldConfig, cols: np.ndarray)
             continue
         chosen[:2] = p.reshape(3, _CANDIDATES, 3)[[0, 1], first[:2]]
         starts = p[2 * _CANDIDATES :]
-        ok = free[2] & (np.linalg.norm(starts - chosen[0], axis=1) > world.goal_radius_m)
+        off = starts - chosen[0]
+        # np.linalg.norm(off, axis=1)'s arithmetic, without its Python overhead.
+        ok = free[2] & (np.sqrt(np.add.reduce(off * off, axis=1)) > world.goal_radius_m)
         if ok.any():
             chosen[2] = starts[ok.argmax()]
             return chosen
