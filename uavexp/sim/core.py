@@ -330,7 +330,8 @@ class BatchSim:
         if w.observation == "lookahead":
             assert touch is not None and ends is not None  # from _sense
             # Per move action, how far outside the goal sphere it would end, in strides (<= 0: it arrives).
-            gap = np.sqrt(((ends[:, :HOVER] - goal[:, None, :]) ** 2).sum(axis=2)) - w.goal_radius_m
+            off = ends[:, :HOVER] - goal[:, None, :]
+            gap = np.sqrt(np.add.reduce(off * off, axis=2)) - w.goal_radius_m  # (off ** 2).sum(axis=2), cheaper
             np.minimum(np.maximum(gap * (1.0 / w.stride_m), -1.0), 1.0, out=obs[:, r + 12 : r + 18], casting="unsafe")
             # Per move action, whether its segment would touch a box (a bump sensor one stride out, up and down too).
             obs[:, r + 18 : r + 24] = touch[:, :HOVER]

@@ -146,7 +146,7 @@ def sensors_and_touches(
         inv_seg = 1.0 / np.where(np.abs(d) < 1e-12, _TINY, d)  # (K, B, 3)
         both = np.empty((2, half + k, b))  # x and y inverse components: the H rays, then the K segments
         both[:, :half] = inv.T[:, :, None]
-        both[:, half:] = np.moveaxis(inv_seg[..., :2], 2, 0)
+        both[:, half:] = inv_seg[..., :2].transpose(2, 0, 1)
         ix, iy = both[0], both[1]
     x0 = (cols[0] - (ox + EPS))[:, None, :] * ix  # (N, H + K, B)
     x1 = (cols[2] - (ox - EPS))[:, None, :] * ix
@@ -161,18 +161,18 @@ def sensors_and_touches(
         t_exit = np.minimum(far[:, half:], 1.0)
         dz = d[..., 2]
         z_low = oz + np.minimum(np.minimum(t_enter, 1.0) * dz, np.maximum(t_exit, 0.0) * dz)
-        touches = ((t_enter <= t_exit) & (z_low < cols[4][:, None, :])).any(axis=0)
+        touches = np.logical_or.reduce((t_enter <= t_exit) & (z_low < cols[4][:, None, :]), axis=0)  # .any(axis=0)
         near, far = near[:, :half], far[:, :half]
     shorter = (cols[4] <= oz)[:, None, :]  # (N, 1, B): cannot block
     out = np.empty((n_rays, b))
     # Forward ray: entry at max(near, 0), a hit if far >= that.
     fwd = np.maximum(near, 0.0)
     np.copyto(fwd, r_max, where=(far < fwd) | shorter)
-    np.min(fwd, axis=0, out=out[:half])
+    np.minimum.reduce(fwd, axis=0, out=out[:half])  # np.min, without its Python wrapper
     if half != n_rays:
         # Reversed ray: near' = -far, far' = -near.
         bwd = np.maximum(-far, 0.0)
         np.copyto(bwd, r_max, where=(-near < bwd) | shorter)
-        np.min(bwd, axis=0, out=out[half:])
+        np.minimum.reduce(bwd, axis=0, out=out[half:])
     # Row-major (B, R), so that sums over a world's rays add in the same order whatever B is.
     return np.ascontiguousarray(np.minimum(out, r_max, out=out).T), touches
