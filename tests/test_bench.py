@@ -17,6 +17,14 @@ def test_env_benchmark_prints_a_row_per_obstacle_count(capsys):
     assert all(r.rstrip(" |").endswith("x") for r in rows)
 
 
+def test_env_benchmark_of_the_recipes_env_says_so(capsys):
+    argv = ["env", "--recipe", "--obstacles", "2", "--num-envs", "4", "--seconds", "0.05", "--repeats", "1"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "the default recipe's env: lookahead observation, planner selector" in out.splitlines()[0]
+    assert [line.split("|")[1].strip() for line in out.splitlines() if re.match(r"\| \d+ \|", line)] == ["2"]
+
+
 def test_eval_benchmark_compares_one_at_a_time_with_batched(capsys):
     assert main(["eval", "--episodes", "3"]) == 0
     out = capsys.readouterr().out

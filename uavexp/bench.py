@@ -3,6 +3,7 @@
 Example:
     uavexp-bench env                 # single env, sync vector env of 64, batched env of 64; 0/5/10 obstacles
     uavexp-bench env --num-envs 256 --obstacles 0 10 50
+    uavexp-bench env --recipe --num-envs 16   # the default recipe's env (lookahead observation, planner selector)
     uavexp-bench train               # PPO env steps/s: DummyVecEnv of single envs vs the batched VecEnv
     uavexp-bench eval                # evaluation episodes/s: one at a time vs batched
     uavexp-bench scale               # batched env steps/s against batch size (1..1024) and obstacle count (0..50)
@@ -45,8 +46,8 @@ def _rate(step: Callable[[int], None], n_calls: int, env_steps_per_call: int, re
     return n_calls * env_steps_per_call / best
 
 
-def bench_single(n_obstacles: int, steps: int, repeats: int, seed: int = 0) -> float:
-    env = gym.make(ENV_ID, n_obstacles=n_obstacles)
+def bench_single(n_obstacles: int, steps: int, repeats: int, seed: int = 0, config: Any = None) -> float:
+    env = gym.make(ENV_ID, n_obstacles=n_obstacles, **({} if config is None else {"config": config}))
     env.reset(seed=seed)
     actions = np.random.default_rng(seed).integers(0, 7, steps)
 
@@ -58,8 +59,11 @@ def bench_single(n_obstacles: int, steps: int, repeats: int, seed: int = 0) -> f
     return _rate(step, steps, 1, repeats)
 
 
-def bench_vector(n_obstacles: int, num_envs: int, steps: int, repeats: int, mode: str, seed: int = 0) -> float:
-    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode=mode, n_obstacles=n_obstacles)
+def bench_vector(
+    n_obstacles: int, num_envs: int, steps: int, repeats: int, mode: str, seed: int = 0, config: Any = None
+) -> float:
+    kwargs = {} if config is None else {"config": config}
+    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode=mode, n_obstacles=n_obstacles, **kwargs)
     envs.reset(seed=seed)
     actions = np.random.default_rng(seed).integers(0, 7, (steps, num_envs))
 
@@ -71,23 +75,28 @@ def bench_vector(n_obstacles: int, num_envs: int, steps: int, repeats: int, mode
     return rate
 
 
-def batched_rate(n_obstacles: int, num_envs: int, seconds: float, repeats: int) -> float:
+def batched_rate(n_obstacles: int, num_envs: int, seconds: float, repeats: int, config: Any = None) -> float:
     """Env steps/s of the batched vector env, each timing sized to roughly ``seconds`` from a short probe."""
-    probe = bench_vector(n_obstacles, num_envs, 20, 1, "vector_entry_point")
+    probe = bench_vector(n_obstacles, num_envs, 20, 1, "vector_entry_point", config=config)
     calls = max(20, int(probe * seconds / num_envs))
-    return bench_vector(n_obstacles, num_envs, calls, repeats, "vector_entry_point")
+    return bench_vector(n_obstacles, num_envs, calls, repeats, "vector_entry_point", config=config)
 
 
-def bench_env(obstacles: Sequence[int], num_envs: int, seconds: float, repeats: int) -> list[dict[str, float]]:
-    """Env steps/s with random actions: single env, Gymnasium sync vector env, batched vector env."""
+def bench_env(
+    obstacles: Sequence[int], num_envs: int, seconds: float, repeats: int, config: Any = None
+) -> list[dict[str, float]]:
+    """Env steps/s with random actions: single env, Gymnasium sync vector env, batched vector env.
+
+    ``config``: a SimConfig for every env (default: the env's defaults), its obstacle count replaced.
+    """
     rows = []
     for n in obstacles:
         # Size each measurement to roughly ``seconds`` from a short probe.
-        probe_single = bench_single(n, 200, 1)
-        single = bench_single(n, max(200, int(probe_single * seconds)), repeats)
+        probe_single = bench_single(n, 200, 1, config=config)
+        single = bench_single(n, max(200, int(probe_single * seconds)), repeats, config=config)
         sync_calls = max(5, int(single * seconds / num_envs))
-        sync = bench_vector(n, num_envs, sync_calls, repeats, "sync")
-        batched = batched_rate(n, num_envs, seconds, repeats)
+        sync = bench_vector(n, num_envs, sync_calls, repeats, "sync", config=config)
+        batched = batched_rate(n, num_envs, seconds, repeats, config=config)
         rows.append({"obstacles": n, "single": single, "sync": sync, "batched": batched})
     return rows
 
@@ -245,11 +254,21 @@ def max_obstacles(world: WorldConfig | None = None) -> int:
 
 
 def bench_scale(
-    batch_sizes: Sequence[int], obstacles: Sequence[int], n_obstacles: int, num_envs: int, seconds: float, repeats: int
+    batch_sizes: Sequence[int],
+    obstacles: Sequence[int],
+    n_obstacles: int,
+    num_envs: int,
+    seconds: float,
+    repeats: int,
+    config: Any = None,
 ) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
     """Batched env steps/s against batch size (at ``n_obstacles``) and against obstacle count (at ``num_envs``)."""
-    by_batch = [{"batch": b, "steps_per_s": batched_rate(n_obstacles, b, seconds, repeats)} for b in batch_sizes]
-    by_obstacles = [{"obstacles": n, "steps_per_s": batched_rate(n, num_envs, seconds, repeats)} for n in obstacles]
+    by_batch = [
+        {"batch": b, "steps_per_s": batched_rate(n_obstacles, b, seconds, repeats, config)} for b in batch_sizes
+    ]
+    by_obstacles = [
+        {"obstacles": n, "steps_per_s": batched_rate(n, num_envs, seconds, repeats, config)} for n in obstacles
+    ]
     return by_batch, by_obstacles
 
 
@@ -478,6 +497,22 @@ def _recipe_label(overrides: Sequence[str]) -> str:
     return "the default recipe" + (f" with {' '.join(overrides)}" if overrides else "")
 
 
+def _env_config(args: argparse.Namespace) -> Any:
+    """The default recipe's SimConfig with ``--recipe``, else None (the env's defaults)."""
+    if not args.recipe:
+        return None
+    from uavexp.train import sim_config
+
+    return sim_config(_recipe())
+
+
+def _env_label(args: argparse.Namespace) -> str:
+    if not args.recipe:
+        return "the env's defaults"
+    w = _env_config(args).world
+    return f"the default recipe's env: {w.observation} observation, {_recipe().selector.metric} selector"
+
+
 def main_scale(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if min(args.batch_sizes) < 1 or args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1:
         parser.error("--batch-sizes, --num-envs and --repeats must be >= 1, --seconds > 0")
@@ -488,9 +523,11 @@ def main_scale(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Non
         parser.error(f"--n-obstacles must be <= {fit} (the most the default world takes)")
     obstacles = list(dict.fromkeys(min(n, fit) for n in args.obstacles))
     by_batch, by_obstacles = bench_scale(
-        args.batch_sizes, obstacles, args.n_obstacles, args.num_envs, args.seconds, args.repeats
+        args.batch_sizes, obstacles, args.n_obstacles, args.num_envs, args.seconds, args.repeats, _env_config(args)
     )
-    print(f"# uavexp-bench scale ({machine()}; batched env, random actions; best of {args.repeats})")
+    print(
+        f"# uavexp-bench scale ({machine()}; {_env_label(args)}; batched env, random actions; best of {args.repeats})"
+    )
     print(
         f"\nThe default {world.size_m:g} m world takes at most {fit} obstacles ({MAX_GROUND_FILL:.0%} of the ground "
         f"at the {world.obstacle_size_min_m:g} m minimum footprint, uavexp.sim.config.MAX_GROUND_FILL)."
@@ -575,6 +612,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     env.add_argument("--num-envs", type=int, default=64)
     env.add_argument("--seconds", type=float, default=1.0, help="approximate length of each timing")
     env.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    env.add_argument("--recipe", action="store_true", help="the default recipe's env (conf/), not the env's defaults")
     train = sub.add_parser("train", help="PPO env steps/s: DummyVecEnv of single envs vs the batched VecEnv")
     train.add_argument("--steps", type=int, default=32_768, help="timed env steps per variant (after a warm-up)")
     train.add_argument(
@@ -589,6 +627,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     scale.add_argument("--num-envs", type=int, default=64, help="batch size of the obstacle-count table")
     scale.add_argument("--seconds", type=float, default=1.0, help="approximate length of each timing")
     scale.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    scale.add_argument("--recipe", action="store_true", help="the default recipe's env (conf/), not the env's defaults")
     prof = sub.add_parser("profile", help="cProfile of PPO training on the batched VecEnv and of batched evaluation")
     prof.add_argument("--steps", type=int, default=32_768, help="profiled env steps of training (after a warm-up)")
     prof.add_argument("--episodes", type=int, default=1000, help="profiled evaluation episodes")
@@ -625,8 +664,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     elif args.what == "env":
         if args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1 or min(args.obstacles) < 0:
             parser.error("--num-envs and --repeats must be >= 1, --seconds > 0, --obstacles >= 0")
-        rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats)
-        print(f"# uavexp-bench env ({machine()}; random actions; best of {args.repeats})")
+        rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats, _env_config(args))
+        print(f"# uavexp-bench env ({machine()}; {_env_label(args)}; random actions; best of {args.repeats})")
         print(format_env_table(rows, args.num_envs))
     return 0
 
