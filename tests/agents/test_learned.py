@@ -118,7 +118,7 @@ def test_the_fast_rollouts_and_foreach_optimizer_train_bit_for_bit_as_sb3(algo):
     fast = trained(
         lambda: make_model(AlgoConfig(name=algo, kwargs={"n_steps": 32}), UAVNavVecEnv(4, observation="lookahead"), 3)
     )
-    assert "forward" in vars(fast.policy) and "forward" not in vars(reference.policy)
+    assert type(fast.policy).__name__ == "FastRolloutPolicy" and type(reference.policy).__name__ == "ActorCriticPolicy"
     assert all(g["foreach"] for g in fast.policy.optimizer.param_groups)
     assert all(torch.equal(a, b) for a, b in zip(_policy_params(reference), _policy_params(fast)))
 
@@ -138,3 +138,24 @@ def test_evaluation_with_the_deterministic_actor_equals_evaluation_with_predict(
     fast = run_episodes(model, cfg, 5, seeds, batch_size=8)
     slow = run_episodes(PredictOnly(), cfg, 5, seeds, batch_size=8)
     assert fast.equals(slow)
+
+
+def test_a_copied_fast_policy_acts_with_its_own_weights():
+    import copy
+
+    import torch
+
+    model = make_model(AlgoConfig(name="ppo", kwargs={"n_steps": 16}), UAVNavVecEnv(2, observation="lookahead"), seed=0)
+    twin = copy.deepcopy(model.policy)
+    with torch.no_grad():
+        for p in twin.parameters():
+            p.mul_(-0.5)
+    obs = torch.as_tensor(UAVNavVecEnv(8, observation="lookahead").reset())
+    for net in (model.policy, twin):
+        torch.manual_seed(0)
+        with torch.no_grad():
+            fast = net(obs)
+        torch.manual_seed(0)
+        with torch.no_grad():
+            ref = super(type(net), net).forward(obs)
+        assert all(torch.equal(a, b) for a, b in zip(fast, ref))

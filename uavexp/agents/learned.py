@@ -86,73 +86,67 @@ def load_model(
     return model
 
 
-def _layers_as_functions(seq: Any) -> Callable[[Any], Any] | None:
-    """A ``Sequential`` of ``Linear``, ``Tanh`` and ``ReLU`` modules as the torch calls their ``forward`` makes,
-    without the per-module call overhead; None for anything else (or modules with hooks)."""
+def _run_layers(seq: Any, x: Any) -> Any:
+    """``seq(x)`` for a ``Sequential``: ``Linear``, ``Tanh`` and ``ReLU`` layers as the torch calls their
+    ``forward`` makes, without the per-module call overhead; any other module (or one with hooks) is called."""
     import torch as th
     import torch.nn.functional as F
     from torch import nn
 
-    if type(seq) is not nn.Sequential:
-        return None
-    steps: list[Callable[[Any], Any]] = []
-    for m in [seq, *seq]:
-        if m._forward_hooks or m._forward_pre_hooks or m._backward_hooks:
-            return None
+    if type(seq) is not nn.Sequential or seq._forward_hooks or seq._forward_pre_hooks:
+        return seq(x)
     for m in seq:
-        if type(m) is nn.Linear:
-            steps.append(lambda x, w=m.weight, b=m.bias: F.linear(x, w, b))
-        elif type(m) is nn.Tanh:
-            steps.append(th.tanh)
-        elif type(m) is nn.ReLU and not m.inplace:
-            steps.append(th.relu)
+        kind = type(m)
+        if m._forward_hooks or m._forward_pre_hooks:
+            x = m(x)
+        elif kind is nn.Linear:
+            x = F.linear(x, m.weight, m.bias)
+        elif kind is nn.Tanh:
+            x = th.tanh(x)
+        elif kind is nn.ReLU and not m.inplace:
+            x = th.relu(x)
         else:
-            return None
-
-    def run(x: Any) -> Any:
-        for f in steps:
-            x = f(x)
-        return x
-
-    return run
+            x = m(x)
+    return x
 
 
-def _fast_parts(net: Any) -> tuple[Callable[[Any], Any], Callable[[Any], Any], Callable[[Any], Any]] | None:
-    """Features, actor latent and action logits of an SB3 actor-critic policy with discrete actions, as functions
-    that make the same torch calls as its modules; None where the policy is of another kind."""
-    from gymnasium import spaces
-    from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
+def _linear(m: Any, x: Any) -> Any:
+    """``m(x)`` of an ``nn.Linear`` (without hooks) as its forward's call."""
+    import torch.nn.functional as F
     from torch import nn
 
-    cls = type(net)
-    if (
-        not isinstance(net, ActorCriticPolicy)
-        or not isinstance(net.action_dist, CategoricalDistribution)
-        or cls.predict is not BasePolicy.predict
-        or cls._predict is not ActorCriticPolicy._predict
-        or cls.forward is not ActorCriticPolicy.forward
-        or cls.get_distribution is not ActorCriticPolicy.get_distribution
-        or cls._get_action_dist_from_latent is not ActorCriticPolicy._get_action_dist_from_latent
-        or cls.extract_features is not ActorCriticPolicy.extract_features
-        or type(net.mlp_extractor) is not MlpExtractor
-        or net.device.type != "cpu"
-    ):
-        return None
-    actor = _layers_as_functions(net.mlp_extractor.policy_net)
-    action = _layers_as_functions(nn.Sequential(net.action_net))
-    if actor is None or action is None:
-        return None
-    space, extractor = net.observation_space, net.pi_features_extractor
+    if type(m) is nn.Linear and not (m._forward_hooks or m._forward_pre_hooks):
+        return F.linear(x, m.weight, m.bias)
+    return m(x)
+
+
+def _fast_features(net: Any, x: Any) -> Any:
+    """The actor's features of observations ``x``, as ``get_distribution`` computes them."""
+    from gymnasium import spaces
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    extractor, space = net.pi_features_extractor, net.observation_space
     if type(extractor) is FlattenExtractor and isinstance(space, spaces.Box) and len(space.shape) == 1:
-        # preprocess_obs of a Box is .float(); flattening (B, D) leaves it as it is.
-        def features(x: Any) -> Any:
-            return x.float()
-    else:
+        return x.float()  # preprocess_obs of a Box is .float(); flattening (B, D) leaves it as it is
+    return BaseModel.extract_features(net, x, extractor)
 
-        def features(x: Any) -> Any:
-            return BaseModel.extract_features(net, x, extractor)
 
-    return features, actor, action
+def _fast_actor_ok(net: Any) -> bool:
+    """Whether ``net`` is an SB3 actor-critic policy with discrete actions whose action path is SB3's own."""
+    from stable_baselines3.common.torch_layers import MlpExtractor
+
+    cls = type(net)
+    return (
+        isinstance(net, ActorCriticPolicy)
+        and isinstance(net.action_dist, CategoricalDistribution)
+        and cls.predict is BasePolicy.predict
+        and cls._predict is ActorCriticPolicy._predict
+        and cls.get_distribution is ActorCriticPolicy.get_distribution
+        and cls._get_action_dist_from_latent is ActorCriticPolicy._get_action_dist_from_latent
+        and cls.extract_features is ActorCriticPolicy.extract_features
+        and type(net.mlp_extractor) is MlpExtractor
+        and net.device.type == "cpu"
+    )
 
 
 def deterministic_actor(policy: Any) -> Callable[[np.ndarray], np.ndarray] | None:
@@ -174,16 +168,15 @@ def deterministic_actor(policy: Any) -> Callable[[np.ndarray], np.ndarray] | Non
     if not isinstance(model, BaseAlgorithm) or type(model).predict is not BaseAlgorithm.predict:
         return None
     net = model.policy
-    parts = _fast_parts(net)
-    if parts is None:
+    if not _fast_actor_ok(net):
         return None
-    features, latent, action = parts
     shape = net.observation_space.shape
 
     def actor(obs: np.ndarray) -> np.ndarray:
         net.set_training_mode(False)
         with th.inference_mode():
-            logits = action(latent(features(th.as_tensor(np.asarray(obs).reshape((-1, *shape))))))
+            x = _fast_features(net, th.as_tensor(np.asarray(obs).reshape((-1, *shape))))
+            logits = _linear(net.action_net, _run_layers(net.mlp_extractor.policy_net, x))
             if th.isnan(logits).any():  # torch's Categorical refuses these: let SB3 raise its error
                 return model.predict(obs, deterministic=True)[0]
             # Categorical(logits=...): normalised logits and their softmax; SB3's mode: the argmax.
@@ -193,38 +186,37 @@ def deterministic_actor(policy: Any) -> Callable[[np.ndarray], np.ndarray] | Non
     return actor
 
 
-def fast_rollouts(model: BaseAlgorithm) -> bool:
-    """Replace the rollout forward of an SB3 actor-critic model (discrete actions) by the same torch calls
-    without module and distribution overhead: the same actions (the same ``torch.multinomial`` draw on the
-    same probabilities), values and log-probabilities, so training is unchanged, only faster. False (and
-    nothing changed) where the policy is of another kind."""
-    import torch as th
-    import torch.nn.functional as F
+class FastRolloutPolicy(ActorCriticPolicy):
+    """SB3's ``ActorCriticPolicy`` (``MlpPolicy``) whose rollout forward (sampled actions, no gradient) makes
+    the same torch calls without module and distribution overhead: the same actions (the same
+    ``torch.multinomial`` draw on the same probabilities), values and log-probabilities. Every other path,
+    and the rollout forward of any other configuration, is ``ActorCriticPolicy``'s. :func:`fast_rollouts`
+    gives a policy this class."""
 
-    net = model.policy
-    parts = _fast_parts(net)
-    if parts is None or not net.share_features_extractor:
-        return False
-    critic = _layers_as_functions(net.mlp_extractor.value_net)
-    value = _layers_as_functions(th.nn.Sequential(net.value_net))
-    if critic is None or value is None:
-        return False
-    features, latent_pi, action = parts
-    reference = ActorCriticPolicy.forward.__get__(net)
+    def forward(self, obs: Any, deterministic: bool = False) -> tuple[Any, Any, Any]:
+        import torch as th
+        import torch.nn.functional as F
 
-    def forward(obs: Any, deterministic: bool = False) -> tuple[Any, Any, Any]:
-        x = features(obs)
-        logits = action(latent_pi(x))
-        if deterministic or th.is_grad_enabled() or th.isnan(logits).any():
-            return reference(obs, deterministic)
-        values = value(critic(x))
+        if deterministic or th.is_grad_enabled() or not self.share_features_extractor or not _fast_actor_ok(self):
+            return super().forward(obs, deterministic)
+        x = _fast_features(self, obs)
+        logits = _linear(self.action_net, _run_layers(self.mlp_extractor.policy_net, x))
+        if th.isnan(logits).any():  # torch's Categorical refuses these: let it raise its error
+            return super().forward(obs, deterministic)
+        values = _linear(self.value_net, _run_layers(self.mlp_extractor.value_net, x))
         # torch.distributions.Categorical(logits=...): normalise; sample() draws from softmax(logits).
         logits = logits - logits.logsumexp(dim=-1, keepdim=True)
         actions = th.multinomial(F.softmax(logits, dim=-1), 1, True).T.reshape(-1)
         log_prob = logits.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
-        return actions.reshape((-1, *net.action_space.shape)), values, log_prob
+        return actions.reshape((-1, *self.action_space.shape)), values, log_prob
 
-    net.forward = forward
+
+def fast_rollouts(model: BaseAlgorithm) -> bool:
+    """Give the policy of an SB3 model :class:`FastRolloutPolicy`'s rollout forward (training unchanged, only
+    faster); False (and nothing changed) unless the policy is exactly an ``ActorCriticPolicy``."""
+    if type(model.policy) is not ActorCriticPolicy:
+        return type(model.policy) is FastRolloutPolicy
+    model.policy.__class__ = FastRolloutPolicy
     return True
 
 
