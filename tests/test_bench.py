@@ -34,8 +34,13 @@ def test_eval_benchmark_compares_one_at_a_time_with_batched(capsys):
 def test_train_benchmark_compares_dummy_with_batched(capsys):
     assert main(["train", "--steps", "64"]) == 0
     out = capsys.readouterr().out
-    assert "DummyVecEnv of 16 single envs" in out and "batched UAVNavVecEnv of 16" in out
-    assert re.search(r"batched / DummyVecEnv: \d+\.\d\dx", out)
+    rows = [[c.strip() for c in line.split("|")[1:3]] for line in out.splitlines() if re.match(r"\| (Du|ba)", line)]
+    assert rows == [
+        ["DummyVecEnv of 16 single envs", "SB3's"],
+        ["DummyVecEnv of 16 single envs", "uavexp's"],
+        ["batched UAVNavVecEnv of 16", "uavexp's"],
+    ]
+    assert re.search(r"uavexp's PPO / DummyVecEnv, SB3's PPO: \d+\.\d\dx \(/ DummyVecEnv, uavexp's PPO: \d", out)
 
 
 def test_train_benchmark_measures_each_thread_count_on_both_envs(capsys):
@@ -46,9 +51,9 @@ def test_train_benchmark_measures_each_thread_count_on_both_envs(capsys):
     out = capsys.readouterr().out
     assert torch.get_num_threads() == before
     rows = [line for line in out.splitlines() if line.startswith("| DummyVecEnv") or line.startswith("| batched")]
-    assert [r.split("|")[2].strip() for r in rows] == ["1", "1", "2", "2"]
-    assert re.search(r"batched / DummyVecEnv \(1 torch thread\): \d+\.\d\dx", out)
-    assert re.search(r"batched / DummyVecEnv \(2 torch threads\): \d+\.\d\dx", out)
+    assert [r.split("|")[3].strip() for r in rows] == ["1", "1", "1", "2", "2", "2"]
+    assert re.search(r"SB3's PPO \(1 torch thread\): \d+\.\d\dx", out)
+    assert re.search(r"SB3's PPO \(2 torch threads\): \d+\.\d\dx", out)
 
 
 @pytest.mark.parametrize(

@@ -83,3 +83,25 @@ def test_cfg_job_prints_the_resolved_config(tmp_path):
     proc = run_cli("uavexp-train", ["--cfg", "job", "world=urban10"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "n_obstacles: 10" in proc.stdout and "battery_preset: paper" in proc.stdout
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
+def test_the_algo_arguments_read_from_sb3s_source_are_its_constructors(algo):
+    import inspect
+
+    from uavexp.config import algo_arguments, algo_class
+
+    assert algo_arguments(algo) == tuple(inspect.signature(algo_class(algo).__init__).parameters)
+
+
+def test_checking_the_default_config_imports_neither_torch_nor_mlflow():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from uavexp.cli import check_command_line; "
+        "check_command_line('uavexp-train', 'config', ['algo.kwargs.n_steps=64']); "
+        "print(sorted(m for m in ('torch', 'mlflow', 'stable_baselines3') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

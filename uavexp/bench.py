@@ -4,7 +4,7 @@ Example:
     uavexp-bench env                 # single env, sync vector env of 64, batched env of 64; 0/5/10 obstacles
     uavexp-bench env --num-envs 256 --obstacles 0 10 50
     uavexp-bench env --recipe --num-envs 16   # the default recipe's env (lookahead observation, planner selector)
-    uavexp-bench train               # PPO env steps/s: DummyVecEnv of single envs vs the batched VecEnv
+    uavexp-bench train               # PPO env steps/s: SB3 on DummyVecEnv of single envs vs uavexp, batched env
     uavexp-bench eval                # evaluation episodes/s: one at a time vs batched
     uavexp-bench scale               # batched env steps/s against batch size (1..1024) and obstacle count (0..50)
     uavexp-bench profile             # cProfile of a short PPO training and of a batched evaluation: top functions
@@ -159,31 +159,39 @@ def _train_makers(cfg: Any) -> dict[str, Callable[[], Any]]:
     }
 
 
-def _warm_model(cfg: Any, env: Any) -> Any:
-    """A fresh recipe model on ``env`` after one warm-up rollout and update."""
+SB3_PPO, UAVEXP_PPO = "SB3's", "uavexp's"
+"""The two PPO implementations ``bench_train`` measures: SB3's classes as they are, and ``make_model``'s
+(SB3's PPO with :class:`~uavexp.agents.learned.FastRolloutPolicy` and the ``foreach`` Adam step: the same
+numbers, bit for bit)."""
+
+
+def _warm_model(cfg: Any, env: Any, fast: bool = True) -> Any:
+    """A fresh recipe model on ``env`` (uavexp's, or SB3's as it is) after one warm-up rollout and update."""
     from uavexp.agents.learned import make_model
 
-    model = make_model(cfg.algo, env, seed=0)
+    model = make_model(cfg.algo, env, seed=0, fast=fast)
     model.learn(cfg.algo.kwargs.get("n_steps", 2048) * env.num_envs)
     return model
 
 
 def bench_train(steps: int, threads: Sequence[int] | None = None) -> list[dict[str, Any]]:
-    """PPO env steps/s with the default recipe's hyperparameters, on both kinds of vectorised env.
+    """PPO env steps/s with the default recipe's hyperparameters: SB3's PPO on the DummyVecEnv of single envs
+    (the baseline), uavexp's PPO on it, and uavexp's PPO on the batched VecEnv (what ``uavexp-train`` runs).
 
-    ``threads``: torch thread counts to measure, each on both envs (default: one per core).
+    ``threads``: torch thread counts to measure, each on all three (default: one per core).
     """
     import torch
 
     cfg = _recipe()
+    dummy, batched = _train_makers(cfg).items()
     before = torch.get_num_threads()
     rows = []
     try:
         for n in threads or [os.cpu_count() or 1]:
             torch.set_num_threads(n)
-            for name, make in _train_makers(cfg).items():
+            for (name, make), ppo in ((dummy, SB3_PPO), (dummy, UAVEXP_PPO), (batched, UAVEXP_PPO)):
                 env = _TimedVecEnv(make())
-                model = _warm_model(cfg, env)
+                model = _warm_model(cfg, env, fast=ppo == UAVEXP_PPO)
                 env.seconds = 0.0
                 t0 = time.perf_counter()
                 model.learn(steps, reset_num_timesteps=False)
@@ -192,6 +200,7 @@ def bench_train(steps: int, threads: Sequence[int] | None = None) -> list[dict[s
                     {
                         "threads": n,
                         "env": name,
+                        "ppo": ppo,
                         "steps_per_s": steps / wall,
                         "env_share": env.seconds / wall,
                         "wall_s": wall,
@@ -204,18 +213,29 @@ def bench_train(steps: int, threads: Sequence[int] | None = None) -> list[dict[s
 
 
 def format_train_table(rows: list[dict[str, Any]]) -> str:
-    """The PPO table, one row per (torch threads, env), and the batched / DummyVecEnv ratio per thread count."""
+    """The PPO table, one row per (torch threads, env, PPO), and per thread count the ratios to the baseline
+    (SB3's PPO on the DummyVecEnv)."""
     cells = [
-        [r["env"], f"{r['threads']}", f"{r['steps_per_s']:,.0f}", f"{r['env_share']:.0%}", f"{r['wall_s']:.1f}"]
+        [
+            r["env"],
+            r["ppo"],
+            f"{r['threads']}",
+            f"{r['steps_per_s']:,.0f}",
+            f"{r['env_share']:.0%}",
+            f"{r['wall_s']:.1f}",
+        ]
         for r in rows
     ]
-    header = ["vectorised env", "torch threads", "PPO env steps/s", "env share of training time", "wall (s)"]
+    header = ["vectorised env", "PPO", "torch threads", "PPO env steps/s", "env share of training time", "wall (s)"]
     lines = [markdown_table(header, cells), ""]
     counts = list(dict.fromkeys(r["threads"] for r in rows))
     for n in counts:
-        dummy, batched = (r["steps_per_s"] for r in rows if r["threads"] == n)
+        base, dummy, batched = (r["steps_per_s"] for r in rows if r["threads"] == n)
         label = "" if len(counts) == 1 else f" ({n} torch thread{'s' if n != 1 else ''})"
-        lines.append(f"batched / DummyVecEnv{label}: {batched / dummy:.2f}x")
+        lines.append(
+            f"batched, uavexp's PPO / DummyVecEnv, SB3's PPO{label}: {batched / base:.2f}x"
+            f" (/ DummyVecEnv, uavexp's PPO: {batched / dummy:.2f}x)"
+        )
     return "\n".join(lines)
 
 
@@ -613,7 +633,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     env.add_argument("--seconds", type=float, default=1.0, help="approximate length of each timing")
     env.add_argument("--repeats", type=int, default=3, help="best of this many timings")
     env.add_argument("--recipe", action="store_true", help="the default recipe's env (conf/), not the env's defaults")
-    train = sub.add_parser("train", help="PPO env steps/s: DummyVecEnv of single envs vs the batched VecEnv")
+    train = sub.add_parser("train", help="PPO env steps/s: SB3 on a DummyVecEnv vs uavexp on the batched env")
     train.add_argument("--steps", type=int, default=32_768, help="timed env steps per variant (after a warm-up)")
     train.add_argument(
         "--torch-threads", type=int, nargs="+", default=None, help="thread counts to measure (default: one per core)"

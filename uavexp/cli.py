@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import hydra
-import mlflow
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -213,6 +212,8 @@ def run_name(cfg: ExperimentConfig, prefix: str | None = None) -> str:
 
 
 def _start_run(client: Any, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, name: str) -> Any:
+    import mlflow
+
     exp_id = tracking.experiment_id(client, cfg.tracking.experiment)
     for run_id in tracking.mark_dead_runs_failed(client, exp_id):
         print(
@@ -243,18 +244,28 @@ def _start_run(client: Any, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, 
     return run
 
 
+def _end_active_run(status: str) -> str | None:
+    """End MLflow's active run, if there is one, with ``status``; its id. MLflow is imported by the jobs that
+    track (a job that fails before has none to end, and this leaves MLflow unimported)."""
+    mlflow = sys.modules.get("mlflow")
+    active = getattr(mlflow, "active_run", None)
+    run = active() if active is not None else None
+    if run is None:
+        return None
+    mlflow.end_run(status)  # type: ignore[union-attr]
+    return str(run.info.run_id)
+
+
 def _guarded(prog: str, body: Callable[[], Any]) -> Any:
     """Run ``body``: user errors in one line (exit 2), interruption marks the run KILLED (exit 130)."""
     try:
         return body()
     except (UserError, ValueError) as e:
-        if mlflow.active_run() is not None:
-            mlflow.end_run("FAILED")
+        _end_active_run("FAILED")
         die(prog, _one_line(e))
     except KeyboardInterrupt:
-        if mlflow.active_run() is not None:
-            run_id = mlflow.active_run().info.run_id
-            mlflow.end_run("KILLED")
+        run_id = _end_active_run("KILLED")
+        if run_id is not None:
             print(
                 f"{prog}: interrupted; run {run_id} marked KILLED, checkpoint kept; "
                 f"continue with: uavexp-train resume={run_id}",
@@ -262,8 +273,7 @@ def _guarded(prog: str, body: Callable[[], Any]) -> Any:
             )
         sys.exit(130)
     except BaseException:
-        if mlflow.active_run() is not None:
-            mlflow.end_run("FAILED")
+        _end_active_run("FAILED")
         raise
     return None
 
@@ -271,6 +281,8 @@ def _guarded(prog: str, body: Callable[[], Any]) -> Any:
 # ------------------------------------------------------------------------------------------ train
 def run_train_job(dcfg: DictConfig) -> JobResult:
     """The job of ``uavexp-train`` (in a Hydra job context): train, evaluate and log in one MLflow run."""
+    import mlflow
+
     from uavexp.train import train
 
     cfg = with_job_threads(to_typed(dcfg))
@@ -333,6 +345,8 @@ def _trained_env(cfg: ExperimentConfig, stored: ExperimentConfig) -> ExperimentC
 
 def run_eval_job(dcfg: DictConfig) -> JobResult:
     """The job of ``uavexp-eval`` (in a Hydra job context): evaluate a model, a run or a baseline in an MLflow run."""
+    import mlflow
+
     from uavexp.agents import ClimbCruisePolicy, RandomPolicy
     from uavexp.agents.learned import load_model
     from uavexp.agents.oracle import OraclePolicy
@@ -353,7 +367,8 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
         policy, source = OraclePolicy(), "oracle"
     elif cfg.model is not None:
         space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space  # what the model must fit
-        policy, source = load_model(cfg.model, algo=cfg.algo.name, observation_space=space), Path(cfg.model).stem
+        policy = load_model(cfg.model, algo=cfg.algo.name, observation_space=space, inference=True)
+        source = Path(cfg.model).stem
     elif cfg.run is not None:
         client = tracking.connect(cfg.tracking.uri)
         try:
@@ -369,7 +384,8 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
         stored = load_typed(conf_path)
         cfg = _trained_env(cfg, stored)
         space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space
-        policy, source = load_model(model_path, algo=stored.algo.name, observation_space=space), f"run-{cfg.run[:8]}"
+        policy = load_model(model_path, algo=stored.algo.name, observation_space=space, inference=True)
+        source = f"run-{cfg.run[:8]}"
     else:
         # Nothing named: the policy shipped in the package, in the env it was trained for.
         from uavexp.policies import load_policy

@@ -16,6 +16,9 @@ Example:
 
 from __future__ import annotations
 
+import ast
+import functools
+import importlib.util
 import inspect
 import math
 from dataclasses import dataclass, field
@@ -49,14 +52,14 @@ class AlgoConfig:
             invalid("algo.name", self.name, f"valid values are {', '.join(ALGOS)}")
         if self.policy != "MlpPolicy":
             invalid("algo.policy", self.policy, "valid values are MlpPolicy")
-        cls = algo_class(self.name)
-        params = inspect.signature(cls.__init__).parameters
         reserved = {"self", "policy", "env", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
-        valid = sorted(set(params) - reserved)
+        valid = sorted(set(algo_arguments(self.name)) - reserved)
         for key in self.kwargs:
             if key not in valid:
                 invalid(
-                    f"algo.kwargs.{key}", self.kwargs[key], f"not a {cls.__name__} argument; valid: {', '.join(valid)}"
+                    f"algo.kwargs.{key}",
+                    self.kwargs[key],
+                    f"not a {self.name.upper()} argument; valid: {', '.join(valid)}",
                 )
         for key in ("learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm"):
             v = self.kwargs.get(key)
@@ -71,6 +74,30 @@ class AlgoConfig:
         g = self.kwargs.get("gamma")
         if g is not None and g > 1:
             invalid("algo.kwargs.gamma", g, "must be in [0, 1]")
+
+
+@functools.cache
+def algo_arguments(name: str) -> tuple[str, ...]:
+    """The constructor arguments of SB3's class for an algorithm name, read from SB3's source (``ast``) so that
+    checking a config does not import SB3 and torch (1.6 s); from the imported class if the source is not there.
+
+    Example:
+        >>> "n_steps" in algo_arguments("ppo") and "buffer_size" in algo_arguments("dqn")
+        True
+    """
+    spec = importlib.util.find_spec("stable_baselines3")  # the package's location; nothing is imported
+    try:
+        assert spec is not None and spec.submodule_search_locations
+        source = Path(next(iter(spec.submodule_search_locations))) / name / f"{name}.py"
+        for node in ast.parse(source.read_text()).body:
+            if isinstance(node, ast.ClassDef) and node.name == name.upper():
+                init = next(f for f in node.body if isinstance(f, ast.FunctionDef) and f.name == "__init__")
+                a = init.args
+                if a.vararg is None and a.kwarg is None:
+                    return tuple(x.arg for x in [*a.posonlyargs, *a.args, *a.kwonlyargs])
+    except (AssertionError, OSError, SyntaxError, StopIteration):
+        pass
+    return tuple(inspect.signature(algo_class(name).__init__).parameters)
 
 
 def algo_class(name: str) -> type:

@@ -90,7 +90,14 @@ class Flight:
 
 
 def fly(policy: Any, config: SimConfig, n_obstacles: int, seed: int, deterministic: bool = True) -> Flight:
-    """Fly episode ``seed`` again in a single world (as :func:`uavexp.evaluate.run_episodes` does), tracing it."""
+    """Fly episode ``seed`` again in a single world (as :func:`uavexp.evaluate.run_episodes` does), tracing it.
+
+    An SB3 actor-critic acting deterministically acts through :func:`~uavexp.agents.learned.deterministic_actor`,
+    as in the evaluation (the same actions as its ``predict``).
+    """
+    from uavexp.agents.learned import deterministic_actor
+
+    actor = deterministic_actor(policy) if deterministic else None
     cfg = dataclasses.replace(
         config,
         world=dataclasses.replace(config.world, n_obstacles=n_obstacles),
@@ -102,7 +109,7 @@ def fly(policy: Any, config: SimConfig, n_obstacles: int, seed: int, determinist
         policy.start(sim, [0])
     path, battery, task = [sim.pos[0].copy()], [sim.battery_j[0]], [bool(sim.task_target[0])]
     while True:
-        action, _ = policy.predict(obs, deterministic=deterministic)
+        action = actor(obs) if actor is not None else policy.predict(obs, deterministic=deterministic)[0]
         res = sim.step(np.asarray(action).reshape(1))
         obs = res.obs
         path.append(sim.pos[0].copy())

@@ -26,12 +26,10 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import mlflow
-import numpy as np
-from mlflow.tracking import MlflowClient
-from stable_baselines3.common.logger import KVWriter
+if TYPE_CHECKING:  # mlflow is imported where it is used: checking a command line needs none of it (2 s)
+    from mlflow.tracking import MlflowClient
 
 #: Set in the environment of a multirun's jobs: the MLflow run id of the sweep's parent run.
 PARENT_ENV = "UAVEXP_PARENT_RUN_ID"
@@ -136,6 +134,9 @@ def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
                 response.read()
         except (urllib.error.URLError, OSError) as e:
             raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers ({e})") from None
+    import mlflow
+    from mlflow.tracking import MlflowClient
+
     try:
         if uri.startswith("sqlite:///"):
             # The first client creates the tables; parallel jobs must not migrate one new file at once.
@@ -199,12 +200,14 @@ def _alive(pid: int) -> bool:
 
 def experiment_id(client: MlflowClient, name: str) -> str:
     """The id of experiment ``name``, created (with artifacts beside a SQLite store) if missing."""
+    from mlflow.exceptions import MlflowException
+
     exp = client.get_experiment_by_name(name)
     if exp is not None:
         return exp.experiment_id
     try:
         return client.create_experiment(name, artifact_location=_artifact_root(client.tracking_uri))
-    except mlflow.exceptions.MlflowException:
+    except MlflowException:
         # Another job created it meanwhile.
         exp = client.get_experiment_by_name(name)
         if exp is None:
@@ -268,31 +271,3 @@ def provenance_tags() -> dict[str, str]:
     if commit:
         tags["mlflow.source.git.commit"] = commit
     return tags
-
-
-class MLflowOutputFormat(KVWriter):
-    """An SB3 logger output that sends every numeric value to the active MLflow run.
-
-    It also keeps the history of ``keep`` keys (for the training-curve figures).
-    """
-
-    def __init__(self, keep: tuple[str, ...] = ("rollout/ep_rew_mean", "rollout/ep_len_mean")) -> None:
-        self.keep = keep
-        self.history: dict[str, list[tuple[int, float]]] = {k: [] for k in keep}
-
-    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
-        metrics = {}
-        for key, value in key_values.items():
-            excluded = key_excluded.get(key) or ()
-            if isinstance(value, np.generic):
-                value = value.item()
-            if "mlflow" in excluded or isinstance(value, bool) or not isinstance(value, (int, float)):
-                continue
-            metrics[key] = float(value)
-            if key in self.history:
-                self.history[key].append((step, float(value)))
-        if metrics:
-            mlflow.log_metrics(metrics, step=step)
-
-    def close(self) -> None:
-        pass

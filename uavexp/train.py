@@ -18,14 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import mlflow
+import numpy as np
 import pandas as pd
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.logger import HumanOutputFormat, Logger
+from stable_baselines3.common.logger import HumanOutputFormat, KVWriter, Logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from uavexp import figures, replays, tracking
+from uavexp import figures, replays
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.sb3 import UAVNavVecEnv
@@ -183,6 +184,34 @@ def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int
     return summary
 
 
+class MLflowOutputFormat(KVWriter):
+    """An SB3 logger output that sends every numeric value to the active MLflow run.
+
+    It also keeps the history of ``keep`` keys (for the training-curve figures).
+    """
+
+    def __init__(self, keep: tuple[str, ...] = ("rollout/ep_rew_mean", "rollout/ep_len_mean")) -> None:
+        self.keep = keep
+        self.history: dict[str, list[tuple[int, float]]] = {k: [] for k in keep}
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        metrics = {}
+        for key, value in key_values.items():
+            excluded = key_excluded.get(key) or ()
+            if isinstance(value, np.generic):
+                value = value.item()
+            if "mlflow" in excluded or isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            metrics[key] = float(value)
+            if key in self.history:
+                self.history[key].append((step, float(value)))
+        if metrics:
+            mlflow.log_metrics(metrics, step=step)
+
+    def close(self) -> None:
+        pass
+
+
 def train(
     cfg: ExperimentConfig, out_dir: Path, run_id: str | None, parallel_jobs: int = 1
 ) -> tuple[BaseAlgorithm, pd.DataFrame]:
@@ -200,7 +229,7 @@ def train(
         print(f"resuming from {resumed_from} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         model = new_model(cfg, env)
-    out = tracking.MLflowOutputFormat()
+    out = MLflowOutputFormat()
     bar = cfg.train.progress_bar and _has_progress_bar()
     # Without a progress bar (disabled, or no terminal), SB3's table is printed instead.
     model.set_logger(Logger(folder=None, output_formats=[out] if bar else [out, HumanOutputFormat(sys.stdout)]))

@@ -102,7 +102,7 @@ def test_the_deterministic_actor_is_none_where_predict_could_differ():
 
 
 @pytest.mark.parametrize("algo", ["ppo", "a2c"])
-def test_the_fast_rollouts_and_foreach_optimizer_train_bit_for_bit_as_sb3(algo):
+def test_the_fast_rollouts_update_buffer_and_optimizer_train_bit_for_bit_as_sb3(algo):
     import torch
 
     from uavexp.config import algo_class
@@ -120,6 +120,7 @@ def test_the_fast_rollouts_and_foreach_optimizer_train_bit_for_bit_as_sb3(algo):
     )
     assert type(fast.policy).__name__ == "FastRolloutPolicy" and type(reference.policy).__name__ == "ActorCriticPolicy"
     assert all(g["foreach"] for g in fast.policy.optimizer.param_groups)
+    assert type(fast.rollout_buffer).__name__ == "FastRolloutBuffer"
     assert all(torch.equal(a, b) for a, b in zip(_policy_params(reference), _policy_params(fast)))
 
 
@@ -159,3 +160,38 @@ def test_a_copied_fast_policy_acts_with_its_own_weights():
         with torch.no_grad():
             ref = super(type(net), net).forward(obs)
         assert all(torch.equal(a, b) for a, b in zip(fast, ref))
+
+
+def test_the_fast_evaluate_actions_gives_sb3s_values_and_gradients():
+    import numpy as np
+    import torch
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    model = make_model(AlgoConfig(name="ppo", kwargs={"n_steps": 16}), UAVNavVecEnv(2, observation="lookahead"), 0)
+    net = model.policy
+    rng = np.random.default_rng(1)
+    obs = torch.as_tensor((rng.normal(size=(64, net.observation_space.shape[0])) * 20).astype(np.float32))
+    actions = torch.as_tensor(rng.integers(0, net.action_space.n, size=64))
+    results = []
+    for evaluate_actions in (type(net).evaluate_actions, ActorCriticPolicy.evaluate_actions):
+        net.zero_grad(set_to_none=True)
+        values, log_prob, entropy = evaluate_actions(net, obs, actions)
+        (values.sum() + log_prob.sum() - 0.3 * entropy.sum()).backward()
+        results.append([values, log_prob, entropy] + [p.grad.clone() for p in net.parameters()])
+    fast, reference = results
+    assert type(net).evaluate_actions is not ActorCriticPolicy.evaluate_actions
+    assert all(torch.equal(a, b) for a, b in zip(fast, reference))
+
+
+def test_loading_for_inference_gives_the_weights_and_predictions_of_sb3s_load(model_zip):
+    import numpy as np
+    import torch
+
+    full = load_model(model_zip)
+    light = load_model(model_zip, inference=True)
+    assert type(light) is type(full) and light.observation_space == full.observation_space
+    assert all(torch.equal(a, b) for a, b in zip(_policy_params(full), _policy_params(light)))
+    obs = np.random.default_rng(0).normal(size=(32, full.observation_space.shape[0])).astype(np.float32)
+    assert np.array_equal(light.predict(obs, deterministic=True)[0], full.predict(obs, deterministic=True)[0])
+    with pytest.raises(ValueError, match="cannot be loaded as dqn"):
+        load_model(model_zip, algo="dqn", inference=True)

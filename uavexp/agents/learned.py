@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.distributions import CategoricalDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv
@@ -20,11 +21,13 @@ from stable_baselines3.common.vec_env import VecEnv
 from uavexp.config import AlgoConfig, algo_class
 
 
-def make_model(cfg: AlgoConfig, env: VecEnv, seed: int, device: str = "cpu") -> BaseAlgorithm:
-    """A fresh SB3 model; ``cfg.kwargs`` go to its constructor (SB3 defaults otherwise)."""
+def make_model(cfg: AlgoConfig, env: VecEnv, seed: int, device: str = "cpu", fast: bool = True) -> BaseAlgorithm:
+    """A fresh SB3 model; ``cfg.kwargs`` go to its constructor (SB3 defaults otherwise); ``fast``: with
+    :func:`speed_up` (the same numbers), else SB3's classes as they are."""
     kwargs: dict[str, Any] = dict(cfg.kwargs)
     model = algo_class(cfg.name)(cfg.policy, env, seed=seed, device=device, verbose=0, **kwargs)
-    speed_up(model)
+    if fast:
+        speed_up(model)
     return model
 
 
@@ -33,6 +36,9 @@ def speed_up(model: BaseAlgorithm) -> None:
     optimizer's multi-tensor (``foreach``) step where the config left it unset (torch uses it on GPUs only
     by default; on the CPU its updates are the same, measured bit for bit in tests/agents/test_learned.py)."""
     fast_rollouts(model)
+    buffer = getattr(model, "rollout_buffer", None)
+    if type(buffer) is RolloutBuffer:
+        buffer.__class__ = FastRolloutBuffer
     optimizer = getattr(model.policy, "optimizer", None)
     for group in getattr(optimizer, "param_groups", []):
         if "foreach" in group and group["foreach"] is None and not group.get("fused"):
@@ -45,11 +51,13 @@ def load_model(
     algo: str | None = None,
     device: str = "cpu",
     observation_space: Any = None,
+    inference: bool = False,
 ) -> BaseAlgorithm:
     """Load an SB3 zip; a clear ValueError if it is missing, corrupt, or made for another observation space.
 
     ``env`` is attached to the model (to train on; it must have as many envs as the model had);
-    ``observation_space`` is only checked against.
+    ``observation_space`` is only checked against. ``inference=True`` (no ``env``): the weights only,
+    the optimizer keeps a fresh state (loading its state dict first imports ``torch._dynamo``, 1.6 s).
     """
     path = Path(path)
     if not path.is_file():
@@ -66,7 +74,8 @@ def load_model(
     errors = []
     for name in candidates:
         try:
-            model = algo_class(name).load(path, device=device)
+            cls = algo_class(name)
+            model = _load_weights(cls, path, device) if inference and env is None else cls.load(path, device=device)
             break
         except Exception as e:  # SB3 raises many kinds on a mismatched class or a damaged file
             errors.append(f"{name}: {type(e).__name__}")
@@ -83,6 +92,22 @@ def load_model(
     if env is not None:
         model.set_env(env)
         speed_up(model)
+    return model
+
+
+def _load_weights(cls: type[BaseAlgorithm], path: Path, device: str) -> BaseAlgorithm:
+    """``cls.load(path)`` without the optimizer's state: SB3's own steps (read the zip, build the model from its
+    saved data, set up its networks), then the policy's weights, matched exactly."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    data, params, _ = load_from_zip_file(path, device=device)
+    if not data or not params or "policy" not in params:
+        raise ValueError("no policy in the zip")
+    data.get("policy_kwargs", {}).pop("device", None)
+    model = cls(policy=data["policy_class"], env=None, device=device, _init_setup_model=False)  # type: ignore[call-arg]
+    model.__dict__.update(data)
+    model._setup_model()
+    model.policy.load_state_dict(params["policy"], strict=True)
     return model
 
 
@@ -209,6 +234,53 @@ class FastRolloutPolicy(ActorCriticPolicy):
         actions = th.multinomial(F.softmax(logits, dim=-1), 1, True).T.reshape(-1)
         log_prob = logits.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+
+    def evaluate_actions(self, obs: Any, actions: Any) -> tuple[Any, Any, Any]:
+        """The update's values, log-probabilities and entropies by ``ActorCriticPolicy.evaluate_actions``'s
+        torch calls in its order (so the same gradients), without module calls and the distribution object
+        (whose argument checks cost as much as the small networks' arithmetic)."""
+        import torch as th
+        import torch.nn.functional as F
+
+        if not self.share_features_extractor or not _fast_actor_ok(self):
+            return super().evaluate_actions(obs, actions)
+        x = _fast_features(self, obs)
+        latent_pi = _run_layers(self.mlp_extractor.policy_net, x)
+        latent_vf = _run_layers(self.mlp_extractor.value_net, x)
+        logits = _linear(self.action_net, latent_pi)
+        if th.isnan(logits).any():  # torch's Categorical refuses these: let it raise its error
+            return super().evaluate_actions(obs, actions)
+        # Categorical(logits=...): normalise; log_prob gathers; entropy = -sum(clamp(logits) * softmax(logits)).
+        logits = logits - logits.logsumexp(dim=-1, keepdim=True)
+        log_prob = logits.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
+        values = _linear(self.value_net, latent_vf)
+        p_log_p = th.clamp(logits, min=th.finfo(logits.dtype).min) * F.softmax(logits, dim=-1)
+        return values, log_prob, -p_log_p.sum(-1)
+
+
+class FastRolloutBuffer(RolloutBuffer):
+    """SB3's ``RolloutBuffer`` whose minibatches index torch views of the flattened rollout (made once per
+    rollout) instead of indexing each numpy array and copying it into a new tensor: the same samples, for
+    the same permutation. :func:`speed_up` gives a model's buffer this class."""
+
+    _views: tuple[Any, ...] | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        self._views = None
+
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> Any:
+        import torch as th
+        from stable_baselines3.common.type_aliases import RolloutBufferSamples
+
+        if env is not None or not self.generator_ready or self.device.type != "cpu":
+            return super()._get_samples(batch_inds, env)
+        if self._views is None:  # the arrays get() flattened for this rollout
+            arrays = (self.observations, self.actions.astype(np.float32, copy=False), self.values, self.log_probs)
+            arrays += (self.advantages, self.returns)
+            self._views = tuple(th.as_tensor(a if i < 2 else a.reshape(-1)) for i, a in enumerate(arrays))
+        index = th.as_tensor(batch_inds)
+        return RolloutBufferSamples(*(v[index] for v in self._views))
 
 
 def fast_rollouts(model: BaseAlgorithm) -> bool:
