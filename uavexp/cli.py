@@ -17,6 +17,7 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+import gc
 import importlib.util
 import itertools
 import os
@@ -330,9 +331,17 @@ def _train_main(dcfg: DictConfig) -> float:
     return _guarded("uavexp-train", lambda: _train_job(dcfg))
 
 
+def _freeze_for_exit() -> None:
+    """At a command's end: the objects made so far are left out of the cyclic garbage collection that
+    Python runs at exit (over everything torch, MLflow and Hydra made: 0.7 s of a 13 s evaluation);
+    atexit handlers and file closing run as before."""
+    gc.freeze()
+
+
 def train_main() -> None:
     check_command_line("uavexp-train", "config", sys.argv[1:])
     _train_main()
+    _freeze_for_exit()
 
 
 # ------------------------------------------------------------------------------------------- eval
@@ -417,6 +426,7 @@ def _eval_main(dcfg: DictConfig) -> float:
 def eval_main() -> None:
     check_command_line("uavexp-eval", "config", sys.argv[1:])
     _eval_main()
+    _freeze_for_exit()
 
 
 # ----------------------------------------------------------------------------------------- report

@@ -183,7 +183,10 @@ def test_the_fast_evaluate_actions_gives_sb3s_values_and_gradients():
     assert all(torch.equal(a, b) for a, b in zip(fast, reference))
 
 
-def test_loading_for_inference_gives_the_weights_and_predictions_of_sb3s_load(model_zip):
+def test_loading_for_inference_gives_the_weights_and_predictions_of_sb3s_load(model_zip, tmp_path):
+    import subprocess
+    import sys
+
     import numpy as np
     import torch
 
@@ -195,3 +198,9 @@ def test_loading_for_inference_gives_the_weights_and_predictions_of_sb3s_load(mo
     assert np.array_equal(light.predict(obs, deterministic=True)[0], full.predict(obs, deterministic=True)[0])
     with pytest.raises(ValueError, match="cannot be loaded as dqn"):
         load_model(model_zip, algo="dqn", inference=True)
+    with pytest.raises(RuntimeError, match="inference=True"):
+        light.save(tmp_path / "again.zip")
+    # Without an optimizer nothing imports torch._dynamo (1.9 s of an evaluation's start).
+    code = f"import sys; from uavexp.agents.learned import load_model; load_model({str(model_zip)!r}, inference=True); "
+    code += "print('torch._dynamo' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.strip() == "False"

@@ -56,8 +56,8 @@ def load_model(
     """Load an SB3 zip; a clear ValueError if it is missing, corrupt, or made for another observation space.
 
     ``env`` is attached to the model (to train on; it must have as many envs as the model had);
-    ``observation_space`` is only checked against. ``inference=True`` (no ``env``): the weights only,
-    the optimizer keeps a fresh state (loading its state dict first imports ``torch._dynamo``, 1.6 s).
+    ``observation_space`` is only checked against. ``inference=True`` (no ``env``): for predictions only,
+    without an optimizer (building one imports ``torch._dynamo``, 1.9 s); such a model cannot train or be saved.
     """
     path = Path(path)
     if not path.is_file():
@@ -95,18 +95,36 @@ def load_model(
     return model
 
 
+class _NoOptimizer:
+    """The optimizer of a model loaded for inference: none (building a torch optimizer imports
+    ``torch._dynamo``, 1.9 s of an evaluation's start). Training or saving such a model is refused."""
+
+    param_groups: list[dict[str, Any]] = []
+
+    def __init__(self, params: Any, **kwargs: Any) -> None:
+        del params, kwargs
+
+    def _refuse(self, *args: Any, **kwargs: Any) -> Any:
+        raise RuntimeError("this model was loaded with inference=True: load it without to train or save it")
+
+    step = zero_grad = state_dict = load_state_dict = _refuse
+
+
 def _load_weights(cls: type[BaseAlgorithm], path: Path, device: str) -> BaseAlgorithm:
-    """``cls.load(path)`` without the optimizer's state: SB3's own steps (read the zip, build the model from its
-    saved data, set up its networks), then the policy's weights, matched exactly."""
+    """``cls.load(path)`` for inference: SB3's own steps (read the zip, build the model from its saved data, set
+    up its networks) without an optimizer (:class:`_NoOptimizer`), then the policy's weights, matched exactly."""
     from stable_baselines3.common.save_util import load_from_zip_file
 
     data, params, _ = load_from_zip_file(path, device=device)
     if not data or not params or "policy" not in params:
         raise ValueError("no policy in the zip")
-    data.get("policy_kwargs", {}).pop("device", None)
+    policy_kwargs = dict(data.get("policy_kwargs", {}))
+    policy_kwargs.pop("device", None)
     model = cls(policy=data["policy_class"], env=None, device=device, _init_setup_model=False)  # type: ignore[call-arg]
     model.__dict__.update(data)
+    model.policy_kwargs = {**policy_kwargs, "optimizer_class": _NoOptimizer, "optimizer_kwargs": {}}
     model._setup_model()
+    model.policy_kwargs = policy_kwargs
     model.policy.load_state_dict(params["policy"], strict=True)
     return model
 
