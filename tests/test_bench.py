@@ -31,14 +31,18 @@ def test_eval_benchmark_compares_one_at_a_time_with_batched(capsys):
     assert "| one at a time |" in out and "| batched (500) |" in out and "batched / one at a time:" in out
 
 
+SMALL_RECIPE = ["train.n_envs=4", "algo.kwargs.n_steps=32", "algo.kwargs.batch_size=64"]  # a short warm-up
+
+
 def test_train_benchmark_compares_dummy_with_batched(capsys):
-    assert main(["train", "--steps", "64"]) == 0
+    assert main(["train", "--steps", "64", *SMALL_RECIPE]) == 0
     out = capsys.readouterr().out
+    assert "with train.n_envs=4 algo.kwargs.n_steps=32" in out
     rows = [[c.strip() for c in line.split("|")[1:3]] for line in out.splitlines() if re.match(r"\| (Du|ba)", line)]
     assert rows == [
-        ["DummyVecEnv of 16 single envs", "SB3's"],
-        ["DummyVecEnv of 16 single envs", "uavexp's"],
-        ["batched UAVNavVecEnv of 16", "uavexp's"],
+        ["DummyVecEnv of 4 single envs", "SB3's"],
+        ["DummyVecEnv of 4 single envs", "uavexp's"],
+        ["batched UAVNavVecEnv of 4", "uavexp's"],
     ]
     assert re.search(r"uavexp's PPO / DummyVecEnv, SB3's PPO: \d+\.\d\dx \(/ DummyVecEnv, uavexp's PPO: \d", out)
 
@@ -47,7 +51,7 @@ def test_train_benchmark_measures_each_thread_count_on_both_envs(capsys):
     import torch
 
     before = torch.get_num_threads()
-    assert main(["train", "--steps", "64", "--torch-threads", "1", "2"]) == 0
+    assert main(["train", *SMALL_RECIPE, "--steps", "64", "--torch-threads", "1", "2"]) == 0
     out = capsys.readouterr().out
     assert torch.get_num_threads() == before
     rows = [line for line in out.splitlines() if line.startswith("| DummyVecEnv") or line.startswith("| batched")]
@@ -63,6 +67,7 @@ def test_train_benchmark_measures_each_thread_count_on_both_envs(capsys):
         ["eval", "--episodes", "0"],
         ["train", "--steps", "0"],
         ["train", "--torch-threads", "0"],
+        ["train", "algo.kwargs.n_stepz=8"],
     ],
 )
 def test_bad_arguments_exit_2(argv):
@@ -200,3 +205,19 @@ def test_bad_arguments_of_the_new_subcommands_exit_2(argv, capsys):
         main(argv)
     assert exc.value.code == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_protocol_evaluates_the_shipped_policy_as_it_was_measured(capsys):
+    import json
+
+    from uavexp.policies import paths
+
+    assert main(["protocol"]) == 0
+    out = capsys.readouterr().out
+    for part in ("load the shipped policy", "evaluate (in this process)", "load + evaluate"):
+        assert re.search(rf"\| {re.escape(part)} \| \d+\.\d\d \|", out)
+    assert "uavexp-eval" not in out  # the command is timed only with --command
+    # 3 x 1000 episodes: the completion recorded when the policy was shipped.
+    recorded = json.loads(paths()[2].read_text())["completion"]
+    expected = ", ".join(f"{n} obstacles {recorded[str(n)]:.1%}" for n in (0, 5, 10))
+    assert f"completion: {expected}" in out

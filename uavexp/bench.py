@@ -5,7 +5,9 @@ Example:
     uavexp-bench env --num-envs 256 --obstacles 0 10 50
     uavexp-bench env --recipe --num-envs 16   # the default recipe's env (lookahead observation, planner selector)
     uavexp-bench train               # PPO env steps/s: SB3 on DummyVecEnv of single envs vs uavexp, batched env
+    uavexp-bench train train.n_envs=32 algo.kwargs.n_steps=128   # a changed recipe (any uavexp-train override)
     uavexp-bench eval                # evaluation episodes/s: one at a time vs batched
+    uavexp-bench protocol --command  # the shipped policy on uavexp-eval's 3 x 1000 episodes, and the command's wall
     uavexp-bench scale               # batched env steps/s against batch size (1..1024) and obstacle count (0..50)
     uavexp-bench profile             # cProfile of a short PPO training and of a batched evaluation: top functions
     uavexp-bench time-to-target      # training wall time to 90% completion on 5 obstacles, median of 3 seeds
@@ -174,15 +176,16 @@ def _warm_model(cfg: Any, env: Any, fast: bool = True) -> Any:
     return model
 
 
-def bench_train(steps: int, threads: Sequence[int] | None = None) -> list[dict[str, Any]]:
+def bench_train(steps: int, threads: Sequence[int] | None = None, cfg: Any = None) -> list[dict[str, Any]]:
     """PPO env steps/s with the default recipe's hyperparameters: SB3's PPO on the DummyVecEnv of single envs
     (the baseline), uavexp's PPO on it, and uavexp's PPO on the batched VecEnv (what ``uavexp-train`` runs).
 
-    ``threads``: torch thread counts to measure, each on all three (default: one per core).
+    ``threads``: torch thread counts to measure, each on all three (default: one per core); ``cfg``: the recipe
+    (default: the default one).
     """
     import torch
 
-    cfg = _recipe()
+    cfg = cfg or _recipe()
     dummy, batched = _train_makers(cfg).items()
     before = torch.get_num_threads()
     rows = []
@@ -265,6 +268,48 @@ def bench_eval(episodes: int) -> list[dict[str, Any]]:
         wall = time.perf_counter() - t0
         rows.append({"mode": name, "episodes_per_s": episodes / wall, "steps_per_s": df["steps"].sum() / wall})
     return rows
+
+
+def bench_protocol(command: bool) -> dict[str, Any]:
+    """The shipped policy on the evaluation protocol of ``uavexp-eval`` (3 x 1000 episodes at 0, 5 and 10
+    obstacles): seconds to load it and to evaluate it in this process, its completion per obstacle count, and
+    with ``command`` the wall time of ``uavexp-eval render.episodes=0`` as a new process (imports, Hydra, the
+    MLflow run and its files included; on a temporary SQLite store, after an untimed first run creates it)."""
+    import subprocess
+    import tempfile
+
+    from uavexp.agents.learned import torch_threads
+    from uavexp.cli import _trained_env
+    from uavexp.evaluate import evaluate, summarize
+    from uavexp.policies import load_policy
+    from uavexp.train import sim_config
+
+    cfg = _recipe()
+    e = cfg.eval
+    t0 = time.perf_counter()
+    shipped = load_policy()
+    load_s = time.perf_counter() - t0
+    sim_cfg = sim_config(_trained_env(cfg, shipped.config))
+    with torch_threads(1):
+        t0 = time.perf_counter()
+        records = evaluate(shipped.model, sim_cfg, e.obstacles, e.episodes, e.seed, e.batch_size, e.deterministic)
+        eval_s = time.perf_counter() - t0
+    summary = summarize(records)
+    row: dict[str, Any] = {
+        "episodes": len(records),
+        "load_s": load_s,
+        "eval_s": eval_s,
+        "completion": dict(zip(summary["obstacles"], summary["completion_rate"])),
+    }
+    if command:
+        script = Path(sys.executable).with_name("uavexp-eval")
+        with tempfile.TemporaryDirectory() as tmp:
+            argv = [str(script), "render.episodes=0", f"tracking.uri=sqlite:///{tmp}/mlflow.db"]
+            for key in ("first_command_s", "command_s"):
+                t0 = time.perf_counter()
+                subprocess.run(argv, check=True, capture_output=True, cwd=tmp)
+                row[key] = time.perf_counter() - t0
+    return row
 
 
 def max_obstacles(world: WorldConfig | None = None) -> int:
@@ -624,6 +669,22 @@ def main_time_to_target(parser: argparse.ArgumentParser, args: argparse.Namespac
         print(f"\nmedian of {seeds}: not reached within {args.max_steps:,} env steps")
 
 
+def main_protocol(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    r = bench_protocol(args.command)
+    print(f"# uavexp-bench protocol ({machine()}; the shipped policy, {r['episodes']:,} episodes, 1 torch thread)")
+    command = "`uavexp-eval render.episodes=0`"
+    cells = [
+        ["load the shipped policy", f"{r['load_s']:.2f}"],
+        ["evaluate (in this process)", f"{r['eval_s']:.2f}"],
+        ["load + evaluate", f"{r['load_s'] + r['eval_s']:.2f}"],
+    ]
+    if "command_s" in r:
+        cells.append([f"{command}, first run (creates the store)", f"{r['first_command_s']:.2f}"])
+        cells.append([f"{command} (a new process, MLflow run included)", f"{r['command_s']:.2f}"])
+    print(markdown_table(["part", "wall (s)"], cells))
+    print("\ncompletion: " + ", ".join(f"{n} obstacles {c:.1%}" for n, c in r["completion"].items()))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="uavexp-bench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -640,6 +701,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ev = sub.add_parser("eval", help="evaluation episodes/s: one at a time vs batched")
     ev.add_argument("--episodes", type=int, default=200)
+    protocol = sub.add_parser("protocol", help="the shipped policy on uavexp-eval's 3 x 1000 episodes: load, evaluate")
+    protocol.add_argument(
+        "--command", action="store_true", help="also time the uavexp-eval command (a new process, an MLflow run)"
+    )
     scale = sub.add_parser("scale", help="batched env steps/s against batch size and against obstacle count")
     scale.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 4, 16, 64, 256, 1024])
     scale.add_argument("--n-obstacles", type=int, default=5, help="obstacles of the batch-size table")
@@ -660,6 +725,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     tt.add_argument("--max-steps", type=int, default=600_000, help="give up after this many env steps")
     for p in (prof, tt):
         p.add_argument("--torch-threads", type=int, default=None, help="default: as uavexp-train (the recipe's)")
+    for p in (train, prof, tt):
         p.add_argument("overrides", nargs="*", help="recipe overrides (key=value), before any --seeds")
     args = parser.parse_args(argv)
     if args.what in _MAINS:
@@ -670,8 +736,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--steps must be >= 1")
         if args.torch_threads is not None and min(args.torch_threads) < 1:
             parser.error("--torch-threads must be >= 1")
-        rows = bench_train(args.steps, args.torch_threads)
-        print(f"# uavexp-bench train ({machine()}; the default recipe, {args.steps} timed steps each)")
+        rows = bench_train(args.steps, args.torch_threads, _recipe_or_exit(parser, args.overrides))
+        print(f"# uavexp-bench train ({machine()}; {_recipe_label(args.overrides)}, {args.steps} timed steps each)")
         print(format_train_table(rows))
     elif args.what == "eval":
         if args.episodes < 1:
@@ -694,6 +760,7 @@ _MAINS: dict[str, Callable[[argparse.ArgumentParser, argparse.Namespace], None]]
     "scale": main_scale,
     "profile": main_profile,
     "time-to-target": main_time_to_target,
+    "protocol": main_protocol,
 }
 
 if __name__ == "__main__":
