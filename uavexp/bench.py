@@ -224,7 +224,7 @@ def format_train_table(rows: list[dict[str, Any]]) -> str:
             r["ppo"],
             f"{r['threads']}",
             f"{r['steps_per_s']:,.0f}",
-            f"{r['env_share']:.0%}",
+            f"{r['env_share']:.1%}",
             f"{r['wall_s']:.1f}",
         ]
         for r in rows

@@ -5,11 +5,11 @@
 #       -conf "$(python -c 'import uavexp.zoo; print(uavexp.zoo.hyperparams_path())')"
 uavexp/UAVNav-v0:
   n_timesteps: 600000
-  n_envs: 16
+  n_envs: 32
   policy: MlpPolicy
   normalize: false
-  n_steps: 256
-  batch_size: 256
+  n_steps: 128
+  batch_size: 512
   n_epochs: 10
   learning_rate: 0.0003
   gamma: 0.99
