@@ -77,7 +77,11 @@ def available() -> list[str]:
 
 
 def load_policy(name: str = DEFAULT) -> ShippedPolicy:
-    """Load shipped policy ``name``; ValueError naming the valid ones if there is no such policy."""
+    """Load shipped policy ``name``; ValueError naming the valid ones if there is no such policy.
+
+    Its model is for predictions (loaded without an optimizer, ``load_model(..., inference=True)``); to train
+    it further, load its zip (``paths(name)[0]``) with :func:`uavexp.agents.learned.load_model` and an env.
+    """
     from uavexp.agents.learned import load_model
     from uavexp.envs.sb3 import UAVNavVecEnv
     from uavexp.train import sim_config
