@@ -34,7 +34,7 @@ COLUMNS = [
 ]
 #: A tiny evaluation: 4 episodes on 0 and 5 obstacles, no figures.
 TINY_EVAL = {"eval.obstacles": [0, 5], "eval.episodes": 4, "eval.trajectories": 0}
-#: A tiny training: two PPO rollouts of 2 envs x 128 steps on one thread, no checkpoints in between.
+#: A tiny training: four PPO rollouts of 2 envs x 64 steps on one thread, no checkpoints in between.
 TINY_TRAIN = {
     "train.timesteps": 512,
     "train.n_envs": 2,
@@ -60,7 +60,7 @@ def test_compose_applies_list_and_keyword_overrides(tmp_path, monkeypatch):
     assert dict(cfg.reward.terms) == REWARD_PRESETS["paper"]
     assert cfg.world.observation == "lookahead"  # conf/config.yaml's recipe under the group's value
     typed = api.config()
-    assert typed.world.n_obstacles == 5 and typed.algo.kwargs["n_steps"] == 128 and typed.eval.episodes == 1000
+    assert typed.world.n_obstacles == 5 and typed.algo.kwargs["n_steps"] == 64 and typed.eval.episodes == 1000
     assert dict(typed.reward.terms) == REWARD_PRESETS["shaped_charge"]
 
 

@@ -51,7 +51,7 @@ def test_rl_zoo_trains_the_env_unmodified(tmp_path):
         "-conf",
         str(hyperparams_path()),
         "-n",
-        "2000",  # one rollout of the file's 32 envs x 128 steps
+        "2000",  # one rollout of the file's 64 envs x 64 steps
         "-f",
         str(logs),
         "--eval-freq",

@@ -5,10 +5,10 @@
 #       -conf "$(python -c 'import uavexp.zoo; print(uavexp.zoo.hyperparams_path())')"
 uavexp/UAVNav-v0:
   n_timesteps: 600000
-  n_envs: 32
+  n_envs: 64
   policy: MlpPolicy
   normalize: false
-  n_steps: 128
+  n_steps: 64
   batch_size: 512
   n_epochs: 10
   learning_rate: 0.0003
