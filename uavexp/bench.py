@@ -574,8 +574,8 @@ def _env_config(args: argparse.Namespace) -> Any:
 def _env_label(args: argparse.Namespace) -> str:
     if not args.recipe:
         return "the env's defaults"
-    w = _env_config(args).world
-    return f"the default recipe's env: {w.observation} observation, {_recipe().selector.metric} selector"
+    cfg = _recipe()
+    return f"the default recipe's env: {cfg.world.observation} observation, {cfg.selector.metric} selector"
 
 
 def main_scale(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:

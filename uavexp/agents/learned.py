@@ -236,17 +236,24 @@ class FastRolloutPolicy(ActorCriticPolicy):
     and the rollout forward of any other configuration, is ``ActorCriticPolicy``'s. :func:`fast_rollouts`
     gives a policy this class."""
 
+    def _logits_and_latent_vf(self, obs: Any) -> tuple[Any, Any]:
+        """The action logits and the critic's latent of observations ``obs`` (shared features), as
+        ``mlp_extractor`` and ``action_net`` compute them."""
+        x = _fast_features(self, obs)
+        latent_pi = _run_layers(self.mlp_extractor.policy_net, x)
+        latent_vf = _run_layers(self.mlp_extractor.value_net, x)
+        return _linear(self.action_net, latent_pi), latent_vf
+
     def forward(self, obs: Any, deterministic: bool = False) -> tuple[Any, Any, Any]:
         import torch as th
         import torch.nn.functional as F
 
         if deterministic or th.is_grad_enabled() or not self.share_features_extractor or not _fast_actor_ok(self):
             return super().forward(obs, deterministic)
-        x = _fast_features(self, obs)
-        logits = _linear(self.action_net, _run_layers(self.mlp_extractor.policy_net, x))
+        logits, latent_vf = self._logits_and_latent_vf(obs)
         if th.isnan(logits).any():  # torch's Categorical refuses these: let it raise its error
             return super().forward(obs, deterministic)
-        values = _linear(self.value_net, _run_layers(self.mlp_extractor.value_net, x))
+        values = _linear(self.value_net, latent_vf)
         # torch.distributions.Categorical(logits=...): normalise; sample() draws from softmax(logits).
         logits = logits - logits.logsumexp(dim=-1, keepdim=True)
         actions = th.multinomial(F.softmax(logits, dim=-1), 1, True).T.reshape(-1)
@@ -262,10 +269,7 @@ class FastRolloutPolicy(ActorCriticPolicy):
 
         if not self.share_features_extractor or not _fast_actor_ok(self):
             return super().evaluate_actions(obs, actions)
-        x = _fast_features(self, obs)
-        latent_pi = _run_layers(self.mlp_extractor.policy_net, x)
-        latent_vf = _run_layers(self.mlp_extractor.value_net, x)
-        logits = _linear(self.action_net, latent_pi)
+        logits, latent_vf = self._logits_and_latent_vf(obs)
         if th.isnan(logits).any():  # torch's Categorical refuses these: let it raise its error
             return super().evaluate_actions(obs, actions)
         # Categorical(logits=...): normalise; log_prob gathers; entropy = -sum(clamp(logits) * softmax(logits)).
