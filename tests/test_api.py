@@ -17,7 +17,6 @@ from uavexp.agents.learned import load_model
 from uavexp.envs.sb3 import UAVNavVecEnv
 from uavexp.evaluate import evaluate, summarize
 from uavexp.sim.config import REWARD_PRESETS
-from uavexp.train import sim_config
 
 COLUMNS = [
     "episode_seed",
@@ -111,7 +110,7 @@ def test_evaluate_a_baseline_returns_its_episode_records(store, tmp_path):
     assert set(df["outcome"]) <= {"success", "collision", "low_battery", "stuck"}
     # The same episodes as the evaluation library gives for the climb-and-cruise heuristic.
     cfg = api.config(policy="heuristic", **TINY_EVAL)
-    sim = sim_config(cfg)
+    sim = cfg.sim()
     direct = evaluate(ClimbCruisePolicy(sim), sim, [0, 5], 4, cfg.eval.seed)
     pd.testing.assert_frame_equal(df, direct, check_dtype=False)
     # One FINISHED eval run in the given store, holding those records; Hydra's job context is gone again.
@@ -153,7 +152,7 @@ def test_train_runs_the_cli_job_and_returns_the_final_evaluation(store, tmp_path
     assert {"config.yaml", "model/model.zip", "eval/episodes.csv"} <= artifact_paths(client, run.info.run_id)
     model_path = Path(df.attrs["model"])
     assert model_path == tmp_path / "train" / "model.zip"
-    space = UAVNavVecEnv(1, config=sim_config(api.config())).observation_space
+    space = UAVNavVecEnv(1, config=api.config()).sim().observation_space
     model = load_model(model_path, algo="ppo", observation_space=space)
     assert model.num_timesteps == 512
     # Evaluating the run again (its stored config, the same episode seeds) gives the same records.

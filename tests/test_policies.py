@@ -72,12 +72,11 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(pol
 
     from uavexp import api
     from uavexp.evaluate import evaluate
-    from uavexp.train import sim_config
 
     uri = f"sqlite:///{tmp_path / 'm.db'}"
     df = api.evaluate(**{"eval.episodes": 3, "tracking.uri": uri, "world.observation": "default"}, out_dir=tmp_path)
     # The command's world.observation is replaced by the one the policy was trained with.
     run = MlflowClient(uri).get_run(df.attrs["run_id"])
     assert run.info.run_name == "eval-shipped-s0" and run.data.params["world.observation"] == "lookahead"
-    direct = evaluate(policy.model, sim_config(policy.config), [0, 5, 10], 3, 1_000_000)
+    direct = evaluate(policy.model, policy.config.sim(), [0, 5, 10], 3, 1_000_000)
     assert df.drop(columns=[c for c in df.columns if c not in direct.columns]).equals(direct)

@@ -16,7 +16,6 @@ from uavexp.config import RenderConfig, to_typed
 from uavexp.evaluate import evaluate
 from uavexp.figures import fly
 from uavexp.replays import frame_steps, render_replays, select_episodes
-from uavexp.train import sim_config
 
 torch.set_num_threads(1)
 
@@ -74,7 +73,7 @@ def test_frames_are_subsampled_with_first_and_last():
 
 @pytest.fixture(scope="module")
 def heuristic_eval():
-    cfg = sim_config(api.config([]))
+    cfg = api.config([]).sim()
     policy = ClimbCruisePolicy(cfg)
     return policy, cfg, evaluate(policy, cfg, [0, 10], 6, 1_000_000)
 

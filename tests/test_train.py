@@ -7,7 +7,7 @@ import pytest
 
 from uavexp.config import AlgoConfig, ExperimentConfig, TrainConfig
 from uavexp.envs.sb3 import UAVNavVecEnv
-from uavexp.train import make_train_env, new_model, sim_config
+from uavexp.train import make_train_env, new_model
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -18,7 +18,7 @@ def test_training_world_i_of_seed_s_is_seeded_s_times_10000_plus_i_even_after_sb
     env.reset()
     targets = env.venv.sim.target.copy()
     for i in range(3):
-        single = UAVNavVecEnv(1, config=sim_config(cfg))
+        single = UAVNavVecEnv(1, config=cfg).sim()
         single.seed(seed * 10_000 + i)
         single.reset()
         assert np.array_equal(single.sim.target[0], targets[i])

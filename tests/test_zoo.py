@@ -12,7 +12,6 @@ from runner_helpers import env, uri_of
 
 from uavexp import ENV_ID, api
 from uavexp.sim.config import make_config
-from uavexp.train import sim_config
 from uavexp.zoo import hyperparams_path
 
 #: RL Zoo's own keys; the rest go to the algorithm's constructor.
@@ -26,7 +25,7 @@ def hyperparams() -> dict:
 def test_the_hyperparameter_file_is_the_training_recipe():
     hp = hyperparams()
     cfg = api.config()  # uavexp-train's defaults
-    assert make_config(**hp["env_kwargs"]) == sim_config(cfg)
+    assert make_config(**hp["env_kwargs"]) == cfg.sim()
     assert {k: v for k, v in hp.items() if k not in ZOO_KEYS} == cfg.algo.kwargs and cfg.algo.name == "ppo"
     assert hp["policy"] == cfg.algo.policy and hp["normalize"] is False
     assert hp["n_envs"] == cfg.train.n_envs and hp["n_timesteps"] == cfg.train.timesteps

@@ -95,7 +95,7 @@ def _compose_full(overrides: list[str]) -> DictConfig:
         full = cli.compose(CONFIG_NAME, overrides, return_hydra_config=True)
         to_typed(full)
     except Exception as e:  # composition, parse and validation errors of every kind
-        raise ValueError(cli._one_line(e)) from e
+        raise ValueError(cli.one_line(e)) from e
     return full
 
 

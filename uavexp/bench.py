@@ -150,14 +150,13 @@ def _train_makers(cfg: Any) -> dict[str, Callable[[], Any]]:
     from stable_baselines3.common.env_util import make_vec_env
 
     from uavexp.envs.sb3 import UAVNavVecEnv
-    from uavexp.train import sim_config
 
     n = cfg.train.n_envs
     return {
         f"DummyVecEnv of {n} single envs": lambda: make_vec_env(
-            ENV_ID, n_envs=n, seed=0, env_kwargs={"config": sim_config(cfg)}
+            ENV_ID, n_envs=n, seed=0, env_kwargs={"config": cfg.sim()}
         ),
-        f"batched UAVNavVecEnv of {n}": lambda: VecMonitor(UAVNavVecEnv(n, config=sim_config(cfg))),
+        f"batched UAVNavVecEnv of {n}": lambda: VecMonitor(UAVNavVecEnv(n, config=cfg)).sim(),
     }
 
 
@@ -246,9 +245,8 @@ def _eval_setup(cfg: Any) -> tuple[Any, Any]:
     """The recipe's sim config and an untrained recipe model, as ``bench_eval`` evaluates it."""
     from uavexp.agents.learned import make_model
     from uavexp.envs.sb3 import UAVNavVecEnv
-    from uavexp.train import sim_config
 
-    sim_cfg = sim_config(cfg)
+    sim_cfg = cfg.sim()
     return sim_cfg, make_model(cfg.algo, UAVNavVecEnv(1, config=sim_cfg), seed=0)
 
 
@@ -279,17 +277,15 @@ def bench_protocol(command: bool) -> dict[str, Any]:
     import tempfile
 
     from uavexp.agents.learned import torch_threads
-    from uavexp.cli import _trained_env
     from uavexp.evaluate import evaluate, summarize
     from uavexp.policies import load_policy
-    from uavexp.train import sim_config
 
     cfg = _recipe()
     e = cfg.eval
     t0 = time.perf_counter()
     shipped = load_policy()
     load_s = time.perf_counter() - t0
-    sim_cfg = sim_config(_trained_env(cfg, shipped.config))
+    sim_cfg = cfg.in_env_of(shipped.config).sim()
     with torch_threads(1):
         t0 = time.perf_counter()
         records = evaluate(shipped.model, sim_cfg, e.obstacles, e.episodes, e.seed, e.batch_size, e.deterministic)
@@ -459,7 +455,7 @@ def time_to_target(
     evaluation, whose time counts in ``total_s`` but not in ``train_s``.
     """
     from uavexp.evaluate import run_episodes
-    from uavexp.train import make_train_env, new_model, sim_config
+    from uavexp.train import make_train_env, new_model
 
     t_start = time.perf_counter()
     # As uavexp-train builds them.
@@ -473,7 +469,7 @@ def time_to_target(
         model.learn(min(check_every, max_steps - model.num_timesteps), reset_num_timesteps=checks == 0)
         train_s += time.perf_counter() - t0
         df = run_episodes(
-            model, sim_config(cfg), 5, eval_seeds, batch_size=cfg.eval.batch_size, deterministic=cfg.eval.deterministic
+            model, cfg.sim(), 5, eval_seeds, batch_size=cfg.eval.batch_size, deterministic=cfg.eval.deterministic
         )
         checks += 1
         completion = float((df["outcome"] == "success").mean())
@@ -550,12 +546,12 @@ def _threads(cfg: Any, torch_threads: int | None) -> int:
 
 
 def _recipe_or_exit(parser: argparse.ArgumentParser, overrides: Sequence[str]) -> Any:
-    from uavexp.cli import _one_line
+    from uavexp.cli import one_line
 
     try:
         return _recipe(overrides)
     except Exception as e:  # composition, parse and validation errors of every kind
-        parser.error(_one_line(e))
+        parser.error(one_line(e))
 
 
 def _recipe_label(overrides: Sequence[str]) -> str:
@@ -566,9 +562,8 @@ def _env_config(args: argparse.Namespace) -> Any:
     """The default recipe's SimConfig with ``--recipe``, else None (the env's defaults)."""
     if not args.recipe:
         return None
-    from uavexp.train import sim_config
 
-    return sim_config(_recipe())
+    return _recipe().sim()
 
 
 def _env_label(args: argparse.Namespace) -> str:

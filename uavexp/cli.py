@@ -67,7 +67,7 @@ class JobResult:
     summary: pd.DataFrame
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
     parts = [str(exc)]
     if exc.__cause__ is not None and str(exc.__cause__) not in parts[0]:
         parts.append(str(exc.__cause__))
@@ -150,7 +150,7 @@ def check_command_line(prog: str, config_name: str, argv: Sequence[str]) -> None
         for job in jobs:
             tracking.check_uri(to_typed(compose(config_name, [*job, *_search_path(flags)])).tracking.uri)
     except Exception as e:  # composition, parse and validation errors of every kind
-        message = _one_line(e)
+        message = one_line(e)
         if isinstance(e, OverrideParseException) and e.override not in message:  # Hydra names it only sometimes
             message = f"invalid override {e.override!r}: {message}"
         die(prog, message)
@@ -263,7 +263,7 @@ def _guarded(prog: str, body: Callable[[], Any]) -> Any:
         return body()
     except (UserError, ValueError) as e:
         _end_active_run("FAILED")
-        die(prog, _one_line(e))
+        die(prog, one_line(e))
     except KeyboardInterrupt:
         run_id = _end_active_run("KILLED")
         if run_id is not None:
@@ -345,13 +345,6 @@ def train_main() -> None:
 
 
 # ------------------------------------------------------------------------------------------- eval
-def _trained_env(cfg: ExperimentConfig, stored: ExperimentConfig) -> ExperimentConfig:
-    """Evaluate in the env a model was trained for (``stored``), with this command's evaluation protocol."""
-    return dataclasses.replace(
-        cfg, world=stored.world, energy=stored.energy, reward=stored.reward, selector=stored.selector, algo=stored.algo
-    )
-
-
 def run_eval_job(dcfg: DictConfig) -> JobResult:
     """The job of ``uavexp-eval`` (in a Hydra job context): evaluate a model, a run or a baseline in an MLflow run."""
     import mlflow
@@ -360,7 +353,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     from uavexp.agents.learned import load_model
     from uavexp.agents.oracle import OraclePolicy
     from uavexp.envs.sb3 import UAVNavVecEnv
-    from uavexp.train import evaluate_and_log, set_threads, sim_config
+    from uavexp.train import evaluate_and_log, set_threads
 
     cfg = with_job_threads(to_typed(dcfg))
     set_threads(cfg, _parallel_jobs())  # torch's default, all cores per job, oversubscribes a sweep
@@ -371,11 +364,11 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     if cfg.policy == "random":
         policy, source = RandomPolicy(cfg.seed), "random"
     elif cfg.policy == "heuristic":
-        policy, source = ClimbCruisePolicy(sim_config(cfg)), "heuristic"
+        policy, source = ClimbCruisePolicy(cfg).sim(), "heuristic"
     elif cfg.policy == "oracle":
         policy, source = OraclePolicy(), "oracle"
     elif cfg.model is not None:
-        space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space  # what the model must fit
+        space = UAVNavVecEnv(1, config=cfg).sim().observation_space  # what the model must fit
         policy = load_model(cfg.model, algo=cfg.algo.name, observation_space=space, inference=True)
         source = Path(cfg.model).stem
     elif cfg.run is not None:
@@ -391,8 +384,8 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
         except Exception:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = load_typed(conf_path)
-        cfg = _trained_env(cfg, stored)
-        space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space
+        cfg = cfg.in_env_of(stored)
+        space = UAVNavVecEnv(1, config=cfg).sim().observation_space
         policy = load_model(model_path, algo=stored.algo.name, observation_space=space, inference=True)
         source = f"run-{cfg.run[:8]}"
     else:
@@ -400,7 +393,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
         from uavexp.policies import load_policy
 
         shipped = load_policy()
-        cfg = _trained_env(cfg, shipped.config)
+        cfg = cfg.in_env_of(shipped.config)
         policy, source = shipped.model, "shipped"
     if client is None:
         client = tracking.connect(cfg.tracking.uri)

@@ -17,6 +17,7 @@ Example:
 from __future__ import annotations
 
 import ast
+import dataclasses
 import functools
 import importlib.util
 import inspect
@@ -29,7 +30,16 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.plugins import Plugins
 from omegaconf import DictConfig, OmegaConf
 
-from uavexp.sim.config import MAX_GROUND_FILL, EnergyConfig, RewardConfig, SelectorConfig, WorldConfig, invalid
+from uavexp.sim.config import (
+    MAX_GROUND_FILL,
+    SIM_GROUPS,
+    EnergyConfig,
+    RewardConfig,
+    SelectorConfig,
+    SimConfig,
+    WorldConfig,
+    invalid,
+)
 
 ALGOS = ("ppo", "a2c", "dqn")
 
@@ -266,6 +276,19 @@ class ExperimentConfig:
         given = [k for k in ("model", "run", "policy") if getattr(self, k) is not None]
         if len(given) > 1:
             invalid(given[1], getattr(self, given[1]), f"give only one of model, run, policy (got {', '.join(given)})")
+
+    def sim(self) -> SimConfig:
+        """The simulation config of this experiment: its ``world``, ``energy``, ``reward`` and ``selector`` groups.
+
+        The one translation from the experiment to the simulation; training, evaluation, the shipped policies,
+        bench, tune and the API all build their envs from it.
+        """
+        return SimConfig(**{name: getattr(self, name) for name in SIM_GROUPS})
+
+    def in_env_of(self, trained: ExperimentConfig) -> ExperimentConfig:
+        """This experiment's protocol (seed, ``eval``, ``tracking``, ...) in the env and algorithm that a model
+        was trained with (``trained``: its run's config): how a stored model is evaluated."""
+        return dataclasses.replace(self, **{name: getattr(trained, name) for name in (*SIM_GROUPS, "algo")})
 
 
 BASELINES = ("random", "heuristic", "oracle")

@@ -31,13 +31,8 @@ from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.sb3 import UAVNavVecEnv
 from uavexp.evaluate import evaluate, format_table, metrics, run_episodes, summarize
-from uavexp.sim.config import SimConfig
 
 CHECKPOINT = "last.zip"
-
-
-def sim_config(cfg: ExperimentConfig) -> SimConfig:
-    return SimConfig(world=cfg.world, energy=cfg.energy, reward=cfg.reward, selector=cfg.selector)
 
 
 def set_threads(cfg: ExperimentConfig, parallel_jobs: int) -> int:
@@ -100,7 +95,7 @@ class PeriodicEvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.freq and self.model.num_timesteps - self._last >= self.freq:
             self._last = self.model.num_timesteps
-            df = run_episodes(self.model, sim_config(self.cfg), self.cfg.world.n_obstacles, self.seeds)
+            df = run_episodes(self.model, self.cfg.sim(), self.cfg.world.n_obstacles, self.seeds)
             rates = {
                 f"val/{o}_rate": float((df["outcome"] == o).mean())
                 for o in ("success", "collision", "low_battery", "stuck")
@@ -130,7 +125,7 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
 
 
 def make_train_env(cfg: ExperimentConfig) -> VecMonitor:
-    env = UAVNavVecEnv(cfg.train.n_envs, config=sim_config(cfg), obstacle_counts=cfg.train.obstacles)
+    env = UAVNavVecEnv(cfg.train.n_envs, config=cfg.sim(), obstacle_counts=cfg.train.obstacles)
     seed_train_env(env, cfg)
     return VecMonitor(env)
 
@@ -156,7 +151,7 @@ def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int
     e = cfg.eval
     t0 = time.perf_counter()
     records = evaluate(
-        model, sim_config(cfg), e.obstacles, e.episodes, e.seed, e.batch_size, e.deterministic, shortest_paths=e.spl
+        model, cfg.sim(), e.obstacles, e.episodes, e.seed, e.batch_size, e.deterministic, shortest_paths=e.spl
     )
     wall = time.perf_counter() - t0
     summary = summarize(records)
@@ -176,11 +171,11 @@ def evaluate_and_log(model: Any, cfg: ExperimentConfig, out_dir: Path, step: int
         picks = records.groupby("obstacles", sort=True).head(max(1, e.trajectories // len(e.obstacles) + 1))
         picks = picks.head(e.trajectories)
         eps = [
-            figures.replay(model, sim_config(cfg), int(r.obstacles), int(r.episode_seed), e.deterministic)
+            figures.replay(model, cfg.sim(), int(r.obstacles), int(r.episode_seed), e.deterministic)
             for r in picks.itertuples()
         ]
         mlflow.log_figure(figures.trajectories(eps), "figures/trajectories.png")
-    replays.log_replays(model, sim_config(cfg), records, cfg.render.episodes, out_dir / "replays", e.deterministic)
+    replays.log_replays(model, cfg.sim(), records, cfg.render.episodes, out_dir / "replays", e.deterministic)
     return summary
 
 

@@ -46,7 +46,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
 from uavexp import api, tracking
-from uavexp.cli import _one_line, die
+from uavexp.cli import die, one_line
 from uavexp.config import GROUPS, ExperimentConfig
 
 PROG = "uavexp-tune"
@@ -102,7 +102,7 @@ def load_space(path: str | Path | None) -> list[Param]:
     try:
         raw = OmegaConf.to_container(OmegaConf.create(text))
     except Exception as e:  # YAML and OmegaConf parse errors
-        raise ValueError(f"invalid --space {str(path)!r}: not a YAML mapping ({_one_line(e)})") from None
+        raise ValueError(f"invalid --space {str(path)!r}: not a YAML mapping ({one_line(e)})") from None
     if not isinstance(raw, dict) or not raw:
         raise ValueError(f"invalid --space {str(path)!r}: expected a mapping of config keys to ranges or choices")
     space = []
@@ -268,7 +268,7 @@ class Tuner:
             try:
                 best = compose_best(Path(tmp))
             except ValueError as e:
-                raise ValueError(f"the best config of these overrides would not compose: {_one_line(e)}") from None
+                raise ValueError(f"the best config of these overrides would not compose: {one_line(e)}") from None
         if diff := _differences(trial, best):
             raise ValueError(
                 f"the best config of these overrides would train other {', '.join(diff)} settings than the trials"
@@ -336,7 +336,7 @@ class Tuner:
                 sampler=optuna.samplers.TPESampler(seed=self.args.sampler_seed),
             )
         except Exception as e:  # a bad URL, an unreachable database, a study of another direction
-            raise ValueError(f"invalid --storage {storage!r}: {_one_line(e)}") from None
+            raise ValueError(f"invalid --storage {storage!r}: {one_line(e)}") from None
         stored = study.user_attrs.get("uavexp.setup")
         if stored is None:
             study.set_user_attr("uavexp.setup", setup)
@@ -460,7 +460,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         tuner.check()
         return tuner.run()
     except ValueError as e:
-        die(PROG, _one_line(e))
+        die(PROG, one_line(e))
     return 2
 
 

@@ -84,13 +84,12 @@ def load_policy(name: str = DEFAULT) -> ShippedPolicy:
     """
     from uavexp.agents.learned import load_model
     from uavexp.envs.sb3 import UAVNavVecEnv
-    from uavexp.train import sim_config
 
     model_path, config_path, info_path = paths(name)
     if not model_path.is_file() or not config_path.is_file():
         raise ValueError(f"invalid policy name {name!r}: shipped policies are {', '.join(available()) or 'none'}")
     cfg = load_typed(config_path)
-    space = UAVNavVecEnv(1, config=sim_config(cfg)).observation_space
+    space = UAVNavVecEnv(1, config=cfg).sim().observation_space
     model = load_model(model_path, algo=cfg.algo.name, observation_space=space, inference=True)
     info = json.loads(info_path.read_text()) if info_path.is_file() else {}
     return ShippedPolicy(model=model, config=cfg, env_kwargs=env_kwargs_of(cfg), info=info)

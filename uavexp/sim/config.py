@@ -302,6 +302,8 @@ _GROUPS: dict[str, type] = {
     "reward": RewardConfig,
     "selector": SelectorConfig,
 }
+#: The simulation's config groups, in order (also the Hydra groups of the same names).
+SIM_GROUPS: tuple[str, ...] = tuple(_GROUPS)
 
 #: Flat keyword -> group, for every leaf field (names are unique across groups).
 _FLAT: dict[str, str] = {f.name: group for group, cls in _GROUPS.items() for f in dataclasses.fields(cls)}
