@@ -152,7 +152,7 @@ def test_train_runs_the_cli_job_and_returns_the_final_evaluation(store, tmp_path
     assert {"config.yaml", "model/model.zip", "eval/episodes.csv"} <= artifact_paths(client, run.info.run_id)
     model_path = Path(df.attrs["model"])
     assert model_path == tmp_path / "train" / "model.zip"
-    space = UAVNavVecEnv(1, config=api.config()).sim().observation_space
+    space = UAVNavVecEnv(1, config=api.config().sim()).observation_space
     model = load_model(model_path, algo="ppo", observation_space=space)
     assert model.num_timesteps == 512
     # Evaluating the run again (its stored config, the same episode seeds) gives the same records.

@@ -18,7 +18,7 @@ def test_training_world_i_of_seed_s_is_seeded_s_times_10000_plus_i_even_after_sb
     env.reset()
     targets = env.venv.sim.target.copy()
     for i in range(3):
-        single = UAVNavVecEnv(1, config=cfg).sim()
+        single = UAVNavVecEnv(1, config=cfg.sim())
         single.seed(seed * 10_000 + i)
         single.reset()
         assert np.array_equal(single.sim.target[0], targets[i])

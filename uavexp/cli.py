@@ -364,11 +364,11 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     if cfg.policy == "random":
         policy, source = RandomPolicy(cfg.seed), "random"
     elif cfg.policy == "heuristic":
-        policy, source = ClimbCruisePolicy(cfg).sim(), "heuristic"
+        policy, source = ClimbCruisePolicy(cfg.sim()), "heuristic"
     elif cfg.policy == "oracle":
         policy, source = OraclePolicy(), "oracle"
     elif cfg.model is not None:
-        space = UAVNavVecEnv(1, config=cfg).sim().observation_space  # what the model must fit
+        space = UAVNavVecEnv(1, config=cfg.sim()).observation_space  # what the model must fit
         policy = load_model(cfg.model, algo=cfg.algo.name, observation_space=space, inference=True)
         source = Path(cfg.model).stem
     elif cfg.run is not None:
@@ -385,7 +385,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = load_typed(conf_path)
         cfg = cfg.in_env_of(stored)
-        space = UAVNavVecEnv(1, config=cfg).sim().observation_space
+        space = UAVNavVecEnv(1, config=cfg.sim()).observation_space
         policy = load_model(model_path, algo=stored.algo.name, observation_space=space, inference=True)
         source = f"run-{cfg.run[:8]}"
     else:

@@ -89,7 +89,7 @@ def load_policy(name: str = DEFAULT) -> ShippedPolicy:
     if not model_path.is_file() or not config_path.is_file():
         raise ValueError(f"invalid policy name {name!r}: shipped policies are {', '.join(available()) or 'none'}")
     cfg = load_typed(config_path)
-    space = UAVNavVecEnv(1, config=cfg).sim().observation_space
+    space = UAVNavVecEnv(1, config=cfg.sim()).observation_space
     model = load_model(model_path, algo=cfg.algo.name, observation_space=space, inference=True)
     info = json.loads(info_path.read_text()) if info_path.is_file() else {}
     return ShippedPolicy(model=model, config=cfg, env_kwargs=env_kwargs_of(cfg), info=info)
