@@ -80,3 +80,20 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(pol
     assert run.info.run_name == "eval-shipped-s0" and run.data.params["world.observation"] == "lookahead"
     direct = evaluate(policy.model, policy.config.sim(), [0, 5, 10], 3, 1_000_000)
     assert df.drop(columns=[c for c in df.columns if c not in direct.columns]).equals(direct)
+
+
+#: sha256 of the shipped policy's records on the paper's protocol (3 x 1000 episodes from seed 1000000), as
+#: ``evaluate`` wrote them with the code before the layers above sim/ were redesigned (commit b1fdf5b). A change
+#: of any episode's outcome, step count, path, energy or charges changes it.
+SHIPPED_RECORDS_SHA256 = "1a9de82d0418a68d8693117b6f36ab71c14e2cc2c44d135918d77b142fe37dfd"
+
+
+def test_the_shipped_policy_s_evaluation_records_are_byte_identical_to_the_recorded_ones(policy):
+    import hashlib
+
+    from uavexp.evaluate import evaluate
+
+    records = evaluate(policy.model, policy.config.sim(), [0, 5, 10], 1000, 1_000_000)
+    text = records.to_csv(index=False)
+    assert len(records) == 3000
+    assert hashlib.sha256(text.encode()).hexdigest() == SHIPPED_RECORDS_SHA256
