@@ -16,7 +16,7 @@ from uavexp.agents import ClimbCruisePolicy
 from uavexp.agents.learned import load_model
 from uavexp.envs.sb3 import UAVNavVecEnv
 from uavexp.evaluate import evaluate, summarize
-from uavexp.sim.config import REWARD_PRESETS
+from uavexp.sim import presets
 
 COLUMNS = [
     "episode_seed",
@@ -56,11 +56,11 @@ def test_compose_applies_list_and_keyword_overrides(tmp_path, monkeypatch):
     assert "hydra" not in cfg
     assert cfg.world.n_obstacles == 10 and cfg.seed == 2
     assert cfg.eval.episodes == 7 and list(cfg.eval.obstacles) == [0, 5]
-    assert dict(cfg.reward.terms) == REWARD_PRESETS["paper"]
+    assert dict(cfg.reward.terms) == presets.load("reward", "paper")["terms"]
     assert cfg.world.observation == "lookahead"  # conf/config.yaml's recipe under the group's value
     typed = api.config()
     assert typed.world.n_obstacles == 5 and typed.algo.kwargs["n_steps"] == 64 and typed.eval.episodes == 1000
-    assert dict(typed.reward.terms) == REWARD_PRESETS["shaped_charge"]
+    assert dict(typed.reward.terms) == presets.load("reward", "shaped_charge")["terms"]
 
 
 @pytest.mark.parametrize(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from importlib import resources
 
 import pytest
@@ -105,3 +106,32 @@ def test_checking_the_default_config_imports_neither_torch_nor_mlflow():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize("group", ["world", "energy", "reward", "selector"])
+def test_every_conf_preset_is_the_env_preset_of_the_same_name(group):
+    """``uavexp-train <group>=NAME`` (Hydra) and ``gym.make(..., <group>=NAME)`` read one file to the same values."""
+    import gymnasium as gym
+
+    import uavexp  # noqa: F401  (registers the env)
+    from uavexp.sim import presets
+    from uavexp.sim.config import make_config
+
+    assert presets.names(group) == tuple(options(group))
+    # The main config sets the recipe's observation on top of any world: reset it to the field defaults.
+    recipe_world = ["world.observation=default", "world.near_field_m=100.0"] if group == "world" else []
+    for name in options(group):
+        composed = getattr(to_typed(compose("config", [f"{group}={name}", *recipe_world])), group)
+        assert make_config(**{group: name}).to_dict()[group] == dataclasses.asdict(composed), name
+        env = gym.make("uavexp/UAVNav-v0", **{group: name})
+        assert getattr(env.unwrapped.sim.config, group) == composed, name
+        env.close()
+
+
+def test_an_unknown_env_preset_names_the_valid_ones():
+    from uavexp.sim.config import make_config
+
+    with pytest.raises(ValueError, match=r"invalid reward='nope': valid presets are .*progress_only"):
+        make_config(reward="nope")
+    with pytest.raises(ValueError, match=r"invalid world='nope': valid presets are .*urban10"):
+        make_config(world="nope")

@@ -20,6 +20,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from uavexp.sim import presets
+
 #: The largest share of the ground that ``n_obstacles`` boxes of the minimum
 #: footprint may cover; above it non-overlapping placement can jam.
 MAX_GROUND_FILL = 0.3
@@ -29,27 +31,6 @@ BATTERY_PRESETS = ("paper", "lipo4s", "literal")
 METRICS = ("euclidean", "manhattan", "planner")
 GOAL_DISTANCES = ("euclidean", "geodesic")
 REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step", "charge")
-
-#: Named reward presets: term -> weight (see :mod:`uavexp.sim.reward`).
-REWARD_PRESETS: dict[str, dict[str, float]] = {
-    # eq. (10) literally: -lambda*d_goal + sum(s_i - r_FOV) while flying, -R_C on collision.
-    "paper": {"distance": 1.0 / 40.0, "proximity": 1.0, "collision": 100.0},
-    # Potential-based progress shaping, success bonus, penalties for crashing and empty battery.
-    "shaped": {"progress": 0.1, "success": 100.0, "collision": 100.0, "empty_battery": 100.0},
-    # The shaped reward plus a small step cost and a scaled proximity term.
-    "shaped_safe": {
-        "progress": 0.1,
-        "success": 100.0,
-        "collision": 100.0,
-        "empty_battery": 100.0,
-        "proximity": 1.0 / 1600.0,
-        "step": 0.01,
-    },
-    # The shaped reward plus a bonus for reaching the charging station when told to charge.
-    "shaped_charge": {"progress": 0.1, "success": 100.0, "collision": 100.0, "empty_battery": 100.0, "charge": 50.0},
-    # The paper's reward with a success bonus: does the bonus alone stop the crashing?
-    "paper_bonus": {"distance": 1.0 / 40.0, "proximity": 1.0, "collision": 100.0, "success": 100.0},
-}
 
 
 def invalid(name: str, value: Any, valid: str) -> None:
@@ -221,7 +202,8 @@ class EnergyConfig:
 class RewardConfig:
     """The reward as a weighted sum of named terms (see :mod:`uavexp.sim.reward`)."""
 
-    terms: dict[str, float] = field(default_factory=lambda: dict(REWARD_PRESETS["paper"]))
+    #: Eq. (10)'s terms by default: the ``paper`` preset (``conf/reward/paper.yaml``).
+    terms: dict[str, float] = field(default_factory=lambda: presets.load("reward", "paper")["terms"])
     #: Discount γ of the potential-based progress term γΦ(s') − Φ(s). With Φ = −d_goal ≤ 0, a γ < 1
     #: pays (1 − γ)·d_goal per step for hovering, so the default 1 pays for progress only.
     progress_gamma: float = 1.0
@@ -244,9 +226,8 @@ class RewardConfig:
 
     @classmethod
     def preset(cls, name: str) -> RewardConfig:
-        """A named preset: ``paper`` (eq. 10), ``shaped``, ``shaped_safe``, ``paper_bonus``."""
-        _choice("reward", name, tuple(REWARD_PRESETS))
-        return cls(terms=dict(REWARD_PRESETS[name]))
+        """The named preset ``conf/reward/<name>.yaml`` (:mod:`uavexp.sim.presets`), e.g. ``paper`` (eq. 10)."""
+        return cls(**presets.load("reward", name))
 
 
 @dataclass(frozen=True)
@@ -313,8 +294,8 @@ def _group(name: str, value: Any) -> Any:
     cls = _GROUPS[name]
     if isinstance(value, cls):
         return value
-    if name == "reward" and isinstance(value, str):
-        return RewardConfig.preset(value)
+    if isinstance(value, str):  # a preset: conf/<group>/<value>.yaml
+        return cls(**presets.load(name, value))
     if isinstance(value, Mapping):
         value = dict(value)
         if name == "reward" and "terms" not in value and "progress_gamma" not in value:
@@ -332,10 +313,17 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
     """Build a :class:`SimConfig` from a config object, group values and flat keywords.
 
     ``config`` is a SimConfig or a nested mapping. Group keywords (``world``,
-    ``energy``, ``reward``, ``selector``) take a dataclass or a mapping; ``reward``
-    also takes a preset name or a mapping of term -> weight. Any leaf field
-    (``n_obstacles``, ``battery_preset``, ``metric``, ...) may be given flat and
-    overrides the group value. Unknown keywords raise ValueError.
+    ``energy``, ``reward``, ``selector``) take a dataclass, a mapping, or the name
+    of a preset, the file ``conf/<group>/<name>.yaml`` that ``uavexp-train
+    <group>=<name>`` composes (:mod:`uavexp.sim.presets`); ``reward`` also takes a
+    mapping of term -> weight. Any leaf field (``n_obstacles``,
+    ``battery_preset``, ``metric``, ...) may be given flat and overrides the group
+    value. Unknown keywords raise ValueError.
+
+    Example:
+        >>> cfg = make_config(world="urban10", reward="paper", observation="lookahead")
+        >>> cfg.world.n_obstacles, cfg.world.observation, cfg.reward.terms["collision"]
+        (10, 'lookahead', 100.0)
     """
     if config is None:
         base = SimConfig()
