@@ -11,7 +11,7 @@ defaults:
   - override /algo: ppo
 
 world:
-  observation: default  # NOTES.md's observation (the paper's three plus battery, task flag, altitude)
+  observation: default  # docs/model.md, 'Observations': the paper's three plus battery, task flag, altitude
 train:
   timesteps: 500000
   n_envs: 4

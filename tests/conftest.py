@@ -2,8 +2,8 @@
 
 Everything here is an independent reference or a convenience builder: the
 references (box containment, axis-aligned segment collision, brute-force ray
-marching, the rotor power formula) are written from NOTES.md, not from the
-package's geometry or energy code.
+marching, the rotor power formula) are written from the model's documentation
+(docs/model.md), not from the package's geometry or energy code.
 """
 
 from __future__ import annotations
@@ -47,12 +47,12 @@ INFO_TYPES: dict[str, Any] = {
 }
 OUTCOMES = ("success", "collision", "low_battery", "stuck")
 
-# Zeng, Xu, Zhang (2019) constants as given in NOTES.md.
+# Zeng, Xu, Zhang (2019) constants as given in docs/model.md, 'Energy model'.
 P0_W, PI_W, U_TIP, V0, D0, RHO, SOLIDITY, AREA = 79.86, 88.63, 120.0, 4.03, 0.6, 1.225, 0.05, 0.503
 
 
 def ref_rotor_power(v: float) -> float:
-    """P(V) written out from NOTES.md, scalar Python math only."""
+    """P(V) written out from docs/model.md, 'Energy model', scalar Python math only."""
     blade = P0_W * (1 + 3 * v**2 / U_TIP**2)
     induced = PI_W * math.sqrt(math.sqrt(1 + v**4 / (4 * V0**4)) - v**2 / (2 * V0**2))
     parasite = 0.5 * D0 * RHO * SOLIDITY * AREA * v**3

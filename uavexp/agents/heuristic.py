@@ -1,6 +1,6 @@
 """Baseline policies that read only the observation, with SB3's ``predict`` signature.
 
-:class:`ClimbCruisePolicy` is the hand-written climb-and-cruise rule of NOTES.md:
+:class:`ClimbCruisePolicy` is the hand-written climb-and-cruise rule of docs/model.md ('World'):
 climb to the ceiling, fly the longer horizontal axis towards the current goal
 (target or charging station, by the task flag), switch axis when the sensor
 ahead reports an obstacle taller than the UAV, then descend onto the goal. It

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 
 from uavexp.sim.config import EnergyConfig
 
-#: Flight range of a full battery at V̄ under the ``paper`` preset (NOTES.md).
+#: Flight range of a full battery at V̄ under the ``paper`` preset (docs/model.md, 'Energy model').
 PAPER_RANGE_M = 3000.0
 LIPO4S_VOLTAGE_V = 14.8
 #: Seconds per hour: capacity [mAh] / 1000 * V * 3600 = joules.
