@@ -1,4 +1,7 @@
-"""The simulation core: one step in order, collisions, charging, the task selector, sensors."""
+"""The simulation core: one step in order, collisions, the airspace, charging, the step limit, batches.
+
+The observation's tests are in test_observation.py, the task selector's in test_selector.py.
+"""
 
 from __future__ import annotations
 
@@ -17,17 +20,13 @@ from conftest import (
     PAPER_CAPACITY_J,
     RIGHT,
     UP,
-    as_boxes,
-    assert_sensors_match_reference,
     make_env,
     reset_to,
 )
-from hypothesis import assume, given, settings
-from hypothesis import strategies as st
 
-from uavexp.sim.config import WorldConfig, make_config
-from uavexp.sim.core import ACTION_NAMES, MOVES, N_ACTIONS, OUTCOMES, BatchSim, observation_layout
-from uavexp.sim.world import Scenario, parse_scenario, sample_scenario
+from uavexp.sim.config import make_config
+from uavexp.sim.core import ACTION_NAMES, MOVES, N_ACTIONS, OUTCOMES, BatchSim
+from uavexp.sim.world import parse_scenario
 
 WALL = [100.0, 0.0, 4.0, 1000.0, 50.0]  # x in [100, 104], full width, 50 m tall
 
@@ -249,147 +248,6 @@ def test_gradual_charging_option():
     assert info["battery"] == 1.0
 
 
-# --------------------------------------------------------------- task selector
-
-# start (500, 500, 50), target 400 m east, CS 400 m west: d_t + d_CS = 800 m; a full battery flies 3000 m.
-SEL = {
-    "start": [500.0, 500.0, 50.0],
-    "target": [900.0, 500.0, 50.0],
-    "charging_station": [100.0, 500.0, 50.0],
-    "obstacles": [],
-}
-
-
-@pytest.mark.parametrize(
-    ("battery", "task"), [(0.25, "charge"), (0.8 / 3, "charge"), (0.27, "target"), (1.0, "target")]
-)
-def test_selector_at_reset(env, battery, task):
-    # range 3000 * battery against need 800 m (strict inequality at 0.8/3)
-    _, info = env.reset(options={"scenario": {**SEL, "battery": battery}})
-    assert info["task"] == task
-    obs = env.reset(options={"scenario": {**SEL, "battery": battery}})[0]
-    assert obs[23] == (1.0 if task == "target" else 0.0)
-
-
-def test_selector_penalises_no_line_of_sight(env):
-    blocker = [600.0, 450.0, 20.0, 100.0, 100.0]  # taller than the UAV, between UAV and target
-    low = [600.0, 450.0, 20.0, 100.0, 40.0]  # lower than the UAV: no effect on LOS
-    # 950 m of range: > 800 m with line of sight, < 400 * 1.5 + 400 = 1000 m without
-    battery = 950.0 / 3000.0
-    assert env.reset(options={"scenario": {**SEL, "battery": battery}})[1]["task"] == "target"
-    assert env.reset(options={"scenario": {**SEL, "battery": battery, "obstacles": [low]}})[1]["task"] == "target"
-    assert env.reset(options={"scenario": {**SEL, "battery": battery, "obstacles": [blocker]}})[1]["task"] == "charge"
-    battery = 1050.0 / 3000.0
-    assert env.reset(options={"scenario": {**SEL, "battery": battery, "obstacles": [blocker]}})[1]["task"] == "target"
-
-
-def test_selector_delta_option():
-    blocker = [600.0, 450.0, 20.0, 100.0, 100.0]
-    env = make_env(delta=0.0)
-    spec = {**SEL, "battery": 950.0 / 3000.0, "obstacles": [blocker]}
-    assert env.reset(options={"scenario": spec})[1]["task"] == "target"
-    env = make_env(delta=1.0)
-    spec = {**SEL, "battery": 1150.0 / 3000.0, "obstacles": [blocker]}
-    assert env.reset(options={"scenario": spec})[1]["task"] == "charge"  # needs 1200 m
-
-
-def test_manhattan_metric_is_more_cautious():
-    spec = {
-        "start": [500.0, 500.0, 50.0],
-        "target": [800.0, 800.0, 50.0],  # euclidean 424.3 m, manhattan 600 m
-        "charging_station": [500.0, 200.0, 50.0],  # 300 m either way
-        "obstacles": [],
-        "battery": 810.0 / 3000.0,  # 810 m of range: > 724.3, < 900
-    }
-    assert make_env().reset(options={"scenario": spec})[1]["task"] == "target"
-    assert make_env(metric="manhattan").reset(options={"scenario": spec})[1]["task"] == "charge"
-    assert make_env(selector={"metric": "euclidean"}).reset(options={"scenario": spec})[1]["task"] == "target"
-
-
-_xyz = st.tuples(st.floats(0.0, 1000.0), st.floats(0.0, 1000.0), st.floats(0.0, 160.0))
-
-
-@settings(max_examples=100, deadline=None)
-@given(_xyz, _xyz, _xyz, st.floats(0.0, 1.0), st.sampled_from(["euclidean", "manhattan"]))
-def test_selector_rule_without_obstacles(start, target, cs, battery, metric):
-    env = _SELECTOR_ENVS[metric]
-    spec = {"start": list(start), "target": list(target), "charging_station": list(cs), "obstacles": [],
-            "battery": battery}  # fmt: skip
-    _, info = env.reset(options={"scenario": spec})
-    dist = math.dist if metric == "euclidean" else (lambda a, b: sum(abs(x - y) for x, y in zip(a, b, strict=True)))
-    need = dist(start, target) + dist(start, cs)
-    reach = 3000.0 * battery
-    assume(abs(reach - need) > 1e-6)
-    assert info["task"] == ("target" if reach > need else "charge")
-
-
-_SELECTOR_ENVS = {m: make_env(metric=m) for m in ("euclidean", "manhattan")}
-
-
-def _latch_scenario(margin_m: float) -> dict:
-    # target and CS both east: each forward move cuts d_t + d_CS by 20 m but costs only 10 m of range
-    return {
-        "start": [500.0, 500.0, 50.0],
-        "target": [900.0, 500.0, 50.0],
-        "charging_station": [600.0, 500.0, 50.0],
-        "obstacles": [],
-        "battery": (500.0 - margin_m) / 3000.0,
-    }
-
-
-def test_latch_keeps_charge_until_charged():
-    env = make_env()
-    _, info = env.reset(options={"scenario": _latch_scenario(5.0)})
-    assert info["task"] == "charge"
-    # after one move the rule alone says target (range 485 m > need 480 m); the latch holds charge
-    for step in range(8):
-        _, _, term, _, info = env.step(FORWARD)
-        assert not term
-        assert info["task"] == "charge", step
-        assert info["charges"] == 0
-    _, _, term, _, info = env.step(FORWARD)  # x = 590: within 10 m of the CS
-    assert not term and info["charges"] == 1 and info["battery"] == 1.0
-    assert info["task"] == "target"
-
-
-def test_without_latch_the_rule_flips_back_at_once():
-    env = make_env(latch=False)
-    _, info = env.reset(options={"scenario": _latch_scenario(5.0)})
-    assert info["task"] == "charge"
-    _, _, _, _, info = env.step(FORWARD)
-    assert info["task"] == "target"
-
-
-def test_target_to_charge_switches_at_any_step():
-    env = make_env()
-    # range 810 m, need 800 m: target; hovering costs range without changing the need
-    _, info = env.reset(options={"scenario": {**SEL, "battery": 810.0 / 3000.0}})
-    assert info["task"] == "target"
-    tasks = []
-    for _ in range(3):
-        tasks.append(env.step(HOVER)[4]["task"])
-    # one hover costs P(0)/P(10) * 10 m = 13.4 m of range: 810 - 13.4 < 800
-    assert tasks == ["charge", "charge", "charge"]
-
-
-def test_charging_does_not_force_target_when_the_rule_says_charge():
-    # 'literal' battery: a full charge flies 317 m, the target is 400 m away
-    spec = {
-        "start": [95.0, 500.0, 50.0],
-        "target": [500.0, 500.0, 50.0],
-        "charging_station": [110.0, 500.0, 50.0],
-        "obstacles": [],
-        "battery": 0.1,
-    }
-    env = make_env(battery_preset="literal")
-    _, info = env.reset(options={"scenario": spec})
-    assert info["task"] == "charge"
-    _, _, term, _, info = env.step(FORWARD)
-    assert not term
-    assert info["battery"] == 1.0 and info["charges"] == 1
-    assert info["task"] == "charge"  # full, but the target is still out of reach
-
-
 # ---------------------------------------------------------------- step limit
 
 
@@ -413,81 +271,6 @@ def test_terminal_event_on_the_last_step_is_not_stuck():
 def test_default_step_limit():
     sim = BatchSim(make_config(), 1)
     assert sim.max_steps == math.ceil(3 * math.sqrt(2 * 1000**2 + 160**2) / 10)
-
-
-# ----------------------------------------------------------- observation layout
-
-
-def test_observation_layouts():
-    assert observation_layout("default", 16) == [
-        ("sensors", 16), ("target_rel", 3), ("cs_rel", 3), ("battery", 1), ("task", 1), ("altitude", 1),
-    ]  # fmt: skip
-    assert observation_layout("paper", 16) == [("sensors", 16), ("target_rel", 3), ("cs_rel", 3)]
-
-
-def test_default_observation_values(env):
-    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 0.25, "obstacles": []}})
-    assert obs.dtype == np.float32 and obs.shape == (25,)
-    np.testing.assert_array_equal(obs[:16], np.ones(16, dtype=np.float32))
-    np.testing.assert_allclose(obs[16:19], [0.4, 0.0, 0.0], rtol=1e-6)
-    np.testing.assert_allclose(obs[19:22], [-0.4, 0.0, 0.0], rtol=1e-6)
-    assert obs[22] == pytest.approx(0.25) and obs[23] == 0.0 and obs[24] == pytest.approx(50.0 / 160.0)
-
-
-def test_paper_observation_values():
-    env = make_env(observation="paper")
-    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 0.25}})
-    assert obs.shape == (22,)
-    np.testing.assert_allclose(obs[16:22], [0.4, 0.0, 0.0, -0.4, 0.0, 0.0], rtol=1e-6)
-
-
-def test_custom_ray_count_and_fov():
-    env = make_env(n_rays=8, r_fov_m=50.0)
-    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 1.0, "obstacles": [[520.0, 400.0, 40.0, 200.0, 100.0]]}})
-    assert obs.shape == (17,)
-    np.testing.assert_allclose(obs[0] * 50.0, 20.0, rtol=1e-6)
-    np.testing.assert_allclose(obs[1] * 50.0, 20.0 * math.sqrt(2.0), rtol=1e-6)
-    assert obs[2] == 1.0 and obs[4] == 1.0
-
-
-# ------------------------------------------------------------------ sensors
-
-
-def _sensor_worlds(rng, world, n_worlds):
-    scenarios = []
-    for _ in range(n_worlds):
-        w = WorldConfig(**{**world.__dict__, "n_obstacles": int(rng.integers(0, 16))})
-        s = sample_scenario(rng, w)
-        scenarios.append(Scenario(s.obstacles, s.start, s.target, s.charging_station, battery=1.0))
-    return scenarios
-
-
-@pytest.mark.parametrize(
-    ("world", "n_worlds"),
-    [
-        (WorldConfig(n_obstacles=15), 200),
-        (WorldConfig(size_m=300.0, n_obstacles=15, obstacle_size_min_m=10.0, obstacle_size_max_m=60.0), 150),
-    ],
-    ids=["paper-world", "dense-world"],
-)
-def test_sensors_equal_brute_force_ray_marching(world, n_worlds):
-    rng = np.random.default_rng(12345)
-    scenarios = _sensor_worlds(rng, world, n_worlds)
-    sim = BatchSim(make_config(world=world), num_worlds=n_worlds)
-    obs = sim.reset_worlds(range(n_worlds), rngs=[np.random.default_rng(i) for i in range(n_worlds)],
-                           scenarios=scenarios)  # fmt: skip
-    grazing = hits = 0
-    for i, s in enumerate(scenarios):
-        sensors = obs[i, :16].astype(float) * 100.0
-        grazing += assert_sensors_match_reference(sensors, as_boxes(s.obstacles), s.start)
-        hits += int((sensors < 100.0).sum())
-    assert hits > 50  # many rays saw an obstacle
-    assert grazing <= 0.01 * 16 * n_worlds
-    # after a step the sensors follow the UAV
-    res = sim.step(rng.integers(0, 7, n_worlds))
-    for i, s in enumerate(scenarios):
-        if res.outcome[i] == 0:
-            assert_sensors_match_reference(res.obs[i, :16].astype(float) * 100.0, as_boxes(s.obstacles), sim.pos[i])
 
 
 # ------------------------------------------------------------ batch semantics
@@ -630,36 +413,3 @@ def test_random_initial_battery_is_between_b_min_and_full():
         d_cs = float(np.linalg.norm(s.start - s.charging_station))
         b_min = min(d_cs / 3000.0, 1.0)
         assert b_min - 1e-12 <= info["battery"] <= 1.0
-
-
-@pytest.mark.parametrize("seed", range(5))
-def test_lookahead_says_which_moves_arrive(seed):
-    rng = np.random.default_rng(seed)
-    cfg = make_config(n_obstacles=0, observation="lookahead", near_field_m=30.0)
-    target = rng.uniform([100, 100, 40], [900, 900, 120])
-    start = target + rng.uniform(-14.0, 14.0, 3)
-    while np.linalg.norm(start - target) <= 10.0:
-        start = target + rng.uniform(-14.0, 14.0, 3)
-    scenario = parse_scenario(
-        {"start": start.tolist(), "target": target.tolist(), "charging_station": [950, 950, 50], "obstacles": [],
-         "battery": 1.0}, cfg.world)  # fmt: skip
-    sim = BatchSim(cfg, 6)
-    obs = sim.reset_worlds(range(6), rngs=[np.random.default_rng(0)] * 6, scenarios=[scenario] * 6)
-    gap = obs[0, -12:-6]
-    res = sim.step(np.arange(6))  # world k takes move k
-    assert np.array_equal(res.outcome == 1, gap <= 0)
-    assert sim.observation_bounds()[0].shape == (obs.shape[1],) == (40,)
-    assert not obs[0, -6:].any()  # no box: no move is blocked
-
-
-def test_lookahead_says_which_moves_would_collide():
-    cfg = make_config(n_obstacles=1, observation="lookahead")
-    scenario = parse_scenario(
-        {"start": [100, 100, 30], "target": [900, 900, 50], "charging_station": [950, 50, 50],
-         "obstacles": [[105, 50, 40, 100, 35]], "battery": 1.0}, cfg.world)  # fmt: skip
-    sim = BatchSim(cfg, 6)
-    obs = sim.reset_worlds(range(6), rngs=[np.random.default_rng(0)] * 6, scenarios=[scenario] * 6)
-    blocked = obs[0, -6:]
-    res = sim.step(np.arange(6))
-    assert np.array_equal(res.outcome == 2, blocked == 1)
-    assert blocked.tolist() == [0, 0, 1, 0, 0, 0]  # only forward (+x) runs into the box 5 m ahead

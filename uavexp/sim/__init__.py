@@ -10,6 +10,8 @@ from uavexp.sim.config import (
 )
 from uavexp.sim.core import ACTION_NAMES, HOVER, MOVES, N_ACTIONS, OUTCOMES, BatchSim, StepResult
 from uavexp.sim.energy import EnergyModel, rotor_power
+from uavexp.sim.observation import ObservationModel, observation_bounds, observation_layout
+from uavexp.sim.selector import TaskSelector
 from uavexp.sim.world import Scenario, parse_scenario, sample_scenario
 
 __all__ = [
@@ -21,13 +23,17 @@ __all__ = [
     "BatchSim",
     "EnergyConfig",
     "EnergyModel",
+    "ObservationModel",
     "RewardConfig",
     "Scenario",
     "SelectorConfig",
     "SimConfig",
     "StepResult",
+    "TaskSelector",
     "WorldConfig",
     "make_config",
+    "observation_bounds",
+    "observation_layout",
     "parse_scenario",
     "rotor_power",
     "sample_scenario",

@@ -154,7 +154,7 @@ class WorldConfig:
 
 @dataclass(frozen=True)
 class EnergyConfig:
-    """Zeng et al. (2019) rotary-wing power model and the battery (NOTES.md, 'Energy model')."""
+    """Zeng et al. (2019) rotary-wing power model and the battery (docs/model.md, 'Energy model')."""
 
     #: "paper": a full battery flies 3 km at V̄; "lipo4s": 14.8 V; "literal": mAh read as joules.
     battery_preset: str = "paper"
@@ -268,7 +268,7 @@ class SimConfig:
     selector: SelectorConfig = field(default_factory=SelectorConfig)
 
     def __post_init__(self) -> None:
-        for name, cls in _GROUPS.items():
+        for name, cls in GROUP_TYPES.items():
             if not isinstance(getattr(self, name), cls):
                 invalid(name, getattr(self, name), f"expected a {cls.__name__}")
 
@@ -277,21 +277,21 @@ class SimConfig:
         return dataclasses.asdict(self)
 
 
-_GROUPS: dict[str, type] = {
+#: The simulation's config groups and their dataclasses, in order (also the Hydra groups of the same names).
+GROUP_TYPES: dict[str, type] = {
     "world": WorldConfig,
     "energy": EnergyConfig,
     "reward": RewardConfig,
     "selector": SelectorConfig,
 }
-#: The simulation's config groups, in order (also the Hydra groups of the same names).
-SIM_GROUPS: tuple[str, ...] = tuple(_GROUPS)
+SIM_GROUPS: tuple[str, ...] = tuple(GROUP_TYPES)
 
 #: Flat keyword -> group, for every leaf field (names are unique across groups).
-_FLAT: dict[str, str] = {f.name: group for group, cls in _GROUPS.items() for f in dataclasses.fields(cls)}
+_FLAT: dict[str, str] = {f.name: group for group, cls in GROUP_TYPES.items() for f in dataclasses.fields(cls)}
 
 
 def _group(name: str, value: Any) -> Any:
-    cls = _GROUPS[name]
+    cls = GROUP_TYPES[name]
     if isinstance(value, cls):
         return value
     if isinstance(value, str):  # a preset: conf/<group>/<value>.yaml
@@ -331,21 +331,21 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
         base = config
     elif isinstance(config, Mapping):
         for key in config:
-            if key not in _GROUPS:
-                invalid(f"config.{key}", config[key], f"unknown group; valid groups are {', '.join(_GROUPS)}")
+            if key not in GROUP_TYPES:
+                invalid(f"config.{key}", config[key], f"unknown group; valid groups are {', '.join(GROUP_TYPES)}")
         base = SimConfig(**{k: _group(k, v) for k, v in config.items()})
     else:
         invalid("config", config, "expected a SimConfig or a mapping")
         raise AssertionError  # unreachable
-    groups = {name: getattr(base, name) for name in _GROUPS}
-    flat: dict[str, dict[str, Any]] = {name: {} for name in _GROUPS}
+    groups = {name: getattr(base, name) for name in GROUP_TYPES}
+    flat: dict[str, dict[str, Any]] = {name: {} for name in GROUP_TYPES}
     for key, value in kwargs.items():
-        if key in _GROUPS:
+        if key in GROUP_TYPES:
             groups[key] = _group(key, value)
         elif key in _FLAT:
             flat[_FLAT[key]][key] = value
         else:
-            valid = sorted([*_GROUPS, *_FLAT])
+            valid = sorted([*GROUP_TYPES, *_FLAT])
             invalid(key, value, f"unknown setting; valid keywords are {', '.join(valid)}")
     for name, updates in flat.items():
         if updates:

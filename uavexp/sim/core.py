@@ -1,10 +1,15 @@
-"""The simulation core: B worlds stepped together in numpy.
+"""The simulation core: B worlds stepped together in numpy; their state, the dynamics and the step order.
 
-One step, in order (NOTES.md, 'One step, in order'): drain the action's energy
+One step, in order (docs/model.md, 'One step, in order'): drain the action's energy
 (clamped at 0) → move, clipped to the airspace → collision of the move's
 segment → success within the goal radius of the target → low battery (empty
 and not at the CS) → charging at the CS → task selector with its latch →
 step limit (truncation, outcome "stuck").
+
+The observation (layout, bounds, sensors, the lookahead) lives in
+:mod:`uavexp.sim.observation`, the task selector (eq. 9, the planner, the
+latch) in :mod:`uavexp.sim.selector`; :class:`BatchSim` holds the state and
+calls them in this order.
 
 Each world has its own random generator, so world i of a batch seeded
 ``s + i`` evolves exactly like a single world seeded ``s + i``.
@@ -30,10 +35,30 @@ import numpy as np
 
 from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
-from uavexp.sim.geometry import PAD_HEIGHT, ray_directions, ray_inverse, segment_hits_boxes, sensors_and_touches
-from uavexp.sim.planner import GoalDistances, moves_lower_bound, plan_task
+from uavexp.sim.geometry import PAD_HEIGHT, segment_hits_boxes
+from uavexp.sim.observation import ObservationModel, observation_layout
+from uavexp.sim.planner import GoalDistances
 from uavexp.sim.reward import RewardFunction, StepEvents
+from uavexp.sim.selector import TaskSelector
 from uavexp.sim.world import Scenario, sample_scenario
+
+# observation_layout is re-exported: it was defined here before the observation had its own module.
+__all__ = [
+    "ACTION_NAMES",
+    "COLLISION",
+    "HOVER",
+    "LOW_BATTERY",
+    "MOVES",
+    "N_ACTIONS",
+    "OUTCOMES",
+    "RUNNING",
+    "STUCK",
+    "SUCCESS",
+    "UP",
+    "BatchSim",
+    "StepResult",
+    "observation_layout",
+]
 
 #: Action index -> unit move: 0 up (+z), 1 down (−z), 2 forward (+x), 3 backward (−x),
 #: 4 left (+y), 5 right (−y), 6 hover.
@@ -45,18 +70,6 @@ N_ACTIONS = len(MOVES)
 #: Outcome codes: index into this tuple.
 OUTCOMES = (None, "success", "collision", "low_battery", "stuck")
 RUNNING, SUCCESS, COLLISION, LOW_BATTERY, STUCK = range(5)
-
-
-def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
-    """Named blocks of the observation vector, in order: (name, length)."""
-    layout = [("sensors", n_rays), ("target_rel", 3), ("cs_rel", 3)]
-    if observation in ("default", "extended", "lookahead"):
-        layout += [("battery", 1), ("task", 1), ("altitude", 1)]
-    if observation in ("extended", "lookahead"):
-        layout += [("goal_near", 3)]
-    if observation == "lookahead":
-        layout += [("goal_next", 6), ("blocked_next", 6)]
-    return layout
 
 
 @dataclass
@@ -88,14 +101,19 @@ class BatchSim:
         self.energy = EnergyModel.from_config(config.energy, w.speed_mps, w.dt_s)
         self.reward_fn = RewardFunction(config.reward)
         self.max_steps = w.episode_steps
-        self.directions = ray_directions(w.n_rays)
-        self._ray_inv = ray_inverse(self.directions)
         self.low = np.array([0.0, 0.0, w.h_min_m])
         self.high = np.array([w.size_m, w.size_m, w.h_max_m])
-        self.layout = observation_layout(w.observation, w.n_rays)
-        self.obs_dim = sum(n for _, n in self.layout)
-        self._manhattan = config.selector.metric == "manhattan"
-        self._planner = config.selector.metric == "planner"
+        # Per-action tables: move vector (stride included) and energy.
+        self._moves = MOVES * w.stride_m
+        self._drain = np.where(np.arange(N_ACTIONS) == HOVER, self.energy.hover_energy_j, self.energy.move_energy_j)
+        self._drain[UP] += self.energy.climb_extra_w * self.energy.dt_s
+        #: The observation, its lookahead on the dynamics' move table and airspace.
+        self.observer = ObservationModel(w, self.energy.capacity_j, self._moves, self.low, self.high)
+        self.layout = self.observer.layout
+        self.obs_dim = self.observer.dim
+        self.directions = self.observer.directions
+        self.selector = TaskSelector(config.selector, w, self.energy)
+        self._planner = self.selector.planner
 
         #: (5, N, B) column layout of :mod:`uavexp.sim.geometry`.
         self.boxes = np.zeros((5, w.n_obstacles, b))
@@ -123,11 +141,6 @@ class BatchSim:
             if config.reward.goal_distance == "geodesic" and ("progress" in terms or "distance" in terms)
             else None
         )
-        # Per-action tables: move vector (stride included) and energy.
-        self._moves = MOVES * w.stride_m
-        self._drain = np.where(np.arange(N_ACTIONS) == HOVER, self.energy.hover_energy_j, self.energy.move_energy_j)
-        self._drain[UP] += self.energy.climb_extra_w * self.energy.dt_s
-        self._range_per_joule = float(self.energy.reachable_distance_m(1.0))
         #: The lookahead observation's box-touch bits of every action (hover too) at the positions in
         #: ``_touch_pos``, for ``_touch_boxes``: the next step's collision test is the bit of its action.
         self._touch = np.zeros((b, N_ACTIONS), dtype=bool)
@@ -138,22 +151,7 @@ class BatchSim:
     # ----------------------------------------------------------------- bounds
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Low and high bounds (float32) of every observation entry."""
-        w = self.world
-        dz = (w.h_max_m - w.h_min_m) / w.size_m
-        parts = {
-            "sensors": ([0.0] * w.n_rays, [1.0] * w.n_rays),
-            "target_rel": ([-1.0, -1.0, -dz], [1.0, 1.0, dz]),
-            "cs_rel": ([-1.0, -1.0, -dz], [1.0, 1.0, dz]),
-            "battery": ([0.0], [1.0]),
-            "task": ([0.0], [1.0]),
-            "altitude": ([0.0], [1.0]),
-            "goal_near": ([-1.0] * 3, [1.0] * 3),
-            "goal_next": ([-1.0] * 6, [1.0] * 6),
-            "blocked_next": ([0.0] * 6, [1.0] * 6),
-        }
-        low = np.concatenate([parts[name][0] for name, _ in self.layout])
-        high = np.concatenate([parts[name][1] for name, _ in self.layout])
-        return low.astype(np.float32), high.astype(np.float32)
+        return self.observer.bounds()
 
     # ------------------------------------------------------------------ reset
     def _fit_obstacles(self, n: int) -> None:
@@ -208,7 +206,9 @@ class BatchSim:
         self.charges[idx] = 0
         self.outcome[idx] = RUNNING
         self.in_cs[idx] = _norm(self.pos[idx] - self.cs[idx]) <= self.world.goal_radius_m
-        self.task_target[idx] = task = self._plan(idx) if self._planner else self._task_rule(idx)
+        self.task_target[idx] = task = self.selector.start(
+            self.pos[idx], self.target[idx], self.cs[idx], self.boxes[:, :, idx], self.battery_j[idx]
+        )
         if self._geodesic is not None:
             for i in idx:
                 self._geodesic.reset(int(i), self.pos[i], self.boxes[:, :, i : i + 1], self.target[i], self.cs[i])
@@ -246,95 +246,20 @@ class BatchSim:
         self.num_worlds = len(idx)
         self._rows = np.arange(self.num_worlds)
 
-    # --------------------------------------------------------------- selector
-    def _task_rule(
-        self,
-        sel: np.ndarray | slice,
-        d_t: np.ndarray | None = None,
-        d_cs: np.ndarray | None = None,
-        blocked: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """Eq. (9): True (target) iff d_b(b_u) > d_t·(1 + δ·[target not in LOS]) + d_CS.
-
-        ``d_t``, ``d_cs`` (Euclidean) and ``blocked`` (no line of sight) are
-        passed in when the caller has computed them already.
-        """
-        pos, target = self.pos[sel], self.target[sel]
-        if self._manhattan:
-            d_t = np.abs(target - pos).sum(axis=1)
-            d_cs = np.abs(self.cs[sel] - pos).sum(axis=1)
-        else:
-            if d_t is None:
-                d_t = _norm(target - pos)
-            if d_cs is None:
-                d_cs = _norm(self.cs[sel] - pos)
-        if blocked is None:
-            blocked = segment_hits_boxes(pos, target, self.boxes[:, :, sel]).any(axis=0)
-        need = d_t * (1.0 + self.config.selector.delta * blocked) + d_cs
-        return self.battery_j[sel] * self._range_per_joule > need
-
-    def _plan(self, idx: np.ndarray) -> np.ndarray:
-        """The planner's decision for worlds ``idx`` at their episode's start."""
-        moves = self.battery_j[idx] / self.energy.move_energy_j
-        margin = self.config.selector.margin
-        return np.array(
-            [
-                plan_task(self.pos[i], self.target[i], self.cs[i], self.boxes[:, :, i : i + 1], self.world, m, margin)
-                for i, m in zip(idx, moves)
-            ],
-            dtype=bool,
-        )
-
-    def _out_of_reach(self) -> np.ndarray:
-        """Worlds whose target no path can reach on the battery left (the L1 bound)."""
-        lb = moves_lower_bound(self.pos, self.target, self.world.goal_radius_m, self.world.stride_m)
-        return self.battery_j <= (lb - 1.0) * self.energy.move_energy_j
-
     # ------------------------------------------------------------ observation
     def _sense(self, sel: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """Range readings of worlds ``sel`` (B', R); with the lookahead observation also where each action
-        would end (B', 7, 3), as step() computes it, and whether its segment touches a box (B', 7)."""
-        w = self.world
-        pos = self.pos[sel]
-        cols = self.boxes[:, :, sel]
-        if w.observation != "lookahead":
-            return sensors_and_touches(pos, self.directions, cols, w.r_fov_m, None, self._ray_inv)[0], None, None
-        # Hover's (zero-length) segment is tested too: with the moves' bits it is the next step's collision test.
-        ends = np.minimum(np.maximum(pos[:, None, :] + self._moves[None], self.low), self.high)
-        sensors, touch = sensors_and_touches(
-            pos, self.directions, cols, w.r_fov_m, ends.transpose(1, 0, 2), self._ray_inv
-        )
-        return sensors, touch.T, ends
+        """:meth:`ObservationModel.sense` of worlds ``sel``."""
+        return self.observer.sense(self.pos[sel], self.boxes[:, :, sel])
 
     def _observe(
         self, sel: np.ndarray | slice, sensors_m: np.ndarray, touch: np.ndarray | None, ends: np.ndarray | None
     ) -> np.ndarray:
-        w = self.world
+        """The observations of worlds ``sel`` from their :meth:`_sense`; keeps the lookahead's touch bits."""
         pos = self.pos[sel]
-        obs = np.empty((pos.shape[0], self.obs_dim), dtype=np.float32)
-        r = w.n_rays
-        np.multiply(sensors_m, 1.0 / w.r_fov_m, out=obs[:, :r], casting="unsafe")
-        np.multiply(self.target[sel] - pos, 1.0 / w.size_m, out=obs[:, r : r + 3], casting="unsafe")
-        np.multiply(self.cs[sel] - pos, 1.0 / w.size_m, out=obs[:, r + 3 : r + 6], casting="unsafe")
-        if w.observation != "paper":
-            obs[:, r + 6] = self.battery_j[sel] * (1.0 / self.energy.capacity_j)
-            obs[:, r + 7] = self.task_target[sel]
-            obs[:, r + 8] = pos[:, 2] * (1.0 / w.h_max_m)
-        if w.observation in ("extended", "lookahead"):
-            # The current goal's offset resolved at metre scale near it: the last strides need it.
-            task = self.task_target[sel]
-            goal = np.where(task[:, None], self.target[sel], self.cs[sel])
-            # np.clip's value, without its Python wrapper's cost.
-            near = np.maximum((goal - pos) * (1.0 / w.near_field_m), -1.0)
-            np.minimum(near, 1.0, out=obs[:, r + 9 : r + 12], casting="unsafe")
-        if w.observation == "lookahead":
-            assert touch is not None and ends is not None  # from _sense
-            # Per move action, how far outside the goal sphere it would end, in strides (<= 0: it arrives).
-            off = ends[:, :HOVER] - goal[:, None, :]
-            gap = np.sqrt(np.add.reduce(off * off, axis=2)) - w.goal_radius_m  # (off ** 2).sum(axis=2), cheaper
-            np.minimum(np.maximum(gap * (1.0 / w.stride_m), -1.0), 1.0, out=obs[:, r + 12 : r + 18], casting="unsafe")
-            # Per move action, whether its segment would touch a box (a bump sensor one stride out, up and down too).
-            obs[:, r + 18 : r + 24] = touch[:, :HOVER]
+        obs = self.observer.observe(
+            pos, self.target[sel], self.cs[sel], self.battery_j[sel], self.task_target[sel], sensors_m, touch, ends
+        )
+        if touch is not None:  # the lookahead observation
             self._touch[sel] = touch
             self._touch_pos[sel] = pos
             if isinstance(sel, slice):  # every world: the bits are for these boxes
@@ -410,11 +335,9 @@ class BatchSim:
         self.in_cs = in_cs
 
         # 7. task selector with its latch: charge -> target only after charging
-        if self._planner:
-            self.task_target = charging | (task_before & ~self._out_of_reach())
-        else:
-            rule = self._task_rule(slice(None), d_t, d_cs, blocked)
-            self.task_target = (rule & (task_before | charging)) if self.config.selector.latch else rule
+        self.task_target = self.selector.update(
+            task_before, charging, new, self.target, self.cs, self.boxes, self.battery_j, d_t, d_cs, blocked
+        )
 
         # 8. step limit
         self.steps += 1

@@ -1,0 +1,173 @@
+"""The observation: its layout and bounds, the values of its blocks, the range sensors, the lookahead."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import as_boxes, assert_sensors_match_reference, make_env
+
+import uavexp.sim.core
+from uavexp.sim.config import OBSERVATIONS, WorldConfig, make_config
+from uavexp.sim.core import MOVES, BatchSim
+from uavexp.sim.observation import ObservationModel, observation_bounds, observation_layout
+from uavexp.sim.world import Scenario, parse_scenario, sample_scenario
+
+# The selector tests' world (tests/sim/test_selector.py): start (500, 500, 50), target 400 m east, CS 400 m west.
+SEL = {
+    "start": [500.0, 500.0, 50.0],
+    "target": [900.0, 500.0, 50.0],
+    "charging_station": [100.0, 500.0, 50.0],
+    "obstacles": [],
+}
+
+
+# ------------------------------------------------------------------- layout
+
+
+def test_observation_layouts():
+    assert observation_layout("default", 16) == [
+        ("sensors", 16), ("target_rel", 3), ("cs_rel", 3), ("battery", 1), ("task", 1), ("altitude", 1),
+    ]  # fmt: skip
+    assert observation_layout("paper", 16) == [("sensors", 16), ("target_rel", 3), ("cs_rel", 3)]
+
+
+def test_default_observation_values(env):
+    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 0.25, "obstacles": []}})
+    assert obs.dtype == np.float32 and obs.shape == (25,)
+    np.testing.assert_array_equal(obs[:16], np.ones(16, dtype=np.float32))
+    np.testing.assert_allclose(obs[16:19], [0.4, 0.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(obs[19:22], [-0.4, 0.0, 0.0], rtol=1e-6)
+    assert obs[22] == pytest.approx(0.25) and obs[23] == 0.0 and obs[24] == pytest.approx(50.0 / 160.0)
+
+
+def test_paper_observation_values():
+    env = make_env(observation="paper")
+    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 0.25}})
+    assert obs.shape == (22,)
+    np.testing.assert_allclose(obs[16:22], [0.4, 0.0, 0.0, -0.4, 0.0, 0.0], rtol=1e-6)
+
+
+def test_custom_ray_count_and_fov():
+    env = make_env(n_rays=8, r_fov_m=50.0)
+    obs, _ = env.reset(options={"scenario": {**SEL, "battery": 1.0, "obstacles": [[520.0, 400.0, 40.0, 200.0, 100.0]]}})
+    assert obs.shape == (17,)
+    np.testing.assert_allclose(obs[0] * 50.0, 20.0, rtol=1e-6)
+    np.testing.assert_allclose(obs[1] * 50.0, 20.0 * math.sqrt(2.0), rtol=1e-6)
+    assert obs[2] == 1.0 and obs[4] == 1.0
+
+
+# ------------------------------------------------------------------ sensors
+
+
+def _sensor_worlds(rng, world, n_worlds):
+    scenarios = []
+    for _ in range(n_worlds):
+        w = WorldConfig(**{**world.__dict__, "n_obstacles": int(rng.integers(0, 16))})
+        s = sample_scenario(rng, w)
+        scenarios.append(Scenario(s.obstacles, s.start, s.target, s.charging_station, battery=1.0))
+    return scenarios
+
+
+@pytest.mark.parametrize(
+    ("world", "n_worlds"),
+    [
+        (WorldConfig(n_obstacles=15), 200),
+        (WorldConfig(size_m=300.0, n_obstacles=15, obstacle_size_min_m=10.0, obstacle_size_max_m=60.0), 150),
+    ],
+    ids=["paper-world", "dense-world"],
+)
+def test_sensors_equal_brute_force_ray_marching(world, n_worlds):
+    rng = np.random.default_rng(12345)
+    scenarios = _sensor_worlds(rng, world, n_worlds)
+    sim = BatchSim(make_config(world=world), num_worlds=n_worlds)
+    obs = sim.reset_worlds(range(n_worlds), rngs=[np.random.default_rng(i) for i in range(n_worlds)],
+                           scenarios=scenarios)  # fmt: skip
+    grazing = hits = 0
+    for i, s in enumerate(scenarios):
+        sensors = obs[i, :16].astype(float) * 100.0
+        grazing += assert_sensors_match_reference(sensors, as_boxes(s.obstacles), s.start)
+        hits += int((sensors < 100.0).sum())
+    assert hits > 50  # many rays saw an obstacle
+    assert grazing <= 0.01 * 16 * n_worlds
+    # after a step the sensors follow the UAV
+    res = sim.step(rng.integers(0, 7, n_worlds))
+    for i, s in enumerate(scenarios):
+        if res.outcome[i] == 0:
+            assert_sensors_match_reference(res.obs[i, :16].astype(float) * 100.0, as_boxes(s.obstacles), sim.pos[i])
+
+
+# ---------------------------------------------------------------- lookahead
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_lookahead_says_which_moves_arrive(seed):
+    rng = np.random.default_rng(seed)
+    cfg = make_config(n_obstacles=0, observation="lookahead", near_field_m=30.0)
+    target = rng.uniform([100, 100, 40], [900, 900, 120])
+    start = target + rng.uniform(-14.0, 14.0, 3)
+    while np.linalg.norm(start - target) <= 10.0:
+        start = target + rng.uniform(-14.0, 14.0, 3)
+    scenario = parse_scenario(
+        {"start": start.tolist(), "target": target.tolist(), "charging_station": [950, 950, 50], "obstacles": [],
+         "battery": 1.0}, cfg.world)  # fmt: skip
+    sim = BatchSim(cfg, 6)
+    obs = sim.reset_worlds(range(6), rngs=[np.random.default_rng(0)] * 6, scenarios=[scenario] * 6)
+    gap = obs[0, -12:-6]
+    res = sim.step(np.arange(6))  # world k takes move k
+    assert np.array_equal(res.outcome == 1, gap <= 0)
+    assert sim.observation_bounds()[0].shape == (obs.shape[1],) == (40,)
+    assert not obs[0, -6:].any()  # no box: no move is blocked
+
+
+def test_lookahead_says_which_moves_would_collide():
+    cfg = make_config(n_obstacles=1, observation="lookahead")
+    scenario = parse_scenario(
+        {"start": [100, 100, 30], "target": [900, 900, 50], "charging_station": [950, 50, 50],
+         "obstacles": [[105, 50, 40, 100, 35]], "battery": 1.0}, cfg.world)  # fmt: skip
+    sim = BatchSim(cfg, 6)
+    obs = sim.reset_worlds(range(6), rngs=[np.random.default_rng(0)] * 6, scenarios=[scenario] * 6)
+    blocked = obs[0, -6:]
+    res = sim.step(np.arange(6))
+    assert np.array_equal(res.outcome == 2, blocked == 1)
+    assert blocked.tolist() == [0, 0, 1, 0, 0, 0]  # only forward (+x) runs into the box 5 m ahead
+
+
+# -------------------------------------------------------- the model on arrays
+
+
+def test_core_still_exports_observation_layout():
+    assert uavexp.sim.core.observation_layout is observation_layout
+
+
+@pytest.mark.parametrize("observation", OBSERVATIONS)
+def test_bounds_follow_the_layout(observation):
+    world = WorldConfig(observation=observation, n_rays=8)
+    low, high = observation_bounds(world)
+    sim = BatchSim(make_config(world=world), 1)
+    assert low.dtype == high.dtype == np.float32
+    assert low.shape == high.shape == (sim.obs_dim,) == (sum(n for _, n in observation_layout(observation, 8)),)
+    for got, want in zip(sim.observation_bounds(), (low, high)):
+        np.testing.assert_array_equal(got, want)
+    assert (low < high).all()
+
+
+@pytest.mark.parametrize("observation", OBSERVATIONS)
+def test_the_model_on_the_sim_arrays_gives_the_sims_observation(observation):
+    cfg = make_config(n_obstacles=20, observation=observation, near_field_m=30.0)
+    n = 16
+    sim = BatchSim(cfg, n)
+    sim.reset_worlds(range(n), rngs=[np.random.default_rng(i) for i in range(n)])
+    sim.step(np.random.default_rng(0).integers(0, 7, n))
+    model = ObservationModel(cfg.world, sim.energy.capacity_j, MOVES * cfg.world.stride_m, sim.low, sim.high)
+    sensors, touch, ends = model.sense(sim.pos, sim.boxes)
+    assert (touch is None) == (ends is None) == (observation != "lookahead")
+    obs = model.observe(sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target, sensors, touch, ends)
+    np.testing.assert_array_equal(obs, sim.observe())
+
+
+def test_the_model_wants_the_action_table_with_hover_last():
+    world = WorldConfig()
+    with pytest.raises(ValueError, match="hover last"):
+        ObservationModel(world, 1.0, MOVES[:-1] * world.stride_m, np.zeros(3), np.ones(3))

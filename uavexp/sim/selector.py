@@ -1,0 +1,145 @@
+"""The task selector: whether each UAV heads for the target or for the charging station first.
+
+Two selectors (docs/model.md, 'Task selector'):
+
+* eq. (9), with Euclidean or Manhattan distances: the target iff
+  d_b(b_u) > d_t·(1 + δ·[target not in line of sight]) + d_CS, re-evaluated
+  every step; with the latch, charge -> target only after charging.
+* the planner (``metric="planner"``): at the episode's start the shortest
+  lattice paths decide (:func:`uavexp.sim.planner.plan_task`); during the
+  flight it switches to the charging station only when the target is out of
+  reach on the battery left (the L1 bound), and back to the target after
+  charging.
+
+:class:`TaskSelector` works on arrays of the worlds asked about; the task flags
+are state of :class:`~uavexp.sim.core.BatchSim`, which calls
+:meth:`TaskSelector.start` at a reset and :meth:`TaskSelector.update` in step 7
+of its step.
+
+Example:
+    >>> import numpy as np
+    >>> from uavexp.sim.config import EnergyConfig, SelectorConfig, WorldConfig
+    >>> from uavexp.sim.energy import EnergyModel
+    >>> energy = EnergyModel.from_config(EnergyConfig(), speed_mps=10.0)  # a full battery flies 3000 m
+    >>> selector = TaskSelector(SelectorConfig(), WorldConfig(), energy)
+    >>> pos, target, cs = np.array([[500.0, 500, 50]]), np.array([[900.0, 500, 50]]), np.array([[100.0, 500, 50]])
+    >>> no_boxes = np.zeros((5, 0, 1))
+    >>> [bool(selector.start(pos, target, cs, no_boxes, energy.capacity_j * np.array([b]))[0]) for b in (0.25, 0.27)]
+    [False, True]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uavexp.sim.config import SelectorConfig, WorldConfig
+from uavexp.sim.energy import EnergyModel
+from uavexp.sim.geometry import segment_hits_boxes
+from uavexp.sim.planner import moves_lower_bound, plan_task
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Row norms of (B, 3); cheaper than np.linalg.norm at small B."""
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+class TaskSelector:
+    """The task decision of B' worlds: True (the target) or False (the charging station first).
+
+    Every method takes per-world arrays of the same worlds: positions, targets
+    and stations (B', 3), boxes in the (5, N, B') column layout of
+    :mod:`uavexp.sim.geometry`, batteries (B',) in joules.
+
+    :param config: the selector config (metric, δ, latch, the planner's margin).
+    :param world: the world config (the planner's lattice, the goal radius, the stride).
+    :param energy: the energy model (range of a joule, energy of a move).
+    """
+
+    def __init__(self, config: SelectorConfig, world: WorldConfig, energy: EnergyModel) -> None:
+        self.config = config
+        self.world = world
+        self.energy = energy
+        self.planner = config.metric == "planner"
+        self.manhattan = config.metric == "manhattan"
+        self.range_per_joule = float(energy.reachable_distance_m(1.0))
+
+    def rule(
+        self,
+        pos: np.ndarray,
+        target: np.ndarray,
+        cs: np.ndarray,
+        cols: np.ndarray,
+        battery_j: np.ndarray,
+        d_t: np.ndarray | None = None,
+        d_cs: np.ndarray | None = None,
+        blocked: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Eq. (9): True (target) iff d_b(b_u) > d_t·(1 + δ·[target not in LOS]) + d_CS.
+
+        ``d_t``, ``d_cs`` (Euclidean) and ``blocked`` (no line of sight) are
+        passed in when the caller has computed them already.
+        """
+        if self.manhattan:
+            d_t = np.abs(target - pos).sum(axis=1)
+            d_cs = np.abs(cs - pos).sum(axis=1)
+        else:
+            if d_t is None:
+                d_t = _norm(target - pos)
+            if d_cs is None:
+                d_cs = _norm(cs - pos)
+        if blocked is None:
+            blocked = segment_hits_boxes(pos, target, cols).any(axis=0)
+        need = d_t * (1.0 + self.config.delta * blocked) + d_cs
+        return battery_j * self.range_per_joule > need
+
+    def plan(
+        self, pos: np.ndarray, target: np.ndarray, cs: np.ndarray, cols: np.ndarray, battery_j: np.ndarray
+    ) -> np.ndarray:
+        """The planner's decision at the episode's start (:func:`~uavexp.sim.planner.plan_task`), per world."""
+        moves = battery_j / self.energy.move_energy_j
+        margin = self.config.margin
+        return np.array(
+            [
+                plan_task(pos[k], target[k], cs[k], cols[:, :, k : k + 1], self.world, m, margin)
+                for k, m in enumerate(moves)
+            ],
+            dtype=bool,
+        )
+
+    def out_of_reach(self, pos: np.ndarray, target: np.ndarray, battery_j: np.ndarray) -> np.ndarray:
+        """Worlds whose target no path can reach on the battery left (the L1 bound)."""
+        lb = moves_lower_bound(pos, target, self.world.goal_radius_m, self.world.stride_m)
+        return battery_j <= (lb - 1.0) * self.energy.move_energy_j
+
+    def start(
+        self, pos: np.ndarray, target: np.ndarray, cs: np.ndarray, cols: np.ndarray, battery_j: np.ndarray
+    ) -> np.ndarray:
+        """The task at an episode's start: the planner's decision, or eq. (9)."""
+        if self.planner:
+            return self.plan(pos, target, cs, cols, battery_j)
+        return self.rule(pos, target, cs, cols, battery_j)
+
+    def update(
+        self,
+        task_before: np.ndarray,
+        charging: np.ndarray,
+        pos: np.ndarray,
+        target: np.ndarray,
+        cs: np.ndarray,
+        cols: np.ndarray,
+        battery_j: np.ndarray,
+        d_t: np.ndarray,
+        d_cs: np.ndarray,
+        blocked: np.ndarray | None,
+    ) -> np.ndarray:
+        """The task after a step, with its latch: charge -> target only after charging.
+
+        :param task_before: (B',) the task before the step; ``charging``: (B',) charging this step.
+        :param pos: (B', 3) the positions after the move; ``d_t``, ``d_cs``: their Euclidean distances to
+            the target and the station; ``blocked``: whether the target is out of line of sight (None:
+            computed here; the planner does not need it).
+        """
+        if self.planner:
+            return charging | (task_before & ~self.out_of_reach(pos, target, battery_j))
+        rule = self.rule(pos, target, cs, cols, battery_j, d_t, d_cs, blocked)
+        return (rule & (task_before | charging)) if self.config.latch else rule
