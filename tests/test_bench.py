@@ -100,7 +100,7 @@ def _sections(out: str) -> dict[str, list[list[str]]]:
 
 
 def test_scale_benchmark_prints_batch_size_and_obstacle_tables(capsys):
-    from uavexp.bench import max_obstacles
+    from uavexp.bench.scale import max_obstacles
 
     fit = max_obstacles()
     assert fit >= 50  # the default obstacle sweep (up to 50) fits the default 1 km world

@@ -25,7 +25,7 @@ def train_makers(cfg: Any) -> dict[str, Callable[[], Any]]:
         f"DummyVecEnv of {n} single envs": lambda: make_vec_env(
             ENV_ID, n_envs=n, seed=0, env_kwargs={"config": cfg.sim()}
         ),
-        f"batched UAVNavVecEnv of {n}": lambda: VecMonitor(UAVNavVecEnv(n, config=cfg)).sim(),
+        f"batched UAVNavVecEnv of {n}": lambda: VecMonitor(UAVNavVecEnv(n, config=cfg.sim())),
     }
 
 

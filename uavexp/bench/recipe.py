@@ -13,10 +13,9 @@ from typing import Any
 
 def recipe(overrides: Sequence[str] = ()) -> Any:
     """The default recipe's config (``conf/``), as ``uavexp-train`` composes it (with its command-line overrides)."""
-    from uavexp.cli import compose
-    from uavexp.config import to_typed
+    from uavexp.cli import compose_typed
 
-    return to_typed(compose("config", list(overrides)))
+    return compose_typed(overrides)
 
 
 def recipe_or_exit(parser: argparse.ArgumentParser, overrides: Sequence[str]) -> Any:
@@ -38,10 +37,10 @@ def pick_threads(cfg: Any, torch_threads: int | None) -> int:
     """Sets torch's thread count, as ``uavexp-train`` picks it for one job unless given, and returns it."""
     import torch
 
-    from uavexp.train import set_threads
+    from uavexp.runtime import set_threads
 
     if torch_threads is None:
-        return set_threads(cfg, 1)
+        return set_threads(cfg.train.torch_threads, 1)
     torch.set_num_threads(torch_threads)
     return torch_threads
 

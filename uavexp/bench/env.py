@@ -1,0 +1,114 @@
+"""``uavexp-bench env``: env steps/s with random actions, side by side at each obstacle count.
+
+Measures a single Gymnasium env, Gymnasium's sync vector env of ``--num-envs`` single envs and the batched
+vector env (``vector_entry_point``) of the same size, each the best of ``--repeats`` timings of roughly
+``--seconds``::
+
+    uavexp-bench env --obstacles 0 5 10 --num-envs 64 --seconds 1 --repeats 3 [--recipe]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from uavexp.bench.recipe import env_config, env_label
+from uavexp.bench.tables import machine
+from uavexp.envs import ENV_ID
+
+
+def _rate(step: Callable[[int], None], n_calls: int, env_steps_per_call: int, repeats: int) -> float:
+    """Best of ``repeats`` timings of ``n_calls`` calls, in env steps per second."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(n_calls):
+            step(k)
+        best = min(best, time.perf_counter() - t0)
+    return n_calls * env_steps_per_call / best
+
+
+def bench_single(n_obstacles: int, steps: int, repeats: int, seed: int = 0, config: Any = None) -> float:
+    """Env steps/s of one single env with random actions, reset at the end of each episode."""
+    env = gym.make(ENV_ID, n_obstacles=n_obstacles, **({} if config is None else {"config": config}))
+    env.reset(seed=seed)
+    actions = np.random.default_rng(seed).integers(0, 7, steps)
+
+    def step(k: int) -> None:
+        _, _, terminated, truncated, _ = env.step(actions[k])
+        if terminated or truncated:
+            env.reset()
+
+    return _rate(step, steps, 1, repeats)
+
+
+def bench_vector(
+    n_obstacles: int, num_envs: int, steps: int, repeats: int, mode: str, seed: int = 0, config: Any = None
+) -> float:
+    """Env steps/s of a Gymnasium vector env of ``num_envs`` (``mode``: ``gym.make_vec``'s vectorization mode)."""
+    kwargs = {} if config is None else {"config": config}
+    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode=mode, n_obstacles=n_obstacles, **kwargs)
+    envs.reset(seed=seed)
+    actions = np.random.default_rng(seed).integers(0, 7, (steps, num_envs))
+
+    def step(k: int) -> None:
+        envs.step(actions[k])
+
+    rate = _rate(step, steps, num_envs, repeats)
+    envs.close()
+    return rate
+
+
+def batched_rate(n_obstacles: int, num_envs: int, seconds: float, repeats: int, config: Any = None) -> float:
+    """Env steps/s of the batched vector env, each timing sized to roughly ``seconds`` from a short probe."""
+    probe = bench_vector(n_obstacles, num_envs, 20, 1, "vector_entry_point", config=config)
+    calls = max(20, int(probe * seconds / num_envs))
+    return bench_vector(n_obstacles, num_envs, calls, repeats, "vector_entry_point", config=config)
+
+
+def bench_env(
+    obstacles: Sequence[int], num_envs: int, seconds: float, repeats: int, config: Any = None
+) -> list[dict[str, float]]:
+    """Env steps/s with random actions: single env, Gymnasium sync vector env, batched vector env.
+
+    ``config``: a SimConfig for every env (default: the env's defaults), its obstacle count replaced.
+    """
+    rows = []
+    for n in obstacles:
+        # Size each measurement to roughly ``seconds`` from a short probe.
+        probe_single = bench_single(n, 200, 1, config=config)
+        single = bench_single(n, max(200, int(probe_single * seconds)), repeats, config=config)
+        sync_calls = max(5, int(single * seconds / num_envs))
+        sync = bench_vector(n, num_envs, sync_calls, repeats, "sync", config=config)
+        batched = batched_rate(n, num_envs, seconds, repeats, config=config)
+        rows.append({"obstacles": n, "single": single, "sync": sync, "batched": batched})
+    return rows
+
+
+def format_env_table(rows: list[dict[str, float]], num_envs: int) -> str:
+    """The env table: a row per obstacle count, the three rates and the batched / sync ratio."""
+    lines = [
+        f"| obstacles | single env (steps/s) | sync vector x{num_envs} (steps/s) "
+        f"| batched x{num_envs} (steps/s) | batched / sync |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['obstacles']} | {r['single']:,.0f} | {r['sync']:,.0f} | {r['batched']:,.0f} "
+            f"| {r['batched'] / r['sync']:.1f}x |"
+        )
+    return "\n".join(lines)
+
+
+def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``uavexp-bench env``: checks the arguments, measures and prints the env table."""
+    if args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1 or min(args.obstacles) < 0:
+        parser.error("--num-envs and --repeats must be >= 1, --seconds > 0, --obstacles >= 0")
+    rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats, env_config(args))
+    print(f"# uavexp-bench env ({machine()}; {env_label(args)}; random actions; best of {args.repeats})")
+    print(format_env_table(rows, args.num_envs))

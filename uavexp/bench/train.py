@@ -1,0 +1,124 @@
+"""``uavexp-bench train``: PPO env steps/s with the recipe's hyperparameters, per torch thread count.
+
+Measures, after a one-rollout warm-up each, SB3's PPO on a DummyVecEnv of single envs (the baseline), uavexp's
+PPO on it, and uavexp's PPO on the batched VecEnv (what ``uavexp-train`` runs), with the share of the training
+time spent in the env::
+
+    uavexp-bench train --steps 32768 [--torch-threads 1 2] [recipe overrides, e.g. train.n_envs=32]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from uavexp.bench.models import train_makers, warm_model
+from uavexp.bench.recipe import recipe, recipe_label, recipe_or_exit
+from uavexp.bench.tables import machine, markdown_table
+
+SB3_PPO, UAVEXP_PPO = "SB3's", "uavexp's"
+"""The two PPO implementations ``bench_train`` measures: SB3's classes as they are, and ``make_model``'s
+(SB3's PPO with :class:`~uavexp.agents.learned.FastRolloutPolicy` and the ``foreach`` Adam step: the same
+numbers, bit for bit)."""
+
+
+class _TimedVecEnv(VecEnvWrapper):
+    """Accumulates the wall time spent inside the wrapped env (reset and step)."""
+
+    def __init__(self, venv: Any) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self) -> Any:
+        t0 = time.perf_counter()
+        obs = self.venv.reset()
+        self.seconds += time.perf_counter() - t0
+        return obs
+
+    def step_wait(self) -> Any:
+        t0 = time.perf_counter()
+        out = self.venv.step_wait()
+        self.seconds += time.perf_counter() - t0
+        return out
+
+
+def bench_train(steps: int, threads: Sequence[int] | None = None, cfg: Any = None) -> list[dict[str, Any]]:
+    """PPO env steps/s with the default recipe's hyperparameters: SB3's PPO on the DummyVecEnv of single envs
+    (the baseline), uavexp's PPO on it, and uavexp's PPO on the batched VecEnv (what ``uavexp-train`` runs).
+
+    ``threads``: torch thread counts to measure, each on all three (default: one per core); ``cfg``: the recipe
+    (default: the default one).
+    """
+    import torch
+
+    cfg = cfg or recipe()
+    dummy, batched = train_makers(cfg).items()
+    before = torch.get_num_threads()
+    rows = []
+    try:
+        for n in threads or [os.cpu_count() or 1]:
+            torch.set_num_threads(n)
+            for (name, make), ppo in ((dummy, SB3_PPO), (dummy, UAVEXP_PPO), (batched, UAVEXP_PPO)):
+                env = _TimedVecEnv(make())
+                model = warm_model(cfg, env, fast=ppo == UAVEXP_PPO)
+                env.seconds = 0.0
+                t0 = time.perf_counter()
+                model.learn(steps, reset_num_timesteps=False)
+                wall = time.perf_counter() - t0
+                rows.append(
+                    {
+                        "threads": n,
+                        "env": name,
+                        "ppo": ppo,
+                        "steps_per_s": steps / wall,
+                        "env_share": env.seconds / wall,
+                        "wall_s": wall,
+                    }
+                )
+                env.close()
+    finally:
+        torch.set_num_threads(before)
+    return rows
+
+
+def format_train_table(rows: list[dict[str, Any]]) -> str:
+    """The PPO table, one row per (torch threads, env, PPO), and per thread count the ratios to the baseline
+    (SB3's PPO on the DummyVecEnv)."""
+    cells = [
+        [
+            r["env"],
+            r["ppo"],
+            f"{r['threads']}",
+            f"{r['steps_per_s']:,.0f}",
+            f"{r['env_share']:.1%}",
+            f"{r['wall_s']:.1f}",
+        ]
+        for r in rows
+    ]
+    header = ["vectorised env", "PPO", "torch threads", "PPO env steps/s", "env share of training time", "wall (s)"]
+    lines = [markdown_table(header, cells), ""]
+    counts = list(dict.fromkeys(r["threads"] for r in rows))
+    for n in counts:
+        base, dummy, batched = (r["steps_per_s"] for r in rows if r["threads"] == n)
+        label = "" if len(counts) == 1 else f" ({n} torch thread{'s' if n != 1 else ''})"
+        lines.append(
+            f"batched, uavexp's PPO / DummyVecEnv, SB3's PPO{label}: {batched / base:.2f}x"
+            f" (/ DummyVecEnv, uavexp's PPO: {batched / dummy:.2f}x)"
+        )
+    return "\n".join(lines)
+
+
+def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``uavexp-bench train``: checks the arguments, composes the recipe, measures and prints the PPO table."""
+    if args.steps < 1:
+        parser.error("--steps must be >= 1")
+    if args.torch_threads is not None and min(args.torch_threads) < 1:
+        parser.error("--torch-threads must be >= 1")
+    rows = bench_train(args.steps, args.torch_threads, recipe_or_exit(parser, args.overrides))
+    print(f"# uavexp-bench train ({machine()}; {recipe_label(args.overrides)}, {args.steps} timed steps each)")
+    print(format_train_table(rows))
