@@ -90,9 +90,9 @@ def test_cfg_job_prints_the_resolved_config(tmp_path):
 def test_the_algo_arguments_read_from_sb3s_source_are_its_constructors(algo):
     import inspect
 
-    from uavexp.config import algo_arguments, algo_class
+    from uavexp.agents.registry import algo_class, constructor_arguments
 
-    assert algo_arguments(algo) == tuple(inspect.signature(algo_class(algo).__init__).parameters)
+    assert constructor_arguments(algo) == tuple(inspect.signature(algo_class(algo).__init__).parameters)
 
 
 def test_checking_the_default_config_imports_neither_torch_nor_mlflow():

@@ -3,8 +3,9 @@
 :func:`train` and :func:`evaluate` run the very jobs of ``uavexp-train`` and
 ``uavexp-eval`` (:mod:`uavexp.cli`): one MLflow run each, in the store of
 ``tracking.uri``, with the same params, tags, metrics and artifacts. The config
-is composed with Hydra's compose API from the configs the package ships
-(``uavexp.conf``), so this works from an installed package as from a checkout.
+is composed by :mod:`uavexp.cli` (Hydra's compose API) from the configs the
+package ships (``uavexp.conf``), so this works from an installed package as
+from a checkout.
 
 Overrides are the command line's, as a list (``["reward=paper",
 "train.timesteps=50000"]``); keyword arguments are more of them (``seed=1``,
@@ -34,27 +35,20 @@ Example:
 
 from __future__ import annotations
 
-import copy
 import re
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import mlflow
 import pandas as pd
-from hydra.core.hydra_config import HydraConfig
-from hydra.types import RunMode
-from omegaconf import DictConfig, OmegaConf, open_dict, read_write
+from omegaconf import DictConfig, open_dict, read_write
 
-from uavexp import cli
+from uavexp import cli, tracking
+from uavexp.cli.jobs import job_context
 from uavexp.config import ExperimentConfig, to_typed
 
 __all__ = ["compose", "config", "evaluate", "overrides_of", "train"]
 
-CONFIG_NAME = "config"
-#: Hydra's job name for API jobs: output directories end in ``-api`` (``-cli`` for the command line).
-JOB_NAME = "api"
 _PLAIN = re.compile(r"[\w./:@+\-]+")
 
 
@@ -89,22 +83,12 @@ def overrides_of(overrides: Sequence[str] | None = None, **kw: Any) -> list[str]
     return out
 
 
-def _compose_full(overrides: list[str]) -> DictConfig:
-    """The composed and checked config, with its ``hydra`` node; ValueError names a bad key."""
-    try:
-        full = cli.compose(CONFIG_NAME, overrides, return_hydra_config=True)
-        to_typed(full)
-    except Exception as e:  # composition, parse and validation errors of every kind
-        raise ValueError(cli.one_line(e)) from e
-    return full
-
-
 def compose(overrides: Sequence[str] | None = None, **kw: Any) -> DictConfig:
     """The job's config (without Hydra's own node), composed with Hydra's compose API and checked.
 
     Raises ValueError naming the key of a bad override, type or value.
     """
-    full = _compose_full(overrides_of(overrides, **kw))
+    full = cli.compose_checked(overrides_of(overrides, **kw), return_hydra_config=True)
     with read_write(full), open_dict(full):
         del full["hydra"]
     return full
@@ -115,58 +99,19 @@ def config(overrides: Sequence[str] | None = None, **kw: Any) -> ExperimentConfi
     return to_typed(compose(overrides, **kw))
 
 
-def _fresh(path: Path) -> Path:
-    """``path``, or ``path-1``, ``path-2``, ... when it exists (two jobs within a second)."""
-    out, i = path, 0
-    while out.exists():
-        i += 1
-        out = path.with_name(f"{path.name}-{i}")
-    return out
-
-
-@contextmanager
-def _job_context(full: DictConfig, out_dir: str | Path | None) -> Iterator[DictConfig]:
-    """Hydra's job context (``HydraConfig``, output directory), as ``hydra.main`` sets it; yields the task config."""
-    with read_write(full.hydra), open_dict(full.hydra):
-        full.hydra.mode = RunMode.RUN
-        if not any(o.lstrip("+~").startswith("hydra.job.name=") for o in full.hydra.overrides.hydra):
-            full.hydra.job.name = JOB_NAME
-    hc = HydraConfig.instance()
-    previous = hc.cfg
-    try:
-        hc.set_config(full)  # resolves ${hydra.job.name} and friends in hydra.run.dir
-        if out_dir is None:
-            path = _fresh(Path(str(OmegaConf.select(full, "hydra.run.dir"))).absolute())
-        else:
-            path = Path(out_dir).absolute()
-        path.mkdir(parents=True, exist_ok=True)
-        with read_write(full.hydra.runtime), open_dict(full.hydra.runtime):
-            full.hydra.runtime.output_dir = str(path)
-        hc.set_config(full)
-        task = copy.deepcopy(full)
-        with read_write(task), open_dict(task):
-            del task["hydra"]
-        yield task
-    finally:
-        hc.cfg = previous
-
-
 def _run(job: Callable[[DictConfig], cli.JobResult], overrides: list[str], out_dir: str | Path | None) -> pd.DataFrame:
-    full = _compose_full(overrides)
-    if mlflow.active_run() is not None:
-        raise RuntimeError(
-            f"an MLflow run ({mlflow.active_run().info.run_id}) is active; end it first with mlflow.end_run()"
-        )
-    with _job_context(full, out_dir) as task:
+    full = cli.compose_checked(overrides, return_hydra_config=True)
+    active = tracking.active_run_id()
+    if active is not None:
+        raise RuntimeError(f"an MLflow run ({active}) is active; end it first with mlflow.end_run()")
+    with job_context(full, out_dir) as task:
         try:
             result = job(task)
         except KeyboardInterrupt:
-            if mlflow.active_run() is not None:
-                mlflow.end_run("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
+            tracking.end_run("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
             raise
         except BaseException:
-            if mlflow.active_run() is not None:
-                mlflow.end_run("FAILED")
+            tracking.end_run("FAILED")
             raise
     records = pd.read_csv(result.out_dir / "eval" / "episodes.csv")
     records.attrs.update(

@@ -1,11 +1,14 @@
-"""Typed schemas of the Hydra config groups, registered in Hydra's ConfigStore.
+"""The typed experiment config: one dataclass per config group and :class:`ExperimentConfig` over them.
 
 The groups ``world``, ``energy``, ``reward`` and ``selector`` use the
 simulation's own dataclasses (:mod:`uavexp.sim.config`); this module adds
-``algo``, ``train``, ``eval``, ``tracking`` and ``render`` and the top-level
-:class:`ExperimentConfig`. Composition checks keys and types; :func:`to_typed`
+``algo``, ``train``, ``eval``, ``tracking``, ``render`` and ``resources``.
+:data:`GROUPS` lists the groups once. The CLI (:mod:`uavexp.cli`) registers
+these schemas with Hydra, so composition checks keys and types; :func:`to_typed`
 then builds the dataclasses, whose ``__post_init__`` checks every value for
-meaning, so a bad value fails before anything runs.
+meaning, so a bad value fails before anything runs. :meth:`ExperimentConfig.sim`
+is the one translation to the simulation's config. This module uses OmegaConf
+(for the composed node and stored ``config.yaml`` files), not Hydra.
 
 Example:
     >>> from omegaconf import OmegaConf
@@ -16,21 +19,17 @@ Example:
 
 from __future__ import annotations
 
-import ast
 import dataclasses
-import functools
-import importlib.util
-import inspect
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hydra.core.config_store import ConfigStore
-from hydra.core.plugins import Plugins
 from omegaconf import DictConfig, OmegaConf
 
+from uavexp.agents import registry
 from uavexp.sim.config import (
+    GROUP_TYPES,
     MAX_GROUND_FILL,
     SIM_GROUPS,
     EnergyConfig,
@@ -40,8 +39,6 @@ from uavexp.sim.config import (
     WorldConfig,
     invalid,
 )
-
-ALGOS = ("ppo", "a2c", "dqn")
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:
@@ -58,12 +55,10 @@ class AlgoConfig:
     kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.name not in ALGOS:
-            invalid("algo.name", self.name, f"valid values are {', '.join(ALGOS)}")
-        if self.policy != "MlpPolicy":
-            invalid("algo.policy", self.policy, "valid values are MlpPolicy")
-        reserved = {"self", "policy", "env", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
-        valid = sorted(set(algo_arguments(self.name)) - reserved)
+        entry = registry.spec(self.name)
+        if self.policy not in entry.policies:
+            invalid("algo.policy", self.policy, f"valid values are {', '.join(entry.policies)}")
+        valid = registry.tunable_arguments(self.name)
         for key in self.kwargs:
             if key not in valid:
                 invalid(
@@ -84,37 +79,6 @@ class AlgoConfig:
         g = self.kwargs.get("gamma")
         if g is not None and g > 1:
             invalid("algo.kwargs.gamma", g, "must be in [0, 1]")
-
-
-@functools.cache
-def algo_arguments(name: str) -> tuple[str, ...]:
-    """The constructor arguments of SB3's class for an algorithm name, read from SB3's source (``ast``) so that
-    checking a config does not import SB3 and torch (1.6 s); from the imported class if the source is not there.
-
-    Example:
-        >>> "n_steps" in algo_arguments("ppo") and "buffer_size" in algo_arguments("dqn")
-        True
-    """
-    spec = importlib.util.find_spec("stable_baselines3")  # the package's location; nothing is imported
-    try:
-        assert spec is not None and spec.submodule_search_locations
-        source = Path(next(iter(spec.submodule_search_locations))) / name / f"{name}.py"
-        for node in ast.parse(source.read_text()).body:
-            if isinstance(node, ast.ClassDef) and node.name == name.upper():
-                init = next(f for f in node.body if isinstance(f, ast.FunctionDef) and f.name == "__init__")
-                a = init.args
-                if a.vararg is None and a.kwarg is None:
-                    return tuple(x.arg for x in [*a.posonlyargs, *a.args, *a.kwonlyargs])
-    except (AssertionError, OSError, SyntaxError, StopIteration):
-        pass
-    return tuple(inspect.signature(algo_class(name).__init__).parameters)
-
-
-def algo_class(name: str) -> type:
-    """The SB3 class of an algorithm name."""
-    from stable_baselines3 import A2C, DQN, PPO
-
-    return {"ppo": PPO, "a2c": A2C, "dqn": DQN}[name]
 
 
 @dataclass
@@ -294,10 +258,7 @@ class ExperimentConfig:
 BASELINES = ("random", "heuristic", "oracle")
 #: The config groups (``conf/<group>/``) and their schemas.
 GROUPS: dict[str, type] = {
-    "world": WorldConfig,
-    "energy": EnergyConfig,
-    "reward": RewardConfig,
-    "selector": SelectorConfig,
+    **GROUP_TYPES,
     "algo": AlgoConfig,
     "train": TrainConfig,
     "eval": EvalConfig,
@@ -321,34 +282,6 @@ def schema(obj: Any) -> DictConfig:
 
     unfreeze(node)
     return node
-
-
-#: The launcher plugins whose configs ``conf/hydra/launcher/<name>.yaml`` replace (adding per-job ``resources``),
-#: and the distribution that provides each.
-LAUNCHER_PLUGINS = {
-    "ray": "hydra-ray-launcher",
-    "submitit_local": "hydra-submitit-launcher",
-    "submitit_slurm": "hydra-submitit-launcher",
-}
-
-
-def register_configs() -> None:
-    """Register the schema ``base_config`` that the main config starts from, and the launcher plugins' schemas.
-
-    The project's ``hydra/launcher=ray`` (and ``submitit_*``) files take the place of the plugins' configs of
-    that name and extend the plugin's schema, moved here from ``<name>`` to ``_<name>``: Hydra would otherwise
-    match a file to the stored config of the same name (deprecated automatic schema matching) and fail to merge.
-    Without the plugin (the ``distributed`` extra) nothing is moved, and the file names a missing ``_<name>``.
-    """
-    store = ConfigStore.instance()
-    store.store(name="base_config", node=schema(ExperimentConfig))
-    # Hydra's plugin discovery executes the plugins' modules (again), storing their configs: let it run first.
-    Plugins.instance()
-    launchers = store.repo.get("hydra", {}).get("launcher", {})
-    for name in LAUNCHER_PLUGINS:
-        entry = launchers.pop(f"{name}.yaml", None)
-        if entry is not None:
-            store.store(group="hydra/launcher", name=f"_{name}", node=entry.node, provider=entry.provider)
 
 
 def to_typed(cfg: DictConfig) -> ExperimentConfig:

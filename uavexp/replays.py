@@ -5,8 +5,9 @@ the first success and the first episode of every failure cause that occurred,
 then more in seed order, alternating successes and failures, up to ``k`` (so at
 most ``k`` + the number of causes). Each is flown again alone
 (:func:`uavexp.figures.fly`; a seed fixes its world, and a deterministic policy
-its flight) and rendered; :func:`log_replays` logs the files under ``replays/``
-of the active MLflow run, named ``obstacles_{N}-seed_{S}-{outcome}.gif|png``.
+its flight) and rendered by :func:`render_replays`, as files named
+``obstacles_{N}-seed_{S}-{outcome}.gif|png`` (:mod:`uavexp.protocol` logs them
+under ``replays/`` of a run).
 
 Example:
     >>> import pandas as pd
@@ -18,8 +19,6 @@ Example:
 
 from __future__ import annotations
 
-import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -166,24 +165,4 @@ def render_replays(
         f = fly(policy, config, int(r.obstacles), int(r.episode_seed), deterministic)
         stem = f"obstacles_{f.n_obstacles}-seed_{f.seed}-{f.outcome}"
         files += [write_gif(f, out_dir / f"{stem}.gif"), write_3d(f, out_dir / f"{stem}.png")]
-    return files
-
-
-def log_replays(
-    policy: Any,
-    config: SimConfig,
-    records: pd.DataFrame,
-    k: int,
-    out_dir: Path,
-    deterministic: bool = True,
-) -> Sequence[Path]:
-    """:func:`render_replays`, each file logged under ``replays/`` of the active MLflow run."""
-    import mlflow
-
-    t0 = time.perf_counter()
-    files = render_replays(policy, config, records, k, out_dir, deterministic)
-    for p in files:
-        mlflow.log_artifact(str(p), artifact_path="replays")
-    if files:
-        mlflow.log_metric("eval/replays_wall_time_s", time.perf_counter() - t0)
     return files

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -51,25 +52,17 @@ def across_seeds(values: Sequence[float]) -> tuple[float, float, float]:
 def load_runs(uri: str | None, experiment: str) -> pd.DataFrame:
     """One row per finished training run: its chosen groups, seed and evaluation metrics."""
     client = tracking.connect(uri)
-    exp = client.get_experiment_by_name(experiment)
-    if exp is None:
-        names = ", ".join(e.name for e in client.search_experiments()) or "none"
-        raise ValueError(f"invalid experiment={experiment!r}: no such MLflow experiment (found: {names})")
-    runs = client.search_runs(
-        [exp.experiment_id],
-        filter_string="tags.`uavexp.kind` = 'train' and attributes.status = 'FINISHED'",
-        max_results=10_000,
-    )
+    runs = tracking.search_runs(client, experiment, "tags.`uavexp.kind` = 'train' and attributes.status = 'FINISHED'")
     rows = []
     for run in runs:
-        row = {"run_id": run.info.run_id, "run_name": run.info.run_name, "seed": int(run.data.params.get("seed", 0))}
-        row.update({k[len("uavexp.choice.") :]: v for k, v in run.data.tags.items() if k.startswith("uavexp.choice.")})
-        row.update({k: v for k, v in run.data.metrics.items() if k.startswith("eval/")})
-        row["train_wall_time_s"] = run.data.metrics.get("train/wall_time_s")
-        row["host"] = run.data.tags.get("uavexp.host", "")
-        row["machine"] = run.data.tags.get("uavexp.machine", "")
-        row["commit"] = run.data.tags.get("mlflow.source.git.commit", "")[:8]
-        row["overrides"] = run.data.tags.get("uavexp.overrides", "")
+        row = {"run_id": run.run_id, "run_name": run.name, "seed": int(run.params.get("seed", 0))}
+        row.update({k[len("uavexp.choice.") :]: v for k, v in run.tags.items() if k.startswith("uavexp.choice.")})
+        row.update({k: v for k, v in run.metrics.items() if k.startswith("eval/")})
+        row["train_wall_time_s"] = run.metrics.get("train/wall_time_s")
+        row["host"] = run.tags.get("uavexp.host", "")
+        row["machine"] = run.tags.get("uavexp.machine", "")
+        row["commit"] = run.tags.get("mlflow.source.git.commit", "")[:8]
+        row["overrides"] = run.tags.get("uavexp.overrides", "")
         rows.append(row)
     if not rows:
         raise ValueError(f"invalid experiment={experiment!r}: it has no finished training runs")
@@ -187,21 +180,20 @@ def runs_markdown(runs: pd.DataFrame) -> str:
 
 def copy_figures(runs: pd.DataFrame, out: Path, uri: str | None) -> str:
     """Fig. 4 and Fig. 5 of each group's lowest-seed run, copied next to the report; their markdown."""
-    import mlflow
-
-    tracking.connect(uri)
+    client = tracking.connect(uri)
     lines = ["## Figures (each group's lowest seed)", ""]
     for group, g in with_groups(runs).groupby("group", sort=True):
         r = g.sort_values("seed").iloc[0]
         slug = "".join(c if c.isalnum() else "-" for c in group).strip("-")[:80] or "defaults"
         for name, title in (("training_curves", "training curves (Fig. 4)"), ("trajectories", "paths (Fig. 5)")):
-            try:
-                local = mlflow.artifacts.download_artifacts(run_id=r["run_id"], artifact_path=f"figures/{name}.png")
-            except Exception:  # a run without the figure (e.g. interrupted before the end): skip it
-                continue
             target = out / "figures" / f"{slug}-s{int(r['seed'])}-{name}.png"
             target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(Path(local).read_bytes())
+            with tempfile.TemporaryDirectory() as tmp:
+                try:
+                    local = tracking.download(client, r["run_id"], f"figures/{name}.png", tmp)
+                except ValueError:  # a run without the figure (e.g. interrupted before the end): skip it
+                    continue
+                target.write_bytes(local.read_bytes())
             lines.append(f"`{group}`, seed {int(r['seed'])}, {title}:")
             lines.append("")
             lines.append(f"![{group} {title}](figures/{target.name})")

@@ -32,7 +32,6 @@ import argparse
 import dataclasses
 import json
 import math
-import shutil
 import sys
 import tempfile
 import uuid
@@ -42,12 +41,12 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
 from uavexp import api, tracking
 from uavexp.cli import die, one_line
-from uavexp.config import GROUPS, ExperimentConfig
+from uavexp.cli.experiment_file import write_experiment
+from uavexp.config import ExperimentConfig
 
 PROG = "uavexp-tune"
 #: Training seeds of tuning: apart from the test protocol's 0–4 (their worlds start at seed * 10000).
@@ -58,7 +57,7 @@ TEST_SEEDS = range(5)
 TUNE_EVAL_SEED = 2_000_000
 #: What a trial sets for itself (its seeds, evaluation, replays, tracking): the best config leaves them to the
 #: test protocol's defaults.
-_TRIAL_KEYS = ("seed", "eval", "render", "tracking", "hydra")
+_TRIAL_KEYS = ("seed", "eval", "render", "tracking")
 #: What the best config must reproduce of a trial's config.
 _TRAINED = ("world", "energy", "reward", "selector", "algo", "train", "resources")
 
@@ -132,75 +131,10 @@ def trial_overrides(values: dict[str, Any]) -> list[str]:
     return api.overrides_of(**values)
 
 
-def _search_dirs(overrides: Sequence[str]) -> list[Path]:
-    """The directories of ``hydra.searchpath=[...]`` among ``overrides`` (``--config-dir`` becomes one)."""
-    dirs: list[Path] = []
-    for o in OverridesParser.create().parse_overrides(list(overrides)):
-        if o.key_or_group == "hydra.searchpath" and isinstance(o.value(), list):
-            dirs += [Path(str(d).removeprefix("file://")) for d in o.value() if not str(d).startswith("pkg://")]
-    return dirs
-
-
 def write_best(out_dir: Path, overrides: Sequence[str], header: str) -> Path:
-    """Write ``out_dir/experiment/tuned.yaml``: an experiment file (``# @package _global_``) of ``overrides``.
-
-    ``overrides`` are a trial's (the command's and the sampled values). Included experiments (``+experiment=X``)
-    come first in the defaults list, then group choices (``reward=shaped``), then the values. An experiment
-    found only on a ``hydra.searchpath`` directory is copied beside the file, so that ``--config-dir out_dir``
-    finds it. What a trial sets for itself (seeds, evaluation, replays, tracking, hydra) is left out, and an
-    included experiment's sweep (``hydra.sweeper.params``) is cleared: the trials did not sweep it.
-    ValueError for what the file cannot say (a deletion ``~key``).
-
-    >>> import tempfile
-    >>> out = Path(tempfile.mkdtemp())
-    >>> print(write_best(out, ["reward=shaped", "train.timesteps=1000", "seed=50", "algo.kwargs.gamma=0.98"], "#")
-    ...       .read_text())
-    # @package _global_
-    #
-    defaults:
-      - override /reward: shaped
-      - _self_
-    train:
-      timesteps: 1000
-    algo:
-      kwargs:
-        gamma: 0.98
-    <BLANKLINE>
-    """
-    includes, groups, values = [], [], OmegaConf.create({})
-    for o in OverridesParser.create().parse_overrides(list(overrides)):
-        key = o.key_or_group
-        if key.split(".")[0].split("/")[0] in _TRIAL_KEYS:
-            continue
-        if o.is_delete():
-            raise ValueError(f"invalid override {o.input_line!r}: the best config cannot delete a key; set a value")
-        if o.package:
-            raise ValueError(f"invalid override {o.input_line!r}: a package (@...) is not carried into the best config")
-        if key == "experiment":
-            includes.append(str(o.value()))
-        elif key in GROUPS:
-            groups.append(f"  - override /{key}: {o.value()}")
-        else:
-            OmegaConf.update(values, key, o.value(), force_add=True)
-    target = out_dir / "experiment" / "tuned.yaml"
-    target.parent.mkdir(parents=True, exist_ok=True)
-    shipped = resources.files("uavexp.conf").joinpath("experiment")
-    for name in includes:
-        if not shipped.joinpath(f"{name}.yaml").is_file():
-            found = [d / "experiment" / f"{name}.yaml" for d in _search_dirs(overrides)]
-            for path in found:
-                if path.is_file() and path.resolve() != (target.parent / f"{name}.yaml").resolve():
-                    shutil.copyfile(path, target.parent / f"{name}.yaml")
-                    break
-    if includes:
-        OmegaConf.update(values, "hydra.sweeper.params", None, force_add=True)
-    body = OmegaConf.to_yaml(values) if len(values) else ""
-    lines = ["# @package _global_", header, "defaults:"]
-    lines += [f"  - /experiment/{name}" for name in includes] + groups + ["  - _self_"]
-    tmp = target.with_suffix(".yaml.tmp")
-    tmp.write_text("\n".join(lines) + "\n" + body)
-    tmp.replace(target)
-    return target
+    """Write ``out_dir/experiment/tuned.yaml`` of a trial's ``overrides`` (the command's and the sampled values),
+    without what a trial sets for itself (seeds, evaluation, replays, tracking)."""
+    return write_experiment(out_dir, overrides, header, leave_out=_TRIAL_KEYS, name="tuned")
 
 
 def compose_best(out_dir: Path) -> ExperimentConfig:
@@ -223,8 +157,7 @@ class Tuner:
         self.args, self.base, self.space = args, base, space
         self.out = Path(args.out).absolute()
         self.client: Any = None
-        self.exp_id = ""
-        self.study_run: str | None = None
+        self.study_run: tracking.Run | None = None
 
     def job_overrides(self, values: dict[str, Any], seed: int, parent: str) -> list[str]:
         return [
@@ -277,40 +210,34 @@ class Tuner:
     def objective(self, trial: Any) -> float:
         values = {p.key: p.suggest(trial) for p in self.space}
         assert self.study_run is not None
-        rid, status = None, "FAILED"
+        run: tracking.Run | None = None
+        status = "FAILED"
         try:
-            rid = self.client.create_run(
-                self.exp_id,
-                run_name=f"trial-{trial.number}",
-                tags={
-                    **tracking.provenance_tags(),
-                    **tracking.process_tags(),
-                    "mlflow.parentRunId": self.study_run,
-                    "uavexp.kind": "trial",
-                    "uavexp.study": self.args.experiment,
-                    "uavexp.trial": str(trial.number),
-                },
-            ).info.run_id
-            trial.set_user_attr("mlflow_run_id", rid)
-            for k, v in values.items():
-                self.client.log_param(rid, k, v)
-            self.client.log_param(rid, "tune.seeds", ",".join(map(str, self.args.seeds)))
+            run = tracking.start_run(
+                self.client,
+                self.args.experiment,
+                f"trial-{trial.number}",
+                "trial",
+                tags={"mlflow.parentRunId": self.study_run.run_id, "uavexp.trial": str(trial.number)},
+                params={**values, "tune.seeds": ",".join(map(str, self.args.seeds))},
+            )
+            trial.set_user_attr("mlflow_run_id", run.run_id)
             rates = []
             for seed in self.args.seeds:
                 out_dir = self.out / "trials" / f"{trial.number:03d}" / f"s{seed}"
-                records = api.train(self.job_overrides(values, seed, rid), out_dir=out_dir)
+                records = api.train(self.job_overrides(values, seed, run.run_id), out_dir=out_dir)
                 rates.append(_completion(records))
-                self.client.log_metric(rid, f"tune/completion_s{seed}", rates[-1])
+                run.log_metric(f"tune/completion_s{seed}", rates[-1])
             score = sum(rates) / len(rates)
-            self.client.log_metric(rid, "tune/objective", score)
+            run.log_metric("tune/objective", score)
             status = "FINISHED"
             return score
         except KeyboardInterrupt:
             status = "KILLED"
             raise
         finally:
-            if rid is not None:
-                self.client.set_terminated(rid, status)
+            if run is not None:
+                run.end(status)
 
     def _study(self) -> Any:
         import optuna
@@ -349,46 +276,40 @@ class Tuner:
         return study
 
     def run(self) -> int:
-        from uavexp.train import interrupts_as_keyboard_interrupt
+        from uavexp.runtime import interrupts_as_keyboard_interrupt
 
         study = self._study()
         cfg = api.config([*self.base, f"tracking.experiment={self.args.experiment}"])
         self.client = tracking.connect(cfg.tracking.uri)
-        self.exp_id = tracking.experiment_id(self.client, cfg.tracking.experiment)
-        self.study_run = self.client.create_run(
-            self.exp_id,
-            run_name=f"tune-{study.study_name}",
-            tags={
-                **tracking.provenance_tags(),
-                **tracking.process_tags(),
-                "uavexp.kind": "tune",
-                "uavexp.study": self.args.experiment,
-                "uavexp.overrides": " ".join(self.base),
-            },
-        ).info.run_id
-        status = "FAILED"
-        try:
-            for key, value in {
+        self.study_run = tracking.start_run(
+            self.client,
+            self.args.experiment,
+            f"tune-{study.study_name}",
+            "tune",
+            tags={"uavexp.overrides": " ".join(self.base)},
+            params={
                 "tune.trials": self.args.trials,
                 "tune.seeds": ",".join(map(str, self.args.seeds)),
                 "tune.eval_seed": self.args.eval_seed,
                 "tune.eval_episodes": self.args.eval_episodes,
                 "tune.sampler_seed": self.args.sampler_seed,
                 "tune.space": ", ".join(p.key for p in self.space),
-            }.items():
-                self.client.log_param(self.study_run, key, value)
+            },
+        )
+        status = "FAILED"
+        try:
             with interrupts_as_keyboard_interrupt():  # SIGTERM (a scheduler's) too
                 study.optimize(self.objective, n_trials=self.args.trials)
             status = "FINISHED"
         except KeyboardInterrupt:
             status = "KILLED"
-            print(f"{PROG}: interrupted; study run {self.study_run} marked KILLED", file=sys.stderr)
+            print(f"{PROG}: interrupted; study run {self.study_run.run_id} marked KILLED", file=sys.stderr)
             return 130
         finally:
             try:
                 self._finish(study)
             finally:
-                self.client.set_terminated(self.study_run, status)
+                self.study_run.end(status)
         return 0
 
     def _finish(self, study: Any) -> None:
@@ -396,20 +317,20 @@ class Tuner:
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "trials.csv"
             study.trials_dataframe().to_csv(path, index=False)
-            self.client.log_artifact(self.study_run, str(path))
+            self.study_run.log_artifact(path)
         if not done:
             return
         best = study.best_trial
-        self.client.log_metric(self.study_run, "tune/best_objective", best.value)
-        self.client.set_tag(self.study_run, "uavexp.best_trial_run", best.user_attrs.get("mlflow_run_id", ""))
+        self.study_run.log_metric("tune/best_objective", best.value)
+        self.study_run.set_tag("uavexp.best_trial_run", best.user_attrs.get("mlflow_run_id", ""))
         header = (
             f"# Written by uavexp-tune: study {study.study_name!r}, best trial {best.number} of {len(done)}, "
             f"mean completion {best.value:.3f}\n# on seeds {list(self.args.seeds)}, tuning worlds from "
             f"eval.seed={self.args.eval_seed} ({self.args.eval_episodes} per obstacle count); MLflow run "
-            f"{self.study_run}.\n# Train it: uavexp-train --config-dir {self.out} +experiment=tuned"
+            f"{self.study_run.run_id}.\n# Train it: uavexp-train --config-dir {self.out} +experiment=tuned"
         )
         target = write_best(self.out, [*self.base, *trial_overrides(best.params)], header)
-        self.client.log_artifact(self.study_run, str(target))
+        self.study_run.log_artifact(target)
         print(f"best trial {best.number}: mean completion {best.value:.3f} with {best.params}")
         print(f"best config: {target}\ntrain it: uavexp-train --config-dir {self.out} +experiment=tuned")
 

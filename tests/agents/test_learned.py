@@ -105,7 +105,7 @@ def test_the_deterministic_actor_is_none_where_predict_could_differ():
 def test_the_fast_rollouts_update_buffer_and_optimizer_train_bit_for_bit_as_sb3(algo):
     import torch
 
-    from uavexp.config import algo_class
+    from uavexp.agents.registry import algo_class
 
     def trained(make):
         model = make()  # seeds torch's global generator, which learn() then draws from: build and train in turn

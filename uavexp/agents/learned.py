@@ -18,10 +18,10 @@ from stable_baselines3.common.distributions import CategoricalDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv
 
-from uavexp.config import AlgoConfig, algo_class
+from uavexp.agents.registry import ALGOS, AlgoSettings, algo_class
 
 
-def make_model(cfg: AlgoConfig, env: VecEnv, seed: int, device: str = "cpu", fast: bool = True) -> BaseAlgorithm:
+def make_model(cfg: AlgoSettings, env: VecEnv, seed: int, device: str = "cpu", fast: bool = True) -> BaseAlgorithm:
     """A fresh SB3 model; ``cfg.kwargs`` go to its constructor (SB3 defaults otherwise); ``fast``: with
     :func:`speed_up` (the same numbers), else SB3's classes as they are."""
     kwargs: dict[str, Any] = dict(cfg.kwargs)
@@ -70,7 +70,7 @@ def load_model(
         raise ValueError(f"invalid model={str(path)!r}: not a readable SB3 zip ({e})") from None
     if bad is not None or "data" not in names:
         raise ValueError(f"invalid model={str(path)!r}: corrupt or not an SB3 model zip")
-    candidates = [algo] if algo else ["ppo", "a2c", "dqn"]
+    candidates = [algo] if algo else list(ALGOS)
     errors = []
     for name in candidates:
         try:
@@ -205,9 +205,7 @@ def deterministic_actor(policy: Any) -> Callable[[np.ndarray], np.ndarray] | Non
     import torch as th
     import torch.nn.functional as F
 
-    from uavexp.policies import ShippedPolicy
-
-    model = policy.model if isinstance(policy, ShippedPolicy) else policy
+    model = policy if isinstance(policy, BaseAlgorithm) else getattr(policy, "model", None)
     if not isinstance(model, BaseAlgorithm) or type(model).predict is not BaseAlgorithm.predict:
         return None
     net = model.policy

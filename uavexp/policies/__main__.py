@@ -10,8 +10,6 @@ from __future__ import annotations
 import sys
 import tempfile
 
-import mlflow
-
 from uavexp import tracking
 from uavexp.policies import DEFAULT, ship
 
@@ -24,11 +22,11 @@ def main(argv: list[str]) -> int:
         return 2
     run_id, name = args[0], args[1] if len(args) > 1 else DEFAULT
     client = tracking.connect(uri)
-    run = client.get_run(run_id)
+    run = tracking.get_run(client, run_id)
     with tempfile.TemporaryDirectory() as tmp:
-        model = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path="model/model.zip", dst_path=tmp)
-        config = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path="config.yaml", dst_path=tmp)
-        metrics = run.data.metrics
+        model = tracking.download(client, run_id, "model/model.zip", tmp)
+        config = tracking.download(client, run_id, "config.yaml", tmp)
+        metrics = run.metrics
         completion = {
             k.split("/")[1].split("_")[1]: round(v, 4)
             for k, v in sorted(metrics.items())
@@ -36,9 +34,9 @@ def main(argv: list[str]) -> int:
         }
         info = {
             "run_id": run_id,
-            "run_name": run.info.run_name,
-            "command": f"uavexp-train {run.data.tags.get('uavexp.overrides', '')}".strip(),
-            "commit": run.data.tags.get("mlflow.source.git.commit", ""),
+            "run_name": run.name,
+            "command": f"uavexp-train {run.tags.get('uavexp.overrides', '')}".strip(),
+            "commit": run.tags.get("mlflow.source.git.commit", ""),
             "completion": completion,
             "train_wall_time_s": metrics.get("train/wall_time_s"),
         }

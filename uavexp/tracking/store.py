@@ -1,4 +1,4 @@
-"""The one module that talks to MLflow: store, experiments, runs, params, metrics, artifacts.
+"""The store: which MLflow tracking URI, checked before use, and its experiments.
 
 The default store is ``sqlite:///<project root>/outputs/mlflow.db`` (an
 absolute URI, whatever the working directory), with artifacts beside it in
@@ -6,34 +6,27 @@ absolute URI, whatever the working directory), with artifacts beside it in
 server included.
 
 Example:
-    >>> flatten({"world": {"n_obstacles": 5}, "eval": {"obstacles": [0, 5]}})
-    {'world.n_obstacles': '5', 'eval.obstacles': '[0, 5]'}
+    >>> check_uri("sqlite:////tmp/mlflow.db")
+    'sqlite:////tmp/mlflow.db'
 """
 
 from __future__ import annotations
 
 import fcntl
-import json
 import os
-import platform
-import socket
-import subprocess
-import sys
 import urllib.error
 import urllib.parse
 import urllib.request
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from contextlib import contextmanager
-from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # mlflow is imported where it is used: checking a command line needs none of it (2 s)
     from mlflow.tracking import MlflowClient
 
 #: Set in the environment of a multirun's jobs: the MLflow run id of the sweep's parent run.
 PARENT_ENV = "UAVEXP_PARENT_RUN_ID"
-PACKAGES = ("uavexp", "numpy", "gymnasium", "stable-baselines3", "torch", "hydra-core", "omegaconf", "mlflow")
 
 
 def project_root() -> Path:
@@ -41,7 +34,7 @@ def project_root() -> Path:
     env = os.environ.get("UAVEXP_ROOT")
     if env:
         return Path(env).resolve()
-    checkout = Path(__file__).resolve().parent.parent
+    checkout = Path(__file__).resolve().parents[2]
     if (checkout / "pyproject.toml").is_file() and (checkout / "uavexp").is_dir():
         return checkout
     return Path.cwd().resolve()
@@ -78,9 +71,6 @@ def check_uri(uri: str | None) -> str:
     ``MLFLOW_ALLOW_FILE_STORE=true``: that is a ValueError naming
     ``tracking.uri`` and what would be valid, before anything runs.
 
-    Example:
-        >>> check_uri("sqlite:////tmp/mlflow.db")
-        'sqlite:////tmp/mlflow.db'
     """
     uri = resolve_uri(uri)
     scheme = urllib.parse.urlparse(uri).scheme
@@ -161,43 +151,6 @@ def _file_lock(path: Path) -> Iterator[None]:
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def process_tags() -> dict[str, str]:
-    """Who runs this run: host and pid, so a later start can tell a dead run from a live one."""
-    return {"uavexp.host": socket.gethostname(), "uavexp.pid": str(os.getpid())}
-
-
-def mark_dead_runs_failed(client: MlflowClient, experiment_id: str) -> list[str]:
-    """RUNNING runs of this host whose process is gone (a hard kill) become FAILED; returns their ids."""
-    host = socket.gethostname()
-    dead = []
-    for run in client.search_runs([experiment_id], filter_string="attributes.status = 'RUNNING'", max_results=1000):
-        tags = run.data.tags
-        if tags.get("uavexp.host") != host or not tags.get("uavexp.pid", "").isdigit():
-            continue
-        pid = int(tags["uavexp.pid"])
-        if pid == os.getpid() or _alive(pid):
-            continue
-        client.set_tag(run.info.run_id, "uavexp.failure", f"process {pid} on {host} ended without closing the run")
-        client.set_terminated(run.info.run_id, "FAILED")
-        dead.append(run.info.run_id)
-    return dead
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    # A zombie (killed, not yet reaped) counts as gone.
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] != "Z"
-    except OSError:
-        return True
-
-
 def experiment_id(client: MlflowClient, name: str) -> str:
     """The id of experiment ``name``, created (with artifacts beside a SQLite store) if missing."""
     from mlflow.exceptions import MlflowException
@@ -213,61 +166,3 @@ def experiment_id(client: MlflowClient, name: str) -> str:
         if exp is None:
             raise
         return exp.experiment_id
-
-
-def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
-    """Nested config -> ``{"group.key": "value"}`` with stable names, for MLflow params."""
-    out: dict[str, str] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping) and value:
-            out.update(flatten(value, f"{name}."))
-        elif isinstance(value, (list, tuple, Mapping)):
-            out[name] = json.dumps(value) if isinstance(value, Mapping) else str(list(value))
-        else:
-            out[name] = str(value)
-    return out
-
-
-def git_commit() -> str | None:
-    try:
-        root = Path(__file__).resolve().parent.parent
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5, check=True
-        )
-        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, timeout=5)
-        return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def versions() -> dict[str, str]:
-    found = {"python": sys.version.split()[0]}
-    for name in PACKAGES:
-        try:
-            found[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            pass
-    return found
-
-
-def machine() -> str:
-    """The CPU model and core count, e.g. ``AMD EPYC 7B13, 2 cores`` (for comparing timings)."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores"
-
-
-def provenance_tags() -> dict[str, str]:
-    tags = {f"version.{k}": v for k, v in versions().items()}
-    tags["uavexp.machine"] = machine()
-    commit = git_commit()
-    if commit:
-        tags["mlflow.source.git.commit"] = commit
-    return tags

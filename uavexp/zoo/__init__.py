@@ -15,14 +15,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from uavexp.agents import registry
+
 __all__ = ["ALGOS", "hyperparams_path"]
 
-#: The algorithms with a hyperparameter file.
-ALGOS = ("ppo",)
+HERE = Path(__file__).resolve().parent
+#: The registered algorithms (:mod:`uavexp.agents.registry`) with a hyperparameter file here.
+ALGOS = tuple(name for name in registry.names() if (HERE / f"{name}.yml").is_file())
 
 
 def hyperparams_path(algo: str = "ppo") -> Path:
     """The hyperparameter file of ``algo`` for RL Zoo's ``-conf`` (``--conf-file``)."""
     if algo not in ALGOS:
         raise ValueError(f"invalid algo={algo!r}: valid values are {', '.join(ALGOS)}")
-    return Path(__file__).resolve().parent / f"{algo}.yml"
+    return HERE / f"{algo}.yml"

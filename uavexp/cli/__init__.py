@@ -1,0 +1,101 @@
+"""Command-line apps, and the one place that knows Hydra: ``uavexp-train``, ``uavexp-eval``, ``uavexp-report``.
+
+- :mod:`~uavexp.cli.compose`: the schemas registered with Hydra, composition, the command line's pre-check.
+- :mod:`~uavexp.cli.jobs`: the train and eval jobs in a Hydra job context (also the Python API's).
+- :mod:`~uavexp.cli.sweep`: the sweep callback (one parent run per ``-m`` multirun).
+- :mod:`~uavexp.cli.experiment_file`: Hydra experiment files written from overrides (``uavexp-tune``'s best).
+
+Before Hydra runs anything, every job of the command line (each combination
+of a ``-m`` sweep) is composed and checked; a bad override, type or value
+exits with status 2 and one line naming the key, and no run is created.
+
+Examples:
+    uavexp-train                                   # the recipe: PPO, 5 obstacles; eval on 0/5/10 x 1000
+    uavexp-train train.timesteps=50000 reward=paper world=urban10
+    uavexp-train -m reward=paper,shaped seed=0,1,2 hydra/launcher=joblib
+    uavexp-train +experiment=paper_table2
+    uavexp-eval                            # the shipped policy on the paper's protocol
+    uavexp-eval run=<mlflow run id>        uavexp-eval model=outputs/.../model.zip        uavexp-eval policy=random
+    uavexp-report experiment=reward_ablation
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+from collections.abc import Callable, Sequence
+
+import hydra
+from omegaconf import DictConfig
+
+from uavexp.cli.compose import (
+    CONFIG_MODULE,
+    CONFIG_NAME,
+    check_command_line,
+    compose,
+    compose_checked,
+    compose_typed,
+    die,
+    expand_sweep,
+    one_line,
+    split_argv,
+)
+from uavexp.cli.jobs import JobResult, UserError, guarded, run_eval_job, run_train_job
+from uavexp.cli.sweep import SweepCallback
+
+__all__ = [
+    "CONFIG_MODULE",
+    "JobResult",
+    "SweepCallback",
+    "UserError",
+    "check_command_line",
+    "compose",
+    "compose_checked",
+    "compose_typed",
+    "die",
+    "eval_main",
+    "expand_sweep",
+    "one_line",
+    "report_main",
+    "run_eval_job",
+    "run_train_job",
+    "split_argv",
+    "train_main",
+]
+
+
+def _print_result(result: JobResult) -> float:
+    from uavexp.evaluate import format_table
+
+    print(format_table(result.summary))
+    print(f"MLflow run {result.run_id} in {result.tracking_uri}")
+    return float(result.summary["completion_rate"].mean())
+
+
+def _entry(prog: str, job: Callable[[DictConfig], JobResult]) -> Callable[[], None]:
+    """A console script: check the command line, then run ``job`` as a Hydra app (each job of a ``-m`` sweep)."""
+
+    @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name=CONFIG_NAME, version_base="1.3")
+    def app(dcfg: DictConfig) -> float:
+        return float(guarded(prog, lambda: _print_result(job(dcfg))))
+
+    def main() -> None:
+        check_command_line(prog, CONFIG_NAME, sys.argv[1:])
+        app()
+        # The objects made so far are left out of the cyclic garbage collection that Python runs at exit (over
+        # everything torch, MLflow and Hydra made); atexit handlers and file closing run as before.
+        gc.freeze()
+
+    main.__doc__ = f"The ``{prog}`` command."
+    return main
+
+
+train_main = _entry("uavexp-train", run_train_job)
+eval_main = _entry("uavexp-eval", run_eval_job)
+
+
+def report_main(argv: Sequence[str] | None = None) -> None:
+    """The ``uavexp-report`` command."""
+    from uavexp.report import main
+
+    sys.exit(main(sys.argv[1:] if argv is None else list(argv)))

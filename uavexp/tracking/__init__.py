@@ -1,0 +1,79 @@
+"""The one place that talks to MLflow: the store, runs and their data, provenance, dead-run detection.
+
+- :mod:`~uavexp.tracking.store`: the tracking URI (default: SQLite under ``outputs/``), checked before use;
+  experiments.
+- :mod:`~uavexp.tracking.runs`: the one "start a tagged run"; logging to the active run; reading runs and
+  artifacts back.
+- :mod:`~uavexp.tracking.provenance`: versions, machine, commit, host and pid of a run; config flattening.
+- :mod:`~uavexp.tracking.dead`: runs left RUNNING by a dead process become FAILED.
+- :mod:`~uavexp.tracking.sb3`: SB3's logger into the active run.
+
+Every other module records through these functions and never imports MLflow. MLflow itself is imported when a
+store is opened or a run is logged to, so that checking a command line does not pay for it.
+
+Example:
+    >>> from uavexp import tracking
+    >>> tracking.check_uri("sqlite:////tmp/mlflow.db")
+    'sqlite:////tmp/mlflow.db'
+"""
+
+from typing import TYPE_CHECKING
+
+from uavexp.tracking.dead import mark_dead_runs_failed
+from uavexp.tracking.provenance import flatten, git_commit, machine, process_tags, provenance_tags, versions
+from uavexp.tracking.runs import (
+    NOTE_TAG,
+    Run,
+    RunRecord,
+    active_run_id,
+    download,
+    end_run,
+    get_run,
+    log_artifact,
+    log_figure,
+    log_metrics,
+    log_params,
+    resume_run,
+    search_runs,
+    set_note,
+    set_tags,
+    start_run,
+)
+from uavexp.tracking.store import PARENT_ENV, check_uri, connect, default_uri, experiment_id, project_root, resolve_uri
+
+if TYPE_CHECKING:  # the store's client, for type hints elsewhere (MLflow is imported when a store is opened)
+    from mlflow.tracking import MlflowClient as Client
+
+__all__ = [
+    "NOTE_TAG",
+    "PARENT_ENV",
+    "Client",
+    "Run",
+    "RunRecord",
+    "active_run_id",
+    "check_uri",
+    "connect",
+    "default_uri",
+    "download",
+    "end_run",
+    "experiment_id",
+    "flatten",
+    "get_run",
+    "git_commit",
+    "log_artifact",
+    "log_figure",
+    "log_metrics",
+    "log_params",
+    "machine",
+    "mark_dead_runs_failed",
+    "process_tags",
+    "project_root",
+    "provenance_tags",
+    "resolve_uri",
+    "resume_run",
+    "search_runs",
+    "set_note",
+    "set_tags",
+    "start_run",
+    "versions",
+]
