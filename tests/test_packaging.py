@@ -41,14 +41,13 @@ def test_wheel_ships_configs_and_experiments(tmp_path):
         "uavexp/conf/hydra/launcher/submitit_slurm.yaml",
         "uavexp/conf/resources/default.yaml",
         "uavexp/conf/tune/ppo.yaml",
-        "uavexp/sim/core.py",
-        "uavexp/cli.py",
-        "uavexp/sim/planner.py",
         "uavexp/zoo/ppo.yml",
         "uavexp/policies/default.zip",
         "uavexp/policies/default.yaml",
         "uavexp/policies/default.json",
     }
+    # Every module of the source tree, so that a package left out of pyproject.toml's list fails here.
+    expected |= {str(p.relative_to(ROOT)) for p in (ROOT / "uavexp").rglob("*.py")}
     assert expected <= names, sorted(expected - names)
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry_points).decode()

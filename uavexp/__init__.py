@@ -4,9 +4,14 @@ Importing the package registers the Gymnasium env ``uavexp/UAVNav-v0`` (and its
 batched ``vector_entry_point``).
 """
 
+from typing import TYPE_CHECKING
+
 import gymnasium as gym
 
 from uavexp.envs import ENV_ID
+
+if TYPE_CHECKING:
+    from uavexp.policies import ShippedPolicy
 
 __version__ = "0.1.0"
 
@@ -18,7 +23,7 @@ if ENV_ID not in gym.registry:
     )
 
 
-def load_policy(name: str = "default") -> "ShippedPolicy":  # noqa: F821 - imported lazily (keeps the import light)
+def load_policy(name: str = "default") -> "ShippedPolicy":  # imported lazily (keeps the import light)
     """The policy shipped in the package: SB3's ``predict`` and the ``env_kwargs`` of the env it expects.
 
     See :mod:`uavexp.policies`.

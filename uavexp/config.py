@@ -291,6 +291,7 @@ def to_typed(cfg: DictConfig) -> ExperimentConfig:
         if key == "hydra":  # Hydra's own node; parts of it are unresolvable outside a job
             continue
         node = cfg._get_node(key)
+        assert node is not None  # key is one of cfg's own
         plain[str(key)] = (
             OmegaConf.to_container(node, resolve=True, throw_on_missing=True)
             if OmegaConf.is_config(node) and not isinstance(node._value(), (int, float, str, bool, type(None)))
@@ -305,4 +306,6 @@ def to_typed(cfg: DictConfig) -> ExperimentConfig:
 
 def load_typed(path: str | Path) -> ExperimentConfig:
     """A run's stored ``config.yaml`` as a checked :class:`ExperimentConfig`."""
-    return to_typed(OmegaConf.merge(schema(ExperimentConfig), OmegaConf.load(path)))
+    merged = OmegaConf.merge(schema(ExperimentConfig), OmegaConf.load(path))
+    assert isinstance(merged, DictConfig)  # a merge onto a DictConfig is one
+    return to_typed(merged)

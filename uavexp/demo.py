@@ -9,8 +9,10 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import gymnasium as gym
+import numpy as np
 
 import uavexp  # noqa: F401
 from uavexp.agents.heuristic import ClimbCruisePolicy
@@ -32,7 +34,8 @@ def run_episode(n_obstacles: int, seed: int, out: Path) -> dict:
         done = terminated or truncated
         steps += 1
     out.parent.mkdir(parents=True, exist_ok=True)
-    matplotlib.image.imsave(out, env.render())
+    # gymnasium types render() as any render mode's frames; rgb_array's is one (H, W, 3) array.
+    matplotlib.image.imsave(out, cast(np.ndarray, env.render()))
     env.close()
     return {**info, "steps": steps}
 

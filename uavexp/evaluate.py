@@ -24,7 +24,7 @@ import dataclasses
 import math
 import sys
 from collections.abc import Iterable, Sequence
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 import pandas as pd
@@ -47,6 +47,17 @@ class Policy(Protocol):
     def predict(
         self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]: ...
+
+
+class _WorldPolicy(Policy, Protocol):
+    """A policy that plans from the world, not only the observations (the oracle): its ``needs_world`` is
+    true, and :func:`run_episodes` calls its ``start`` with the simulator and the slots that began an episode."""
+
+    def start(self, sim: BatchSim, slots: Any) -> None: ...
+
+
+def _needs_world(policy: Policy) -> TypeGuard[_WorldPolicy]:
+    return getattr(policy, "needs_world", False)
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -111,7 +122,7 @@ def run_episodes(
                     plan = plan_episode(sim, i)
                     shortest[i] = plan.moves * sim.world.stride_m if plan.feasible else np.nan
             obs[take] = obs_rows
-            if getattr(policy, "needs_world", False):  # a planner that knows the map (the oracle)
+            if _needs_world(policy):  # a planner that knows the map (the oracle)
                 policy.start(sim, take)
         slot_seed[slots[len(take) :]] = -1
         return obs

@@ -20,10 +20,11 @@ Example:
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.text import Annotation
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from PIL import Image
@@ -91,7 +92,7 @@ def write_gif(f: Flight, path: Path, max_frames: int = MAX_FRAMES, size_in: floa
     moving = (line, uav, label, ax.title)
     for artist in moving:
         artist.set_animated(True)
-    canvas = fig.canvas
+    canvas = cast(FigureCanvasAgg, fig.canvas)  # _figure's canvas (matplotlib types it FigureCanvasBase)
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
     frames = []

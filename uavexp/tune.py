@@ -114,6 +114,8 @@ def load_space(path: str | Path | None) -> list[Param]:
                 raise ValueError(f"invalid {where}: choices must be a non-empty list, alone")
             space.append(Param(str(key), choices=tuple(spec["choices"])))
             continue
+        low: Any  # numbers once the check below passes (mypy cannot see through all())
+        high: Any
         low, high, log = spec.get("low"), spec.get("high"), spec.get("log", False)
         numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (low, high))
         if not numbers or not low < high or not isinstance(log, bool) or (log and low <= 0):
@@ -313,6 +315,7 @@ class Tuner:
         return 0
 
     def _finish(self, study: Any) -> None:
+        assert self.study_run is not None  # run() started it
         done = [t for t in study.trials if t.value is not None and not math.isnan(t.value)]
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "trials.csv"

@@ -9,7 +9,7 @@ import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -57,7 +57,7 @@ def load_model(
 
     ``env`` is attached to the model (to train on; it must have as many envs as the model had);
     ``observation_space`` is only checked against. ``inference=True`` (no ``env``): for predictions only,
-    without an optimizer (building one imports ``torch._dynamo``, 1.9 s); such a model cannot train or be saved.
+    without an optimizer (building one imports ``torch._dynamo``, which is slow); such a model cannot train or be saved.
     """
     path = Path(path)
     if not path.is_file():
@@ -97,7 +97,7 @@ def load_model(
 
 class _NoOptimizer:
     """The optimizer of a model loaded for inference: none (building a torch optimizer imports
-    ``torch._dynamo``, 1.9 s of an evaluation's start). Training or saving such a model is refused."""
+    ``torch._dynamo``, a large part of an evaluation's start). Training or saving such a model is refused."""
 
     param_groups: list[dict[str, Any]] = []
 
@@ -125,7 +125,8 @@ def _load_weights(cls: type[BaseAlgorithm], path: Path, device: str) -> BaseAlgo
     model.policy_kwargs = {**policy_kwargs, "optimizer_class": _NoOptimizer, "optimizer_kwargs": {}}
     model._setup_model()
     model.policy_kwargs = policy_kwargs
-    model.policy.load_state_dict(params["policy"], strict=True)
+    # SB3 annotates params dict[str, Tensor]; its values are state dicts (one per module).
+    model.policy.load_state_dict(cast(dict[str, Any], params["policy"]), strict=True)
     return model
 
 
@@ -138,6 +139,7 @@ def _run_layers(seq: Any, x: Any) -> Any:
 
     if type(seq) is not nn.Sequential or seq._forward_hooks or seq._forward_pre_hooks:
         return seq(x)
+    m: Any  # a layer, used by the attributes of its exact type (weight, bias, inplace)
     for m in seq:
         kind = type(m)
         if m._forward_hooks or m._forward_pre_hooks:
@@ -211,7 +213,9 @@ def deterministic_actor(policy: Any) -> Callable[[np.ndarray], np.ndarray] | Non
     net = model.policy
     if not _fast_actor_ok(net):
         return None
-    shape = net.observation_space.shape
+    assert isinstance(net, ActorCriticPolicy)  # _fast_actor_ok checked it
+    # gymnasium types Space.shape Optional (None for Dict/Tuple spaces); these (B, obs_dim) observations have one.
+    shape = cast(tuple[int, ...], net.observation_space.shape)
 
     def actor(obs: np.ndarray) -> np.ndarray:
         net.set_training_mode(False)
@@ -256,7 +260,8 @@ class FastRolloutPolicy(ActorCriticPolicy):
         logits = logits - logits.logsumexp(dim=-1, keepdim=True)
         actions = th.multinomial(F.softmax(logits, dim=-1), 1, True).T.reshape(-1)
         log_prob = logits.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
-        return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+        # gymnasium types Space.shape Optional; _fast_actor_ok checked a Discrete space (shape ()).
+        return actions.reshape((-1, *cast(tuple[int, ...], self.action_space.shape))), values, log_prob
 
     def evaluate_actions(self, obs: Any, actions: Any) -> tuple[Any, Any, Any]:
         """The update's values, log-probabilities and entropies by ``ActorCriticPolicy.evaluate_actions``'s
@@ -296,7 +301,12 @@ class FastRolloutBuffer(RolloutBuffer):
         if env is not None or not self.generator_ready or self.device.type != "cpu":
             return super()._get_samples(batch_inds, env)
         if self._views is None:  # the arrays get() flattened for this rollout
-            arrays = (self.observations, self.actions.astype(np.float32, copy=False), self.values, self.log_probs)
+            arrays: tuple[np.ndarray, ...] = (
+                self.observations,
+                self.actions.astype(np.float32, copy=False),
+                self.values,
+                self.log_probs,
+            )
             arrays += (self.advantages, self.returns)
             self._views = tuple(th.as_tensor(a if i < 2 else a.reshape(-1)) for i, a in enumerate(arrays))
         index = th.as_tensor(batch_inds)
@@ -316,9 +326,8 @@ def fast_rollouts(model: BaseAlgorithm) -> bool:
 def torch_threads(n: int) -> Iterator[None]:
     """Torch's intra-op threads set to ``n`` for the duration, then restored.
 
-    Evaluation runs its per-step forward with one thread (``uavexp.evaluate``): on this project's
-    2-core machine two threads were 1.5x faster per batch of 500 when nothing else ran, and 20 to 50
-    times slower when another process was busy on a core (BENCHMARKS.md).
+    Evaluation runs its per-step forward with one thread (``uavexp.evaluate``): a small network's forward gains
+    little from a second thread and loses much when another process is busy on the other core.
     """
     import torch as th
 

@@ -50,7 +50,7 @@ class AlgoSpec:
     policies: tuple[str, ...] = ("MlpPolicy",)
     distribution: str = "stable-baselines3"
 
-    def load_class(self) -> type:
+    def load_class(self) -> type[Any]:
         """The algorithm's class (imports the library and torch)."""
         try:
             module = importlib.import_module(self.module)
@@ -69,7 +69,9 @@ class AlgoSettings(Protocol):
 
     name: str
     policy: str
-    kwargs: Mapping[str, Any]
+
+    @property
+    def kwargs(self) -> Mapping[str, Any]: ...  # read-only: AlgoConfig's dict field satisfies it
 
 
 #: Every algorithm the configs may name, in the order listed in errors and docs.
@@ -100,7 +102,7 @@ def spec(name: str) -> AlgoSpec:
     return ALGOS[name]
 
 
-def algo_class(name: str) -> type:
+def algo_class(name: str) -> type[Any]:
     """The class of algorithm ``name`` (imports it)."""
     return spec(name).load_class()
 

@@ -13,7 +13,7 @@ import argparse
 import cProfile
 import pstats
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, cast
 
 import uavexp  # its path locates the repository
 from uavexp.bench.models import eval_setup, train_makers, warm_model
@@ -59,6 +59,13 @@ def _where(filename: str) -> str:
         return Path(filename).name
 
 
+class _StatsData(Protocol):
+    """What ``pstats.Stats`` holds but typeshed leaves out: the total time and the per-function table."""
+
+    total_tt: float
+    stats: dict[tuple[str, int, str], tuple[int, int, float, float, dict[Any, Any]]]
+
+
 def function_name(func: tuple[str, int, str]) -> str:
     """``file:line(function)`` as pstats names it, with a short file; built-ins by their own name.
 
@@ -73,10 +80,11 @@ def function_name(func: tuple[str, int, str]) -> str:
 
 def top_functions(stats: pstats.Stats, sort: str, n: int) -> list[dict[str, Any]]:
     """The ``n`` functions with the most ``sort`` time ("cumtime" or "tottime"), with their share of the total."""
-    total = stats.total_tt or 1e-12
-    rows = [
+    data = cast(_StatsData, stats)  # typeshed's Stats has neither attribute
+    total = data.total_tt or 1e-12
+    rows: list[dict[str, Any]] = [
         {"function": function_name(func), "calls": nc, "tottime": tt, "cumtime": ct}
-        for func, (_cc, nc, tt, ct, _callers) in stats.stats.items()
+        for func, (_cc, nc, tt, ct, _callers) in data.stats.items()
     ]
     rows.sort(key=lambda r: r[sort], reverse=True)
     for r in rows:
@@ -101,7 +109,7 @@ def format_profile_table(rows: list[dict[str, Any]], sort: str) -> str:
 
 def print_profile(title: str, stats: pstats.Stats, top: int) -> None:
     """Prints a ``## title`` section: the ``top`` functions by cumulative time, then by own time."""
-    print(f"\n## {title}: {stats.total_tt:.2f} s profiled\n")
+    print(f"\n## {title}: {cast(_StatsData, stats).total_tt:.2f} s profiled\n")  # typeshed's Stats lacks it
     for sort, label in (("cumtime", "cumulative"), ("tottime", "total (own)")):
         print(f"Top {top} by {label} time:\n")
         print(format_profile_table(top_functions(stats, sort, top), sort))

@@ -22,13 +22,13 @@ import itertools
 import os
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 import hydra
 from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.override_parser.types import Override
+from hydra.core.override_parser.types import IntervalSweep, Override
 from hydra.core.plugins import Plugins
 from hydra.errors import OverrideParseException
 from omegaconf import DictConfig, OmegaConf
@@ -116,7 +116,9 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
         key = o.get_key_element()
         if o.is_sweep_override():
             if not o.is_discrete_sweep():  # interval(a,b): a sweeper's (e.g. Optuna's) to sample; checked at a
-                start = o.value().start
+                # Override.value() is typed as every kind's value; a sweep that is not discrete is an interval.
+                start = cast(IntervalSweep, o.value()).start
+                assert start is not None  # interval(a,b) has both bounds
                 lists.append([f"{key}={int(start) if float(start).is_integer() else start}"])
                 continue
             lists.append([f"{key}={v}" for v in o.sweep_string_iterator()])

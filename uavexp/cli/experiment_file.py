@@ -21,8 +21,8 @@ def _search_dirs(overrides: Sequence[str]) -> list[Path]:
     """The directories of ``hydra.searchpath=[...]`` among ``overrides`` (``--config-dir`` becomes one)."""
     dirs: list[Path] = []
     for o in parse_overrides(overrides):
-        if o.key_or_group == "hydra.searchpath" and isinstance(o.value(), list):
-            dirs += [Path(str(d).removeprefix("file://")) for d in o.value() if not str(d).startswith("pkg://")]
+        if o.key_or_group == "hydra.searchpath" and isinstance(value := o.value(), list):
+            dirs += [Path(str(d).removeprefix("file://")) for d in value if not str(d).startswith("pkg://")]
     return dirs
 
 

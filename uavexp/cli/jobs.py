@@ -17,7 +17,7 @@ import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
@@ -61,7 +61,7 @@ def parallel_jobs() -> int:
     """How many jobs of this sweep run at once on this machine (joblib's ``n_jobs``; 1 outside a sweep)."""
     if not _multirun():
         return 1
-    hc = HydraConfig.get()
+    hc = cast(DictConfig, HydraConfig.get())  # Hydra types it HydraConf; it is the DictConfig of the hydra node
     n = hc.launcher.get("n_jobs") if "launcher" in hc else None
     if n is None:
         return 1
@@ -173,6 +173,7 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
                 stored, tracking=dataclasses.replace(stored.tracking, uri=cfg.tracking.uri), resume=cfg.resume
             )
         )
+        assert cfg.resume is not None  # kept by the replace above
         run_id = tracking.resume_run(client, cfg.resume, {"uavexp.resumed_in": str(out_dir)}).run_id
     else:
         run_id = start_job_run(client, cfg, dcfg, "train", run_name(cfg))
@@ -217,6 +218,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = _stored_config(client, cfg.run, "run")
         cfg = cfg.in_env_of(stored)
+        assert cfg.run is not None  # in_env_of keeps it
         space = UAVNavVecEnv(1, config=cfg.sim()).observation_space
         policy = load_model(model_path, algo=stored.algo.name, observation_space=space, inference=True)
         source = f"run-{cfg.run[:8]}"
@@ -277,4 +279,4 @@ def job_context(full: DictConfig, out_dir: str | Path | None) -> Iterator[DictCo
             del task["hydra"]
         yield task
     finally:
-        hc.cfg = previous  # type: ignore[assignment]
+        hc.cfg = previous

@@ -7,6 +7,8 @@ and the path flown so far.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -24,13 +26,16 @@ def draw_top_view(ax: Axes, sim: BatchSim, i: int, path: np.ndarray | None = Non
         ax.add_patch(Rectangle((x, y), lx, wy, facecolor="#4a78c8", edgecolor="#1f3f7a", alpha=0.8))
         ax.text(x + lx / 2, y + wy / 2, f"{h:.0f}", ha="center", va="center", fontsize=8, color="white")
     r = max(w.goal_radius_m, w.size_m / 80)
-    ax.add_patch(Circle(sim.target[i, :2], r, color="green", label=f"target (z={sim.target[i, 2]:.0f})"))
-    ax.add_patch(Circle(sim.cs[i, :2], r, color="purple", label=f"charging station (z={sim.cs[i, 2]:.0f})"))
+    # matplotlib's stubs type the points tuple[float, float]; it takes any (x, y) pair, these array rows too.
+    target, cs = cast(tuple[float, float], sim.target[i, :2]), cast(tuple[float, float], sim.cs[i, :2])
+    ax.add_patch(Circle(target, r, color="green", label=f"target (z={sim.target[i, 2]:.0f})"))
+    ax.add_patch(Circle(cs, r, color="purple", label=f"charging station (z={sim.cs[i, 2]:.0f})"))
     if path is not None and len(path):
         ax.plot(path[:, 0], path[:, 1], color="black", lw=1.2, label="path")
-        ax.add_patch(Circle(path[0, :2], r * 0.8, color="red", label="start"))
+        ax.add_patch(Circle(cast(tuple[float, float], path[0, :2]), r * 0.8, color="red", label="start"))
     ax.plot(*sim.pos[i, :2], marker="^", color="black", ms=8)
-    ax.annotate(f"z={sim.pos[i, 2]:.0f} m", sim.pos[i, :2], textcoords="offset points", xytext=(6, 6), fontsize=8)
+    pos = cast(tuple[float, float], sim.pos[i, :2])
+    ax.annotate(f"z={sim.pos[i, 2]:.0f} m", pos, textcoords="offset points", xytext=(6, 6), fontsize=8)
     ax.set_xlim(0, w.size_m)
     ax.set_ylim(0, w.size_m)
     ax.set_aspect("equal")

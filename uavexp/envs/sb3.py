@@ -79,6 +79,7 @@ class UAVNavVecEnv(VecEnv):
         self._actions = np.asarray(actions)
 
     def step_wait(self):
+        assert self._actions is not None  # VecEnv.step calls step_async first
         res = self.sim.step(self._actions)
         dones = res.terminated | res.truncated
         done_idx = np.flatnonzero(dones)

@@ -30,25 +30,13 @@ from gymnasium.vector.utils import batch_space
 
 from uavexp.envs.uav_env import make_spaces
 from uavexp.sim.config import SimConfig, make_config
-from uavexp.sim.core import OUTCOMES, BatchSim
+from uavexp.sim.core import INFO_KEYS, BatchSim
 from uavexp.sim.world import parse_scenario
-
-_OUTCOME_NAMES = np.array(OUTCOMES, dtype=object)
-_TASK_NAMES = np.array(["charge", "target"], dtype=object)
-_INFO_KEYS = ("outcome", "battery", "energy_used_j", "distance_m", "task", "charges", "position")
 
 
 def batch_info(sim: BatchSim, idx: np.ndarray | slice = slice(None)) -> dict[str, np.ndarray]:
-    """The contract's info keys for worlds ``idx``, as arrays."""
-    return {
-        "outcome": _OUTCOME_NAMES[sim.outcome[idx]],
-        "battery": sim.battery_j[idx] / sim.energy.capacity_j,
-        "energy_used_j": sim.energy_used_j[idx].copy(),
-        "distance_m": sim.distance_m[idx].copy(),
-        "task": _TASK_NAMES[sim.task_target[idx].astype(np.int64)],
-        "charges": sim.charges[idx].copy(),
-        "position": sim.pos[idx].copy(),
-    }
+    """The contract's info keys for worlds ``idx``, as arrays (:meth:`BatchSim.batch_info`)."""
+    return sim.batch_info(idx)
 
 
 def seed_generators(seed: int | Sequence[int | None] | None, n: int) -> list[np.random.Generator]:
@@ -126,7 +114,7 @@ class UAVNavVectorEnv(VectorEnv):
     def _infos(self) -> dict[str, Any]:
         info: dict[str, Any] = batch_info(self.sim)
         true = np.ones(self.num_envs, dtype=bool)
-        for key in _INFO_KEYS:
+        for key in INFO_KEYS:
             info[f"_{key}"] = true
         return info
 
@@ -151,10 +139,10 @@ class UAVNavVectorEnv(VectorEnv):
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 final_obs[done] = list(obs[done])
                 infos["final_obs"] = final_obs
-                infos["final_info"] = {k: v.copy() for k, v in infos.items() if k in _INFO_KEYS}
+                infos["final_info"] = {k: v.copy() for k, v in infos.items() if k in INFO_KEYS}
                 mask = np.zeros(self.num_envs, dtype=bool)
                 mask[done] = True
-                infos["final_info"].update({f"_{k}": mask for k in _INFO_KEYS})
+                infos["final_info"].update({f"_{k}": mask for k in INFO_KEYS})
                 infos["_final_obs"] = infos["_final_info"] = mask
                 obs[done] = self.sim.reset_worlds(done)
                 for key, value in batch_info(self.sim, done).items():

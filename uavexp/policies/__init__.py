@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from uavexp.config import ExperimentConfig, load_typed
-from uavexp.sim.config import SimConfig, WorldConfig
+from uavexp.sim.config import SIM_GROUPS, SimConfig, WorldConfig
 
 HERE = Path(__file__).resolve().parent
 DEFAULT = "default"
@@ -45,7 +45,7 @@ def env_kwargs_of(cfg: ExperimentConfig) -> dict[str, Any]:
         value = getattr(cfg.world, f.name)
         if f.name != "n_obstacles" and value != getattr(defaults.world, f.name):
             kwargs[f.name] = value
-    for group in ("energy", "reward", "selector"):
+    for group in (g for g in SIM_GROUPS if g != "world"):  # the world's fields are given flat, above
         value = getattr(cfg, group)
         if value != getattr(defaults, group):
             kwargs[group] = dataclasses.asdict(value)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -70,6 +71,15 @@ N_ACTIONS = len(MOVES)
 #: Outcome codes: index into this tuple.
 OUTCOMES = (None, "success", "collision", "low_battery", "stuck")
 RUNNING, SUCCESS, COLLISION, LOW_BATTERY, STUCK = range(5)
+#: The keys of every step's ``info`` (the public contract; :meth:`BatchSim.batch_info`).
+INFO_KEYS = ("outcome", "battery", "energy_used_j", "distance_m", "task", "charges", "position")
+_OUTCOME_NAMES = np.array(OUTCOMES, dtype=object)
+_TASK_NAMES = np.array(["charge", "target"], dtype=object)
+
+
+def _python(value: object) -> object:
+    """A numpy scalar or row as a Python scalar or list; anything else (a str, None) as it is."""
+    return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
 
 
 @dataclass
@@ -271,7 +281,8 @@ class BatchSim:
         computed for these positions and boxes (the same segment test on the same numbers), else the test."""
         if self._touch_boxes is self.boxes and (self._touch_pos == old).all():  # NaN rows (never seen): never
             return self._touch[self._rows, a]
-        return segment_hits_boxes(old, new, self.boxes).any(axis=0)
+        # numpy's stubs type .any(axis=0) as bool | array; on the (N, B) hits it is the (B,) array.
+        return cast(np.ndarray, segment_hits_boxes(old, new, self.boxes).any(axis=0))
 
     def observe(self) -> np.ndarray:
         """Observations of all worlds, (B, obs_dim) float32."""
@@ -311,10 +322,13 @@ class BatchSim:
             collided, blocked = self._collisions(old, new, a), None
         elif self._touch_boxes is self.boxes:
             collided = self._collisions(old, new, a)
-            blocked = segment_hits_boxes(new, self.target, self.boxes).any(axis=0)
+            blocked = cast(np.ndarray, segment_hits_boxes(new, self.target, self.boxes).any(axis=0))  # (B,), as above
         else:
             # One batched test for the move (old -> new) and the line of sight (new -> target).
-            hits = segment_hits_boxes(np.stack([old, new]), np.stack([new, self.target]), self.boxes).any(axis=0)
+            hits = cast(
+                np.ndarray,  # (2, B), as above
+                segment_hits_boxes(np.stack([old, new]), np.stack([new, self.target]), self.boxes).any(axis=0),
+            )
             collided, blocked = hits[0], hits[1]
         self.pos = new
 
@@ -373,17 +387,22 @@ class BatchSim:
         )
 
     # ------------------------------------------------------------------- info
-    def info(self, i: int) -> dict:
-        """The per-step ``info`` dict of world ``i`` (the public contract)."""
+    def batch_info(self, idx: np.ndarray | slice = slice(None)) -> dict[str, np.ndarray]:
+        """The ``info`` keys of the public contract (:data:`INFO_KEYS`) for worlds ``idx``, as arrays: what the
+        vector envs return, and :meth:`info` of one world."""
         return {
-            "outcome": OUTCOMES[int(self.outcome[i])],
-            "battery": float(self.battery_j[i] / self.energy.capacity_j),
-            "energy_used_j": float(self.energy_used_j[i]),
-            "distance_m": float(self.distance_m[i]),
-            "task": "target" if self.task_target[i] else "charge",
-            "charges": int(self.charges[i]),
-            "position": self.pos[i].tolist(),
+            "outcome": _OUTCOME_NAMES[self.outcome[idx]],
+            "battery": self.battery_j[idx] / self.energy.capacity_j,
+            "energy_used_j": self.energy_used_j[idx].copy(),
+            "distance_m": self.distance_m[idx].copy(),
+            "task": _TASK_NAMES[self.task_target[idx].astype(np.int64)],
+            "charges": self.charges[idx].copy(),
+            "position": self.pos[idx].copy(),
         }
+
+    def info(self, i: int | np.integer) -> dict:
+        """The per-step ``info`` dict of world ``i`` (the public contract): :meth:`batch_info` as Python values."""
+        return {key: _python(value[0]) for key, value in self.batch_info(slice(int(i), int(i) + 1)).items()}
 
     def scenario(self, i: int) -> Scenario:
         """The current world ``i`` as a :class:`Scenario` (battery as it is now)."""

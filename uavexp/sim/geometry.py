@@ -20,6 +20,8 @@ Example:
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 PAD_HEIGHT = -1.0
@@ -31,7 +33,7 @@ _TINY = 1e-300
 #: touching the closed box.
 EPS = 1e-9
 #: :func:`sensors_and_touches` shares one slab array between rays and segments up to this many entries
-#: (boxes x (rays + segments) x worlds), and computes them apart beyond (measured in BENCHMARKS.md).
+#: (boxes x (rays + segments) x worlds), and computes them apart beyond (where one array no longer pays).
 FUSED_MAX = 1 << 14
 
 
@@ -136,7 +138,8 @@ def sensors_and_touches(
     if ends is not None and n * (half + k) * b > FUSED_MAX:
         # Large batches: two passes over smaller temporaries (which stay in cache) beat one over a big one.
         rays = sensors_and_touches(origins, directions, cols, r_max, None, inv)[0]
-        return rays, segment_hits_boxes(origins, ends, cols).any(axis=0)
+        # numpy's stubs type .any(axis=0) as bool | array; on the (N, K, B) hits it is the (K, B) array.
+        return rays, cast(np.ndarray, segment_hits_boxes(origins, ends, cols).any(axis=0))
     ox, oy, oz = origins[:, 0], origins[:, 1], origins[:, 2]
     if ends is None:
         ix, iy = inv[:, 0, None], inv[:, 1, None]

@@ -128,6 +128,7 @@ class ObservationModel:
         sensors, touch = sensors_and_touches(
             pos, self.directions, cols, w.r_fov_m, ends.transpose(1, 0, 2), self._ray_inv
         )
+        assert touch is not None  # ends given: the touches are computed
         return sensors, touch.T, ends
 
     def observe(

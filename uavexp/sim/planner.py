@@ -154,13 +154,13 @@ class Grid:
         perms = ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))
         levels = np.arange(1, self.shape[2] + 1)
         n_cand = len(perms) + 2 * len(levels)
-        way = np.empty((k, n_cand, 5, 3), dtype=np.int64)
+        way: np.ndarray = np.empty((k, n_cand, 5, 3), dtype=np.int64)
         way[:, :, 0] = start
         for c, perm in enumerate(perms):
             w = way[:, c]
             w[:, 1:] = start
-            for leg, axis in enumerate(perm):
-                w[:, leg + 1 :, axis] = ends[:, None, axis]
+            for i, axis in enumerate(perm):
+                w[:, i + 1 :, axis] = ends[:, None, axis]
             w[:, 4] = ends
         for first, second, base in ((0, 1, len(perms)), (1, 0, len(perms) + len(levels))):
             w = way[:, base : base + len(levels)]

@@ -30,6 +30,8 @@ Example:
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from uavexp.sim.config import SelectorConfig, WorldConfig
@@ -88,7 +90,8 @@ class TaskSelector:
             if d_cs is None:
                 d_cs = _norm(cs - pos)
         if blocked is None:
-            blocked = segment_hits_boxes(pos, target, cols).any(axis=0)
+            # numpy's stubs type .any(axis=0) as bool | array; on the (N, B) hits it is the (B,) array.
+            blocked = cast(np.ndarray, segment_hits_boxes(pos, target, cols).any(axis=0))
         need = d_t * (1.0 + self.config.delta * blocked) + d_cs
         return battery_j * self.range_per_joule > need
 
