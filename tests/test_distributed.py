@@ -10,6 +10,7 @@ disk for results), and submitit's local executor.
 from __future__ import annotations
 
 import importlib.util
+import secrets
 import shutil
 import subprocess
 import tempfile
@@ -194,8 +195,13 @@ def _check_children(url: str, tmp: Path, n: int, threads: str) -> list:
 
 
 @pytest.fixture
-def ray_cluster(tmp_path):
-    """A Ray cluster started by ``ray start --head`` on 127.0.0.1 (its address), stopped afterwards."""
+def ray_cluster(tmp_path, monkeypatch):
+    """A Ray cluster started by ``ray start --head`` on 127.0.0.1 (its address), stopped afterwards.
+
+    Ray 2.61 and later refuse to start a cluster without an authentication token: the cluster and every
+    process that joins it (the sweep's driver here, through the environment) share one, as on a real cluster.
+    """
+    monkeypatch.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
     port = free_port()
     temp = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths have a length limit
     cmd = [
