@@ -17,3 +17,5 @@ train:
   n_envs: 4
 tracking:
   experiment: paper_table2
+  description: >-
+    The literal reproduction of the paper's Table II: SB3's default PPO, eq. (10) as the reward, eq. (9) as the charge decision, trained on random 5-obstacle worlds and tested on 1000 worlds each of 0, 5 and 10 obstacles.

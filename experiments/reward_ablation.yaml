@@ -11,6 +11,8 @@ train:
   timesteps: 200000
 tracking:
   experiment: reward_ablation
+  description: >-
+    What each reward term is worth: the recipe trained with each reward preset of conf/reward, everything else fixed; the sweep run's description compares the variants.
 
 hydra:
   sweeper:

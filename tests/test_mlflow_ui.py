@@ -15,6 +15,8 @@ import pytest
 from mlflow.tracking import MlflowClient
 from runner_helpers import QUICK, MlflowServer, artifact_paths, run_cli, runs_of, uri_of
 
+from uavexp import tracking
+
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
 #: The smallest complete job: one 64-step rollout, one episode per obstacle count, one trajectory figure.
@@ -101,6 +103,9 @@ def ui(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
         yield {
             "driver": driver,
             "run_page": f"{url}/#/experiments/{exp_id}/runs/{run_id}",
+            "dashboard": tracking.dashboard_url(url, exp_id),  # what the README and every job print
+            "run_name": run.info.run_name,
+            "completion": {n: run.data.metrics[f"completion_{n}"] for n in (0, 5, 10)},
             "figure": figure,
             "tmp": tmp,
         }
@@ -155,3 +160,25 @@ def test_the_artifact_view_shows_a_figure(ui):
     )
     sizes = _wait(ui, lambda d: d.execute_script(loaded), f"an image of {FIGURE}", "artifact_view")
     assert tuple(sizes[0]) == _png_size(ui["figure"]), (sizes, _png_size(ui["figure"]))
+
+
+@pytest.mark.slow
+def test_the_dashboard_url_opens_the_runs_table_with_completion_per_obstacle_count(ui):
+    """The experiment opens as model training (not MLflow 3's GenAI onboarding), on its runs table, with the
+    run and its completion at 0, 5 and 10 obstacles as columns, and the experiment's description above."""
+    driver = ui["driver"]
+    driver.get(ui["dashboard"])
+    headers = ["completion_0", "completion_5", "completion_10"]
+    shown = (
+        "const t = document.body.innerText;"
+        "return arguments[0].every(h => t.includes(h)) && t.includes(arguments[1]) ? t : null"
+    )
+    text = _wait(ui, lambda d: d.execute_script(shown, headers, ui["run_name"]), "the runs table", "dashboard")
+    assert "Send your first trace" not in text
+    assert "/runs" in driver.current_url and "workflowType=machine_learning" in driver.current_url
+    assert "completion_N" in text  # the experiment's description
+    cells = driver.execute_script(
+        "return [...document.querySelectorAll('[role=gridcell]')].map(c => c.innerText.trim())"
+    )
+    for n in (0, 5, 10):  # each run's value is in the table (MLflow prints the metric as it is)
+        assert f"{ui['completion'][n]:g}" in cells, (n, cells)

@@ -97,6 +97,8 @@ class TrainConfig:
     #: None: the cores divided among the jobs that run in parallel.
     torch_threads: int | None = None
     progress_bar: bool = True
+    #: Without a progress bar (disabled, or no terminal): env steps between the one-line reports (0: none).
+    log_every: int = 50_000
 
     def __post_init__(self) -> None:
         _int_at_least("train.timesteps", self.timesteps, 1)
@@ -104,6 +106,7 @@ class TrainConfig:
         _int_at_least("train.eval_freq", self.eval_freq, 0)
         _int_at_least("train.eval_episodes", self.eval_episodes, 1)
         _int_at_least("train.checkpoint_freq", self.checkpoint_freq, 0)
+        _int_at_least("train.log_every", self.log_every, 0)
         if self.obstacles is not None:
             if not self.obstacles:
                 invalid("train.obstacles", self.obstacles, "list at least one obstacle count, or null")
@@ -151,6 +154,8 @@ class TrackingConfig:
     log_model: bool = True
     #: Log the run as a child of this MLflow run (``uavexp-tune`` sets it; a ``-m`` sweep's jobs find theirs alone).
     parent_run: str | None = None
+    #: The experiment's description in the MLflow UI (markdown), set when a run creates the experiment.
+    description: str | None = None
 
     def __post_init__(self) -> None:
         if self.uri is not None:
@@ -163,6 +168,8 @@ class TrackingConfig:
                 )
         if not isinstance(self.experiment, str) or not self.experiment.strip():
             invalid("tracking.experiment", self.experiment, "must be a non-empty name")
+        if self.description is not None and not isinstance(self.description, str):
+            invalid("tracking.description", self.description, "expected a text (markdown) or null")
 
 
 @dataclass

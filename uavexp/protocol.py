@@ -31,6 +31,7 @@ def evaluate_and_log(model: Policy, cfg: ExperimentConfig, out_dir: Path, step: 
     summary = summarize(records)
     table = format_table(summary)
     tracking.log_metrics({**metrics(summary), "eval/wall_time_s": wall}, step=step)
+    tracking.log_completion({int(r.obstacles): float(r.completion_rate) for r in summary.itertuples()})
     out_dir.mkdir(parents=True, exist_ok=True)
     records.to_csv(out_dir / "episodes.csv", index=False)
     summary.to_csv(out_dir / "breakdown.csv", index=False)

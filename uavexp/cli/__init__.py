@@ -69,7 +69,28 @@ def _print_result(result: JobResult) -> float:
 
     print(format_table(result.summary))
     print(f"MLflow run {result.run_id} in {result.tracking_uri}")
+    print(f"Dashboard: {dashboard_hint(result.tracking_uri, result.experiment_id)}")
     return float(result.summary["completion_rate"].mean())
+
+
+def dashboard_hint(uri: str, exp_id: str) -> str:
+    """Where the runs of experiment ``exp_id`` of store ``uri`` are seen: the URL, and for a database the
+    command that serves it first.
+
+    Example:
+        >>> print(dashboard_hint("sqlite:////tmp/mlflow.db", "1"))
+        mlflow ui --backend-store-uri sqlite:////tmp/mlflow.db --host 127.0.0.1 --port 5000, then open
+        http://127.0.0.1:5000/#/experiments/1/runs?workflowType=machine_learning&viewStateShareKey=uavexp
+    """
+    from uavexp import tracking
+
+    if uri.startswith(("http://", "https://")):
+        return tracking.dashboard_url(uri, exp_id)
+    server = "http://127.0.0.1:5000"
+    return (
+        f"mlflow ui --backend-store-uri {uri} --host 127.0.0.1 --port 5000, then open\n"
+        f"{tracking.dashboard_url(server, exp_id)}"
+    )
 
 
 def _entry(prog: str, job: Callable[[DictConfig], JobResult]) -> Callable[[], None]:

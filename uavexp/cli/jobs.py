@@ -48,6 +48,7 @@ class JobResult:
     tracking_uri: str
     out_dir: Path
     summary: pd.DataFrame
+    experiment_id: str = ""
 
 
 # ------------------------------------------------------------------------------------- Hydra context
@@ -119,6 +120,7 @@ def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind:
         texts={"config.yaml": to_yaml(dcfg), "overrides.txt": "\n".join(hc.overrides.task) + "\n"},
         parent=parent,
         activate=True,
+        description=cfg.tracking.description,
     )
     return run.run_id
 
@@ -179,7 +181,7 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
         run_id = start_job_run(client, cfg, dcfg, "train", run_name(cfg))
     _, summary = train(cfg, out_dir, client, resume=cfg.resume, parallel_jobs=parallel_jobs())
     tracking.end_run("FINISHED")
-    return JobResult(run_id, client.tracking_uri, out_dir, summary)
+    return JobResult(run_id, client.tracking_uri, out_dir, summary, tracking.get_run(client, run_id).experiment_id)
 
 
 # --------------------------------------------------------------------------------------------- eval
@@ -237,7 +239,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     summary = evaluate_and_log(policy, cfg, out_dir / "eval")
     tracking.end_run("FINISHED")
     tmp.cleanup()
-    return JobResult(run_id, client.tracking_uri, out_dir, summary)
+    return JobResult(run_id, client.tracking_uri, out_dir, summary, tracking.get_run(client, run_id).experiment_id)
 
 
 # ------------------------------------------------------------------------------ the API's job context

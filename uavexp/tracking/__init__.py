@@ -22,7 +22,6 @@ from typing import TYPE_CHECKING
 from uavexp.tracking.dead import mark_dead_runs_failed
 from uavexp.tracking.provenance import flatten, git_commit, machine, process_tags, provenance_tags, versions
 from uavexp.tracking.runs import (
-    NOTE_TAG,
     Run,
     RunRecord,
     active_run_id,
@@ -30,6 +29,7 @@ from uavexp.tracking.runs import (
     end_run,
     get_run,
     log_artifact,
+    log_completion,
     log_figure,
     log_metrics,
     log_params,
@@ -39,7 +39,18 @@ from uavexp.tracking.runs import (
     set_tags,
     start_run,
 )
-from uavexp.tracking.store import PARENT_ENV, check_uri, connect, default_uri, experiment_id, project_root, resolve_uri
+from uavexp.tracking.store import (
+    NOTE_TAG,
+    PARENT_ENV,
+    check_uri,
+    completion_metric,
+    connect,
+    dashboard_url,
+    default_uri,
+    experiment_id,
+    project_root,
+    resolve_uri,
+)
 
 if TYPE_CHECKING:  # the store's client, for type hints elsewhere (MLflow is imported when a store is opened)
     from mlflow.tracking import MlflowClient as Client
@@ -52,7 +63,9 @@ __all__ = [
     "RunRecord",
     "active_run_id",
     "check_uri",
+    "completion_metric",
     "connect",
+    "dashboard_url",
     "default_uri",
     "download",
     "end_run",
@@ -61,6 +74,7 @@ __all__ = [
     "get_run",
     "git_commit",
     "log_artifact",
+    "log_completion",
     "log_figure",
     "log_metrics",
     "log_params",

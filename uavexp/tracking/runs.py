@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 from uavexp.tracking.dead import mark_dead_runs_failed
 from uavexp.tracking.provenance import process_tags, provenance_tags
-from uavexp.tracking.store import experiment_id
+from uavexp.tracking.store import NOTE_TAG, completion_metric, experiment_id, show_completion
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -38,8 +38,6 @@ if TYPE_CHECKING:
 
 #: MLflow accepts at most this many params in one call.
 _PARAMS_PER_CALL = 100
-#: The tag MLflow's UI shows as a run's description (markdown).
-NOTE_TAG = "mlflow.note.content"
 
 
 @dataclass(frozen=True)
@@ -91,6 +89,7 @@ def start_run(
     texts: Mapping[str, str] | None = None,
     parent: str | None = None,
     activate: bool = False,
+    description: str | None = None,
 ) -> Run:
     """Create a run in ``experiment`` (created if missing) with the framework's tags, params and text artifacts.
 
@@ -102,8 +101,9 @@ def start_run(
     :param texts: artifact path -> text, e.g. ``{"config.yaml": ...}``.
     :param parent: the parent run's id (a sweep's jobs, a study's trials).
     :param activate: make it MLflow's active run, which the ``log_*`` functions write to.
+    :param description: the experiment's description, when this run creates it.
     """
-    exp_id = experiment_id(client, experiment)
+    exp_id = experiment_id(client, experiment, description)
     for run_id in mark_dead_runs_failed(client, exp_id):
         print(
             f"note: run {run_id} was RUNNING but its process is gone; marked FAILED "
@@ -180,6 +180,17 @@ def set_tags(tags: Mapping[str, str]) -> None:
     import mlflow
 
     mlflow.set_tags(dict(tags))
+
+
+def log_completion(completion: dict[int, float]) -> None:
+    """Log completion per obstacle count to the active run as the short metrics ``completion_N`` that its
+    experiment's runs table shows, adding any new count to the table's view."""
+    import mlflow
+
+    run = mlflow.active_run()
+    assert run is not None, "log_completion needs an active run"
+    mlflow.log_metrics({completion_metric(n): rate for n, rate in completion.items()})
+    show_completion(mlflow.MlflowClient(), run.info.experiment_id, tuple(sorted(completion)))
 
 
 def set_note(markdown: str) -> None:

@@ -124,6 +124,8 @@ def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
                 response.read()
         except (urllib.error.URLError, OSError) as e:
             raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers ({e})") from None
+    # Downloads print no progress bars into the logs of jobs (a run's artifacts are small).
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     import mlflow
     from mlflow.tracking import MlflowClient
 
@@ -151,18 +153,103 @@ def _file_lock(path: Path) -> Iterator[None]:
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def experiment_id(client: MlflowClient, name: str) -> str:
-    """The id of experiment ``name``, created (with artifacts beside a SQLite store) if missing."""
+def experiment_id(client: MlflowClient, name: str, description: str | None = None) -> str:
+    """The id of experiment ``name``, created (with artifacts beside a SQLite store) if missing.
+
+    A new experiment, or one that MLflow's UI would not open on its runs table, is set up for the UI
+    (:func:`setup_dashboard`) with ``description``.
+    """
     from mlflow.exceptions import MlflowException
 
     exp = client.get_experiment_by_name(name)
     if exp is not None:
-        return exp.experiment_id
+        if KIND_TAG not in exp.tags:  # made before the dashboard was, or by another tool
+            setup_dashboard(client, str(exp.experiment_id), name, description)
+        return str(exp.experiment_id)
     try:
-        return client.create_experiment(name, artifact_location=_artifact_root(client.tracking_uri))
+        exp_id = str(client.create_experiment(name, artifact_location=_artifact_root(client.tracking_uri)))
     except MlflowException:
         # Another job created it meanwhile.
         exp = client.get_experiment_by_name(name)
         if exp is None:
             raise
-        return exp.experiment_id
+        return str(exp.experiment_id)
+    setup_dashboard(client, exp_id, name, description)
+    return exp_id
+
+
+# --------------------------------------------------------------------------------------- the MLflow UI
+#: The experiment tag by which MLflow's UI opens an experiment as model training (its runs table), not GenAI.
+KIND_TAG = "mlflow.experimentKind"
+KIND = "custom_model_development"
+#: The runs table's view that the dashboard URL opens (``viewStateShareKey``): completion per obstacle count.
+VIEW_KEY = "uavexp"
+VIEW_TAG = f"mlflow.sharedViewState.{VIEW_KEY}"
+#: The experiment's description in the UI (markdown).
+NOTE_TAG = "mlflow.note.content"
+#: The obstacle counts whose completion the view shows, until a run logs others.
+VIEW_OBSTACLES = (0, 5, 10)
+
+
+def completion_metric(n_obstacles: int) -> str:
+    """The short metric of completion at ``n_obstacles`` obstacles that the runs table shows, e.g. ``completion_5``."""
+    return f"completion_{n_obstacles}"
+
+
+def describe(name: str, description: str | None) -> str:
+    """The experiment's description: ``description`` (or a default) and how to read its runs."""
+    first = description or f"Runs of the uavexp study `{name}`."
+    return (
+        f"{first}\n\n"
+        "One run per job: `train` runs (a model trained and evaluated), `eval` runs (a model or baseline "
+        "evaluated), and a `sweep` run per `-m` sweep whose description compares its jobs. The columns "
+        "`completion_N` are the completion rate on the test worlds with N obstacles; a run's page has the "
+        "breakdown with Wilson 95% intervals, its artifacts the episode records, figures and replays."
+    )
+
+
+def setup_dashboard(
+    client: MlflowClient,
+    exp_id: str,
+    name: str,
+    description: str | None = None,
+    obstacles: tuple[int, ...] = VIEW_OBSTACLES,
+) -> None:
+    """Tag experiment ``exp_id`` so that the MLflow UI opens it on its runs table (the model-training view) with
+    the completion columns of ``obstacles`` (see :func:`dashboard_url`), and describe it."""
+    import json
+
+    columns = [f"metrics.`{completion_metric(n)}`" for n in obstacles]
+    client.set_experiment_tag(exp_id, KIND_TAG, KIND)
+    client.set_experiment_tag(exp_id, VIEW_TAG, json.dumps({"selectedColumns": columns}))
+    client.set_experiment_tag(exp_id, NOTE_TAG, describe(name, description))
+
+
+def show_completion(client: MlflowClient, exp_id: str, obstacles: tuple[int, ...]) -> None:
+    """Add the completion columns of ``obstacles`` to the runs table's view of experiment ``exp_id``."""
+    import json
+
+    exp = client.get_experiment(exp_id)
+    try:
+        columns = list(json.loads(exp.tags.get(VIEW_TAG, "{}")).get("selectedColumns", []))
+    except (ValueError, AttributeError):  # a view edited by hand into something else: start again
+        columns = []
+    wanted = [f"metrics.`{completion_metric(n)}`" for n in obstacles]
+    if not set(wanted) <= set(columns):
+        shown = {c for c in columns if c.startswith("metrics.`completion_")} | set(wanted)
+        counts = sorted(int(c[len("metrics.`completion_") : -1]) for c in shown)
+        others = [c for c in columns if c not in shown]
+        view = {"selectedColumns": [*others, *(f"metrics.`{completion_metric(n)}`" for n in counts)]}
+        client.set_experiment_tag(exp_id, VIEW_TAG, json.dumps(view))
+
+
+def dashboard_url(server: str, exp_id: str) -> str:
+    """The page of experiment ``exp_id`` on the MLflow UI at ``server``: its runs table with completion per
+    obstacle count.
+
+    Example:
+        >>> dashboard_url("http://127.0.0.1:5000", "1")
+        'http://127.0.0.1:5000/#/experiments/1/runs?workflowType=machine_learning&viewStateShareKey=uavexp'
+    """
+    query = f"workflowType=machine_learning&viewStateShareKey={VIEW_KEY}"
+    return f"{server.rstrip('/')}/#/experiments/{exp_id}/runs?{query}"
