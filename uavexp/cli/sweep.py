@@ -7,6 +7,7 @@ machine (basic, joblib), a Ray worker or a SLURM node alike.
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -15,12 +16,13 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, read_write
 
 from uavexp import tracking
-from uavexp.config import to_typed
+from uavexp.config import ExperimentConfig, to_typed
 
 
 class SweepCallback(Callback):
-    """Creates the sweep's parent run at the multirun's start (tag ``uavexp.kind=sweep``) and ends it FINISHED
-    at its end; a sweep whose driver dies is found by dead-run detection (its process tags)."""
+    """Creates the sweep's parent run at the multirun's start (tag ``uavexp.kind=sweep``); at its end, the
+    comparison of the jobs becomes the parent's description and artifacts, and the parent ends FINISHED. A sweep
+    whose driver dies is found by dead-run detection (its process tags)."""
 
     def __init__(self) -> None:
         self.parent: tracking.Run | None = None
@@ -37,14 +39,59 @@ class SweepCallback(Callback):
                 "uavexp.overrides": " ".join(config.hydra.overrides.task),
                 "uavexp.sweep_dir": str(config.hydra.sweep.dir),
             },
+            description=cfg.tracking.description,
         )
         # Every job's config is composed from these overrides (Hydra's load_sweep_config).
         with read_write(config.hydra.overrides):
             config.hydra.overrides.hydra.append(f"++hydra.job.env_set.{tracking.PARENT_ENV}={self.parent.run_id}")
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        if self.parent is not None:
+        if self.parent is None:
+            return
+        try:
+            self._compare(to_typed(config))
+        finally:
             self.parent.end("FINISHED")
+
+    def _compare(self, cfg: ExperimentConfig) -> None:
+        """The comparison of the finished jobs (``uavexp-report``'s table, grouped by overrides less the seed):
+        the parent's description, and ``report.md``, ``report.csv``, ``runs.csv`` and ``completion.png``
+        as its artifacts under ``report/``."""
+        from uavexp import report
+
+        assert self.parent is not None
+        try:
+            runs = report.load_runs(cfg.tracking.uri, cfg.tracking.experiment, parent=self.parent.run_id)
+        except ValueError:  # no job finished: nothing to compare
+            return
+        # What every job shares is said once; the rows are told apart by what they sweep.
+        overrides = [str(o).split() for o in runs["overrides"]]
+        common = set.intersection(*map(set, overrides))
+        runs = runs.assign(overrides=[" ".join(o for o in job if o not in common) for job in overrides])
+        shared = " ".join(o for o in overrides[0] if o in common and not o.startswith("seed="))
+        source = (
+            f"The finished jobs of this sweep ({len(runs)} runs), compared as "
+            f"`uavexp-report experiment={cfg.tracking.experiment}` compares the experiment's runs"
+            + (f"; every job ran with `{shared}`." if shared else ".")
+        )
+        with tempfile.TemporaryDirectory() as tmp:
+            markdown = report.write_report(runs, Path(tmp), cfg.tracking.experiment, source, figures=False)
+            for path in sorted(Path(tmp).iterdir()):
+                self.parent.log_artifact(path, "report")
+        self.parent.set_tag(tracking.NOTE_TAG, _fit_note(markdown))
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         pass
+
+
+#: MLflow keeps tag values of up to 8000 characters.
+_NOTE_LIMIT = 7800
+
+
+def _fit_note(markdown: str) -> str:
+    """``markdown`` as a run description: cut at a section if too long (the whole is in ``report/report.md``)."""
+    if len(markdown) <= _NOTE_LIMIT:
+        return markdown
+    tail = "\n\n(Shortened: the whole comparison is the artifact `report/report.md`.)\n"
+    cut = markdown[: _NOTE_LIMIT - len(tail)]
+    return cut[: cut.rfind("\n## ")] + tail if "\n## " in cut else cut[: cut.rfind("\n")] + tail
