@@ -33,3 +33,22 @@ def test_two_seeds_train_on_different_worlds():
         env.reset()
         worlds.append({tuple(t) for t in env.venv.sim.target.round(6)})
     assert not worlds[0] & worlds[1]
+
+
+def test_without_a_terminal_training_prints_one_line_every_log_every_steps(tmp_path):
+    """A log file gets a compact line per ``train.log_every`` env steps, not SB3's table of every rollout."""
+    from runner_helpers import QUICK, run_cli, uri_of
+
+    args = [
+        *QUICK,
+        "train.timesteps=4096",
+        "train.log_every=1024",
+        "render.episodes=0",
+        f"tracking.uri={uri_of(tmp_path)}",
+    ]
+    proc = run_cli("uavexp-train", args, tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("train ")]
+    assert [line.split()[1] for line in lines] == ["1,024/4,096", "2,048/4,096", "3,072/4,096", "4,096/4,096"]
+    assert all("steps/s" in line and "ep_rew_mean" in line for line in lines)
+    assert "rollout/" not in proc.stdout and "time/" not in proc.stdout  # no SB3 table

@@ -14,12 +14,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EveryNTimesteps
-from stable_baselines3.common.logger import HumanOutputFormat, Logger
+from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from uavexp import figures, tracking
@@ -89,6 +89,43 @@ class ValidationRates(BaseCallback):
         return True
 
 
+class ProgressLines(KVWriter):
+    """One line of SB3's training values every ``every`` env steps, for logs without a terminal (where a
+    progress bar cannot draw and SB3's table would print some 40 lines per rollout).
+
+    Example:
+        >>> out = ProgressLines(every=100, total=300)
+        >>> out.write({"time/total_timesteps": 128, "time/fps": 5000, "rollout/ep_rew_mean": 12.5}, {}, 128)
+        train 128/300 steps  43% | 5,000 steps/s | ep_rew_mean 12.5
+        >>> out.write({"time/total_timesteps": 192}, {}, 192)  # the next line is due at 200 steps
+    """
+
+    #: What a line shows of SB3's values, in order, with its format.
+    SHOWN = (
+        ("time/fps", "{:,.0f} steps/s"),
+        ("rollout/ep_rew_mean", "ep_rew_mean {:.1f}"),
+        ("rollout/ep_len_mean", "ep_len_mean {:.0f}"),
+        ("train/approx_kl", "approx_kl {:.4f}"),
+        ("train/value_loss", "value_loss {:.3g}"),
+    )
+
+    def __init__(self, every: int, total: int, stream: Any = None) -> None:
+        self.every, self.total, self.stream = every, total, stream
+        self._next = every
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        if step < self._next:
+            return
+        self._next = (step // self.every + 1) * self.every
+        width = len(f"{self.total:,}")
+        head = f"train {step:>{width},}/{self.total:,} steps {min(1.0, step / max(self.total, 1)):>4.0%}"
+        cells = [fmt.format(key_values[k]) for k, fmt in self.SHOWN if isinstance(key_values.get(k), (int, float))]
+        print(" | ".join([head, *cells]), file=self.stream or sys.stdout, flush=True)
+
+    def close(self) -> None:
+        pass
+
+
 def every(n_steps: int, callback: BaseCallback) -> list[BaseCallback]:
     """``callback`` every ``n_steps`` env steps (SB3's ``EveryNTimesteps``); none when ``n_steps`` is 0."""
     return [EveryNTimesteps(n_steps, callback)] if n_steps else []
@@ -142,8 +179,9 @@ def train(
         model = new_model(cfg, env)
     out = MLflowOutputFormat()
     bar = cfg.train.progress_bar and _has_progress_bar()
-    # Without a progress bar (disabled, or no terminal), SB3's table is printed instead.
-    model.set_logger(Logger(folder=None, output_formats=[out] if bar else [out, HumanOutputFormat(sys.stdout)]))
+    # Without a progress bar (disabled, or no terminal): a line every train.log_every steps.
+    lines = [] if bar or not cfg.train.log_every else [ProgressLines(cfg.train.log_every, cfg.train.timesteps)]
+    model.set_logger(Logger(folder=None, output_formats=[out, *lines]))
     checkpoint = Checkpoint(ckpt_dir)
     callbacks = CallbackList(
         [*every(cfg.train.checkpoint_freq, checkpoint), *every(cfg.train.eval_freq, ValidationRates(cfg))]
@@ -173,9 +211,22 @@ def train(
     save_atomic(model, model_path)
     if cfg.tracking.log_model:
         tracking.log_artifact(model_path, artifact_path="model")
+        _log_policy_model(cfg, model_path)
     summary = evaluate_and_log(model, cfg, out_dir / "eval")
     env.close()
     return model, summary
+
+
+def _log_policy_model(cfg: ExperimentConfig, model_path: Path) -> None:
+    """The trained policy as the run's MLflow model ``policy`` (:mod:`uavexp.tracking.models`), with a few
+    observations of the test protocol's first worlds as its input example."""
+    from uavexp.tracking.models import log_policy_model
+
+    env = UAVNavVecEnv(4, config=cfg.sim())
+    env.seed(cfg.eval.seed)
+    observations = env.reset()
+    env.close()
+    log_policy_model(model_path, observations)
 
 
 def _has_progress_bar() -> bool:

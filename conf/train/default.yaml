@@ -5,3 +5,5 @@ eval_episodes: 200
 checkpoint_freq: 50000
 torch_threads: null
 progress_bar: true
+# Without a terminal (or a progress bar): one line of training progress every this many env steps.
+log_every: 50000

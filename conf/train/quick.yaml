@@ -5,3 +5,4 @@ eval_freq: 0
 eval_episodes: 20
 checkpoint_freq: 2048
 progress_bar: false
+log_every: 2048

@@ -1,0 +1,86 @@
+"""A trained policy as an MLflow model: a pyfunc that maps a batch of observations to actions.
+
+Every training run logs its policy this way (``tracking.log_model``), beside the SB3 zip
+``model/model.zip``. The model then appears under the experiment's Models in the MLflow UI, can be
+registered, and loads without knowing SB3::
+
+    model = mlflow.pyfunc.load_model(f"models:/{model_id}")    # or runs:/<run id>/policy
+    actions = model.predict(observations)                       # (B, obs_dim) float32 -> (B,) int64
+
+The pyfunc acts deterministically (the policy's mode), as the evaluation protocol does.
+
+Example:
+    >>> import numpy as np
+    >>> policy = PolicyModel()
+    >>> policy.model = type("Fixed", (), {"predict": lambda self, obs, deterministic: (np.zeros(len(obs)), None)})()
+    >>> policy.predict(None, np.zeros((3, 40), dtype=np.float32)).tolist()
+    [0, 0, 0]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import mlflow.pyfunc
+import numpy as np
+from mlflow.pyfunc import PythonModel
+
+#: The artifact path of the pyfunc model in a run (``runs:/<run id>/policy``).
+MODEL_NAME = "policy"
+
+
+class PolicyModel(PythonModel):
+    """The pyfunc's Python model: loads the SB3 zip it was logged with and predicts actions."""
+
+    model: Any = None
+
+    def load_context(self, context: Any) -> None:
+        from uavexp.agents.learned import load_model
+
+        self.model = load_model(context.artifacts["sb3_zip"], inference=True)
+
+    # An ``np.ndarray`` input hint: MLflow takes the signature from the logged input example, not from hints.
+    def predict(self, context: Any, model_input: np.ndarray, params: dict[str, Any] | None = None) -> np.ndarray:
+        obs = np.asarray(model_input, dtype=np.float32)
+        actions, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(actions, dtype=np.int64).reshape(len(obs))
+
+
+#: The model's code, as MLflow's models-from-code loads it (no pickled object in the model).
+_MODEL_CODE = """from mlflow.models import set_model
+
+from uavexp.tracking.models import PolicyModel
+
+set_model(PolicyModel())
+"""
+
+
+def log_policy_model(model_zip: str | Path, observations: np.ndarray) -> str:
+    """Log the SB3 zip ``model_zip`` to the active run as the pyfunc model ``policy``; its model URI.
+
+    :param observations: a small batch of observations: the input example, from which MLflow infers the
+        signature by running the model once.
+    """
+    import logging
+    import tempfile
+    from importlib import metadata
+
+    with tempfile.TemporaryDirectory() as tmp:
+        code = Path(tmp) / "policy_model.py"
+        code.write_text(_MODEL_CODE)
+        quiet = logging.getLogger("mlflow.pyfunc")
+        level = quiet.level
+        quiet.setLevel(logging.WARNING)  # not the note that the signature is inferred from the example
+        try:
+            info = mlflow.pyfunc.log_model(
+                name=MODEL_NAME,
+                python_model=str(code),
+                artifacts={"sb3_zip": str(model_zip)},
+                input_example=np.asarray(observations, dtype=np.float32),
+                # The package (and through it SB3 and torch) is what loading needs; nothing is inferred.
+                pip_requirements=[f"uavexp=={metadata.version('uavexp')}"],
+            )
+        finally:
+            quiet.setLevel(level)
+    return str(info.model_uri)
