@@ -9,6 +9,7 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -93,11 +94,16 @@ def fly(policy: Any, config: SimConfig, n_obstacles: int, seed: int, determinist
     """Fly episode ``seed`` again in a single world (as :func:`uavexp.evaluate.run_episodes` does), tracing it.
 
     An SB3 actor-critic acting deterministically acts through :func:`~uavexp.agents.learned.deterministic_actor`,
-    as in the evaluation (the same actions as its ``predict``).
+    with one torch thread, as in the evaluation (the same actions as its ``predict``).
     """
-    from uavexp.agents.learned import deterministic_actor
+    from uavexp.agents.learned import deterministic_actor, torch_threads
 
     actor = deterministic_actor(policy) if deterministic else None
+    with torch_threads(1) if actor is not None else contextlib.nullcontext():
+        return _fly(policy, actor, config, n_obstacles, seed, deterministic)
+
+
+def _fly(policy: Any, actor: Any, config: SimConfig, n_obstacles: int, seed: int, deterministic: bool) -> Flight:
     cfg = dataclasses.replace(
         config,
         world=dataclasses.replace(config.world, n_obstacles=n_obstacles),
