@@ -33,6 +33,23 @@ def test_the_hyperparameter_file_is_the_training_recipe():
         hyperparams_path("sac")
 
 
+def test_the_docs_table_gives_the_file_s_values():
+    """docs/rl_zoo.md's table of the recipe's hyperparameters says what the file says."""
+    from pathlib import Path
+
+    hp = hyperparams()
+    rows = {}
+    for line in (Path(__file__).resolve().parent.parent / "docs" / "rl_zoo.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        mappings = ("`env_kwargs`", "`policy_kwargs`")
+        if len(cells) == 3 and cells[0].startswith("`") and "," in cells[1] and cells[0] not in mappings:
+            keys = [k.strip(" `") for k in cells[0].split(",")]
+            rows.update(zip(keys, (v.strip() for v in cells[1].split(","))))
+    assert {"n_timesteps", "n_envs", "n_steps", "batch_size", "clip_range"} <= set(rows)
+    for key, value in rows.items():
+        assert float(value) == float(hp[key]), key
+
+
 @pytest.mark.slow
 def test_rl_zoo_trains_the_env_unmodified(tmp_path):
     pytest.importorskip("rl_zoo3", reason="RL Zoo is the 'zoo' extra: pip install -e '.[zoo]'")
