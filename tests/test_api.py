@@ -106,7 +106,7 @@ def test_evaluate_a_baseline_returns_its_episode_records(store, tmp_path):
     df = api.evaluate(["policy=heuristic"], **TINY_EVAL, **{"tracking.uri": uri}, out_dir=tmp_path / "out")
     assert list(df.columns) == COLUMNS
     assert len(df) == 8 and sorted(set(df["obstacles"])) == [0, 5]
-    assert (df.groupby("obstacles")["episode_seed"].apply(list) == [list(range(1_000_000, 1_000_004))] * 2).all()
+    assert df.groupby("obstacles")["episode_seed"].apply(list).tolist() == [list(range(1_000_000, 1_000_004))] * 2
     assert set(df["outcome"]) <= {"success", "collision", "low_battery", "stuck"}
     # The same episodes as the evaluation library gives for the climb-and-cruise heuristic.
     cfg = api.config(policy="heuristic", **TINY_EVAL)
@@ -122,7 +122,7 @@ def test_evaluate_a_baseline_returns_its_episode_records(store, tmp_path):
     completion = summarize(df).set_index("obstacles")["completion_rate"]
     assert run.data.metrics["eval/obstacles_5/completion_rate"] == pytest.approx(completion[5])
     logged = MlflowClient(uri).download_artifacts(run.info.run_id, "eval/episodes.csv", str(tmp_path))
-    pd.testing.assert_frame_equal(df, pd.read_csv(logged))
+    pd.testing.assert_frame_equal(df, pd.read_csv(logged, float_precision="round_trip"))
     assert not HydraConfig.initialized() and mlflow.active_run() is None
 
 

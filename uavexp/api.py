@@ -113,7 +113,8 @@ def _run(job: Callable[[DictConfig], cli.JobResult], overrides: list[str], out_d
         except BaseException:
             tracking.end_run("FAILED")
             raise
-    records = pd.read_csv(result.out_dir / "eval" / "episodes.csv")
+    # round_trip: the floats as written (pandas 2's default parser can differ in the last bit)
+    records = pd.read_csv(result.out_dir / "eval" / "episodes.csv", float_precision="round_trip")
     records.attrs.update(
         run_id=result.run_id,
         tracking_uri=result.tracking_uri,
