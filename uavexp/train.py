@@ -73,18 +73,27 @@ class Checkpoint(BaseCallback):
 
 
 class ValidationRates(BaseCallback):
-    """Logs the outcome rates ``val/<outcome>_rate`` of ``train.eval_episodes`` validation worlds (seeds after
-    the test protocol's, apart from train and test) at ``world.n_obstacles``, on each call of its ``on_step``."""
+    """On each call of its ``on_step``: the outcome rates of ``train.eval_episodes`` validation worlds (seeds
+    after the test protocol's, apart from train and test) for each of ``eval.obstacles``, as
+    ``val/obstacles_{N}/{outcome}_rate``, and at ``world.n_obstacles`` as ``val/{outcome}_rate``; the
+    learning curves of the report (:func:`uavexp.figures.learning_curves`) read them."""
 
     def __init__(self, cfg: ExperimentConfig) -> None:
         super().__init__()
         self.cfg = cfg
         e = cfg.eval
         self.seeds = range(e.seed + e.episodes, e.seed + e.episodes + cfg.train.eval_episodes)
+        self.counts = sorted({*e.obstacles, cfg.world.n_obstacles})
 
     def _on_step(self) -> bool:
-        df = run_episodes(self.model, self.cfg.sim(), self.cfg.world.n_obstacles, self.seeds)
-        rates = {f"val/{o}_rate": float((df["outcome"] == o).mean()) for o in OUTCOME_NAMES}
+        rates: dict[str, float] = {}
+        for n in self.counts:
+            df = run_episodes(self.model, self.cfg.sim(), n, self.seeds)
+            of_n = {o: float((df["outcome"] == o).mean()) for o in OUTCOME_NAMES}
+            if n in self.cfg.eval.obstacles:
+                rates.update({f"val/obstacles_{n}/{o}_rate": r for o, r in of_n.items()})
+            if n == self.cfg.world.n_obstacles:
+                rates.update({f"val/{o}_rate": r for o, r in of_n.items()})
         tracking.log_metrics(rates, step=self.model.num_timesteps)
         return True
 

@@ -246,6 +246,11 @@ def search_runs(client: MlflowClient, experiment: str, filter_string: str = "") 
     return [_record(r) for r in runs]
 
 
+def metric_history(client: MlflowClient, run_id: str, key: str) -> list[tuple[int, float]]:
+    """Every logged value of metric ``key`` of run ``run_id`` as ``(step, value)``, by step."""
+    return sorted((int(m.step), float(m.value)) for m in client.get_metric_history(run_id, key))
+
+
 def download(client: MlflowClient, run_id: str, artifact_path: str, dst: str | Path) -> Path:
     """Download artifact ``artifact_path`` of run ``run_id`` into directory ``dst``; its local path.
 
