@@ -160,13 +160,14 @@ def test_multirun_with_joblib_gives_one_parent_and_two_children(tmp_path):
     # The parent carries the comparison of its jobs: uavexp-report's table as its description, files as artifacts.
     note = parents[0].data.tags["mlflow.note.content"]
     assert "| swept | obstacles | seeds | completion %" in note and "finished jobs of this sweep (2 runs)" in note
-    assert [line.split(" | ")[1:3] for line in note.splitlines() if line.startswith("| defaults |")] == [
+    table = [line for line in note.splitlines() if line.startswith("| defaults |") and line.count("|") > 8]
+    assert [line.split(" | ")[1:3] for line in table] == [
         ["0", "2"],
         ["5", "2"],
         ["10", "2"],
     ]  # the shared overrides said once: one group of two seeds per obstacle count
     client = MlflowClient(uri)
-    assert {a.path for a in client.list_artifacts(parents[0].info.run_id, "report")} == {
+    assert {a.path for a in client.list_artifacts(parents[0].info.run_id, "report")} >= {
         "report/report.md",
         "report/report.csv",
         "report/runs.csv",

@@ -138,3 +138,40 @@ def replay(policy, config, n_obstacles: int, seed: int, deterministic: bool = Tr
     """Fly episode ``seed`` again in a single world: (sim, (T, 3) path, title) for :func:`trajectories`."""
     f = fly(policy, config, n_obstacles, seed, deterministic)
     return f.sim, f.path, f.title
+
+
+def learning_curves(curves: dict[str, dict[str, list[list[tuple[int, float]]]]]) -> Figure:
+    """Learning curves, one panel per metric: per group the mean across its seeds against env steps, with a
+    band of the 95% Student-t interval across seeds (none for one seed).
+
+    :param curves: metric title -> group -> one ``(step, value)`` history per seed.
+    """
+    from scipy.stats import t as student
+
+    fig = _figure(4.2 * max(1, len(curves)), 3.8)
+    for k, (title, groups) in enumerate(curves.items()):
+        ax = fig.add_subplot(1, max(1, len(curves)), k + 1)
+        for group, runs in groups.items():
+            steps = sorted({s for run in runs for s, _ in run})
+            if not steps:
+                continue
+            table = np.full((len(runs), len(steps)), np.nan)
+            index = {s: i for i, s in enumerate(steps)}
+            for r, run in enumerate(runs):
+                for s, v in run:
+                    table[r, index[s]] = v
+            n = np.sum(~np.isnan(table), axis=0)
+            mean = np.nanmean(table, axis=0)
+            ax.plot(steps, mean, lw=1.3, label=group)
+            if len(runs) > 1:
+                sd = np.nanstd(table, axis=0, ddof=1)
+                quantile = np.where(n > 1, student.ppf(0.975, np.maximum(n - 1, 1)), np.nan)
+                half = quantile * sd / np.sqrt(np.maximum(n, 1))
+                ax.fill_between(steps, mean - half, mean + half, alpha=0.2)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        if k == 0:
+            ax.legend(fontsize=6, loc="best")
+    fig.tight_layout()
+    return fig

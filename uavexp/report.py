@@ -5,7 +5,9 @@ overrides of a run, less its seed and bookkeeping (e.g. ``reward=shaped``;
 ``defaults`` when there are none). For each group and obstacle
 count: the mean rate across seeds with a 95% Student-t interval across seeds,
 or, for a single seed, the run's own Wilson interval; the paper's Table II
-beside it. Writes ``report.md``, ``report.csv`` and ``completion.png``.
+beside it; rliable's aggregate statistics across seeds and obstacle counts (IQM, probability of improvement
+over ``shaped_charge`` and ``paper``, performance profiles) and the learning curves. Writes ``report.md``,
+``report.csv``, ``completion.png``, ``aggregate.csv``, ``improvement.csv``, ``profile.png``, ``curves.png``.
 
 Example:
     uavexp-report experiment=reward_ablation
@@ -237,6 +239,50 @@ def completion_figure(table: pd.DataFrame) -> Figure:
     return fig
 
 
+#: The variants that every other is compared with (probability of improvement), where a sweep has them.
+REFERENCES = ("shaped_charge", "paper")
+
+
+def aggregate_section(runs: pd.DataFrame, out: Path) -> str:
+    """rliable's aggregate statistics of the groups (:mod:`uavexp.aggregate`): ``aggregate.csv``,
+    ``improvement.csv`` and ``profile.png`` in ``out``; their markdown."""
+    from uavexp import aggregate
+
+    grouped = with_groups(runs)
+    scores = aggregate.score_matrices(grouped, obstacle_counts(runs), grouped["group"])
+    if not scores:
+        return ""
+    iqm = aggregate.iqm_table(scores)
+    poi = [aggregate.improvement(scores, aggregate.references(list(scores), r, "reward")) for r in REFERENCES]
+    iqm.to_csv(out / "aggregate.csv", index=False)
+    pd.concat(poi, ignore_index=True).to_csv(out / "improvement.csv", index=False)
+    aggregate.profile_figure(scores).savefig(out / "profile.png")
+    return aggregate.to_markdown(iqm, poi) + "\nPerformance profiles:\n\n![performance profiles](profile.png)\n"
+
+
+def curves_section(runs: pd.DataFrame, out: Path, client: tracking.Client) -> str:
+    """Learning curves of the groups (:func:`uavexp.figures.learning_curves`): training return and validation
+    completion per obstacle count against env steps, a band across seeds; ``curves.png`` in ``out``."""
+    from uavexp.figures import learning_curves
+
+    keys = {"episode return (training worlds)": "rollout/ep_rew_mean"}
+    keys.update(
+        {f"validation completion, {n} obstacles": f"val/obstacles_{n}/success_rate" for n in obstacle_counts(runs)}
+    )
+    curves: dict[str, dict[str, list[list[tuple[int, float]]]]] = {title: {} for title in keys}
+    for group, g in with_groups(runs).groupby("group", sort=True):
+        for title, key in keys.items():
+            histories = [tracking.metric_history(client, run_id, key) for run_id in g["run_id"]]
+            if any(histories):
+                curves[title][str(group)] = [h for h in histories if h]
+    curves = {title: groups for title, groups in curves.items() if groups}
+    if not curves:
+        return ""
+    learning_curves(curves).savefig(out / "curves.png")
+    note = "Mean across seeds, band: 95% t-interval across seeds."
+    return f"## Learning curves\n\n{note}\n\n![learning curves](curves.png)\n"
+
+
 def write_report(
     runs: pd.DataFrame,
     out: Path,
@@ -245,11 +291,16 @@ def write_report(
     figures: bool = True,
     uri: str | None = None,
 ) -> str:
-    """Write ``report.md``, ``report.csv``, ``runs.csv`` and ``completion.png`` of ``runs`` into ``out``; the
-    markdown. With ``figures``, each group's figures are copied beside it from the runs' store ``uri``."""
+    """Write ``report.md``, ``report.csv``, ``runs.csv``, ``completion.png``, the aggregate statistics and the
+    learning curves of ``runs`` into ``out``; the markdown. With ``figures``, each group's figures are copied
+    beside it from the runs' store ``uri``."""
     table = build_table(runs)
     out.mkdir(parents=True, exist_ok=True)
-    markdown = to_markdown(table, experiment, source) + "\n" + runs_markdown(runs)
+    client = tracking.connect(uri)
+    markdown = to_markdown(table, experiment, source)
+    markdown += "\n" + aggregate_section(runs, out)
+    markdown += "\n" + curves_section(runs, out, client)
+    markdown += "\n" + runs_markdown(runs)
     if figures:
         markdown += "\n" + copy_figures(runs, out, uri)
     (out / "report.md").write_text(markdown)

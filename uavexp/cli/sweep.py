@@ -7,6 +7,8 @@ machine (basic, joblib), a Ray worker or a SLURM node alike.
 
 from __future__ import annotations
 
+import re
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -50,6 +52,8 @@ class SweepCallback(Callback):
             return
         try:
             self._compare(to_typed(config))
+        except Exception as e:  # the jobs are done and tracked: a failed comparison does not fail the sweep
+            print(f"note: sweep run {self.parent.run_id}: no comparison ({type(e).__name__}: {e})", file=sys.stderr)
         finally:
             self.parent.end("FINISHED")
 
@@ -75,7 +79,9 @@ class SweepCallback(Callback):
             + (f"; every job ran with `{shared}`." if shared else ".")
         )
         with tempfile.TemporaryDirectory() as tmp:
-            markdown = report.write_report(runs, Path(tmp), cfg.tracking.experiment, source, figures=False)
+            markdown = report.write_report(
+                runs, Path(tmp), cfg.tracking.experiment, source, figures=False, uri=cfg.tracking.uri
+            )
             for path in sorted(Path(tmp).iterdir()):
                 self.parent.log_artifact(path, "report")
         self.parent.set_tag(tracking.NOTE_TAG, _fit_note(markdown))
@@ -89,7 +95,9 @@ _NOTE_LIMIT = 7800
 
 
 def _fit_note(markdown: str) -> str:
-    """``markdown`` as a run description: cut at a section if too long (the whole is in ``report/report.md``)."""
+    """``markdown`` as a run description: images named as the artifacts they are (a description cannot show
+    them), cut at a section if too long (the whole is in ``report/report.md``)."""
+    markdown = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", r"(\1: the artifact `report/\2`)", markdown)
     if len(markdown) <= _NOTE_LIMIT:
         return markdown
     tail = "\n\n(Shortened: the whole comparison is the artifact `report/report.md`.)\n"

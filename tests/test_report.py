@@ -1,0 +1,72 @@
+"""A tiny two-variant sweep: its parent run carries the comparison, rliable's statistics and the learning
+curves; uavexp-report writes the same files."""
+
+from __future__ import annotations
+
+import pytest
+from mlflow.tracking import MlflowClient
+from runner_helpers import QUICK, run_cli, runs_of, uri_of
+
+from uavexp.figures import learning_curves
+
+pytest.importorskip("rliable")
+SWEEP = [
+    "-m",
+    "+experiment=reward_ablation",
+    *QUICK,
+    "train.timesteps=2048",
+    "train.eval_freq=1024",
+    "train.eval_episodes=6",
+    "eval.episodes=6",
+    "eval.trajectories=0",
+    "render.episodes=0",
+    "reward=paper,shaped_charge",
+    "selector=planner",
+    "seed=0,1",
+]
+FILES = {"report.md", "report.csv", "runs.csv", "completion.png", "aggregate.csv", "improvement.csv", "profile.png"}
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sweep")
+    uri = uri_of(tmp)
+    proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={uri}"], tmp, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return tmp, uri
+
+
+@pytest.mark.slow
+def test_the_sweep_parent_carries_the_table_the_aggregate_statistics_and_the_curves(sweep):
+    _, uri = sweep
+    runs = runs_of(uri, "reward_ablation")
+    (parent,) = [r for r in runs if r.data.tags.get("uavexp.kind") == "sweep"]
+    assert len([r for r in runs if r.data.tags.get("uavexp.kind") == "train"]) == 4
+    note = parent.data.tags["mlflow.note.content"]
+    assert "## Aggregate statistics (rliable)" in note and "## Learning curves" in note
+    assert "| reward=paper | 2 | 3 |" in note  # the IQM row: 2 seeds x 3 obstacle counts
+    assert "| reward=paper | reward=shaped_charge |" in note  # probability of improvement over shaped_charge
+    files = {a.path.split("/")[-1] for a in MlflowClient(uri).list_artifacts(parent.info.run_id, "report")}
+    assert FILES | {"curves.png"} <= files
+    child = next(r for r in runs if r.data.tags.get("uavexp.kind") == "train")
+    history = MlflowClient(uri).get_metric_history(child.info.run_id, "val/obstacles_10/success_rate")
+    assert [m.step for m in history] == [1024, 2048]  # validation per obstacle count, every train.eval_freq
+
+
+@pytest.mark.slow
+def test_uavexp_report_writes_the_same_files(sweep, tmp_path):
+    _, uri = sweep
+    proc = run_cli("uavexp-report", ["experiment=reward_ablation", f"tracking.uri={uri}", f"out={tmp_path}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert FILES | {"curves.png"} <= {p.name for p in tmp_path.iterdir()}
+    assert "## Aggregate statistics (rliable)" in (tmp_path / "report.md").read_text()
+
+
+def test_the_curve_figure_has_a_panel_per_metric_and_a_band_across_seeds():
+    runs = [[(1, 0.2), (2, 0.5)], [(1, 0.4), (2, 0.7)]]
+    fig = learning_curves({"return": {"a": runs, "b": runs[:1]}, "completion, 5 obstacles": {"a": runs}})
+    assert [ax.get_title() for ax in fig.axes] == ["return", "completion, 5 obstacles"]
+    first = fig.axes[0]
+    assert [line.get_label() for line in first.lines] == ["a", "b"]
+    assert list(first.lines[0].get_ydata()) == pytest.approx([0.3, 0.6])  # the mean across seeds
+    assert len(first.collections) == 1  # one band: the group with two seeds

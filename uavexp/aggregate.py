@@ -1,0 +1,192 @@
+"""Aggregate statistics of runs across training seeds and obstacle counts, with rliable (Agarwal et al., 2021).
+
+A group's scores are a matrix: one row per training seed, one column per task (an obstacle count of the
+test protocol), each entry a run's completion rate there. rliable gives, with stratified-bootstrap 95%
+intervals (runs resampled within each task):
+
+- the interquartile mean (IQM) of a group's scores, the robust aggregate across seeds and tasks;
+- the probability of improvement P(X > Y) of a group over a reference, the chance that a run of X beats a
+  run of Y on a task, averaged over tasks; a difference is *resolved* when its interval excludes 0.5;
+- the performance profile: the share of a group's runs whose completion exceeds each threshold tau.
+
+Example:
+    >>> import numpy as np
+    >>> good, bad = np.full((3, 2), 0.9), np.full((3, 2), 0.5)
+    >>> table = iqm_table({"good": good, "bad": bad}, reps=200)
+    >>> table.set_index("group")["iqm"].round(2).to_dict()
+    {'good': 0.9, 'bad': 0.5}
+    >>> poi = improvement({"good": good, "bad": bad}, {"good": "bad"}, reps=200)
+    >>> poi[["group", "reference", "probability", "resolved"]].values.tolist()
+    [['good', 'bad', 1.0, True]]
+"""
+
+from __future__ import annotations
+
+import contextlib
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+#: Bootstrap resamples of every interval (rliable's default is 50,000; 2,000 keep a report within seconds).
+REPS = 2000
+#: The thresholds of the performance profile: completion from 0 to 1.
+TAUS = np.linspace(0.0, 1.0, 101)
+
+
+def score_matrices(runs: pd.DataFrame, counts: Sequence[int], groups: pd.Series) -> dict[str, np.ndarray]:
+    """Per group: the (seeds, tasks) matrix of completion rates, tasks the obstacle counts ``counts``.
+
+    :param runs: one row per run, with ``eval/obstacles_{N}/completion_rate`` columns.
+    :param groups: the group of each row of ``runs``.
+    """
+    columns = [f"eval/obstacles_{n}/completion_rate" for n in counts]
+    out: dict[str, np.ndarray] = {}
+    for group, rows in runs.assign(_group=groups.to_numpy()).groupby("_group", sort=True):
+        matrix = rows[columns].to_numpy(dtype=float)
+        out[str(group)] = matrix[~np.isnan(matrix).any(axis=1)]
+    return {g: m for g, m in out.items() if len(m)}
+
+
+def _rng(seed: int) -> np.random.RandomState:
+    return np.random.RandomState(seed)
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Without arch's notice (through rliable) that its ``random_state`` argument will change."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=FutureWarning, module=r"arch\.")
+        yield
+
+
+def iqm_table(scores: Mapping[str, np.ndarray], reps: int = REPS, seed: int = 0) -> pd.DataFrame:
+    """Per group: the IQM of its scores with a stratified-bootstrap 95% interval, and its runs and tasks."""
+    from rliable import library, metrics
+
+    with _quiet():
+        point, interval = library.get_interval_estimates(
+            dict(scores), lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps, random_state=_rng(seed)
+        )
+    rows = [
+        {
+            "group": g,
+            "runs": scores[g].shape[0],
+            "tasks": scores[g].shape[1],
+            "iqm": float(point[g][0]),
+            "iqm_lo": float(interval[g][0][0]),
+            "iqm_hi": float(interval[g][1][0]),
+        }
+        for g in scores
+    ]
+    return pd.DataFrame(rows).sort_values("iqm", ascending=False, kind="stable").reset_index(drop=True)
+
+
+def improvement(
+    scores: Mapping[str, np.ndarray], references: Mapping[str, str], reps: int = REPS, seed: int = 0
+) -> pd.DataFrame:
+    """P(group > reference) with a stratified-bootstrap 95% interval, for each ``group -> reference`` pair.
+
+    ``resolved`` says whether the interval excludes 0.5 (no difference).
+    """
+    from rliable import library, metrics
+
+    pairs = {f"{g}\t{r}": (scores[g], scores[r]) for g, r in references.items() if g in scores and r in scores}
+    if not pairs:
+        return pd.DataFrame(columns=["group", "reference", "probability", "lo", "hi", "resolved"])
+    with _quiet():
+        point, interval = library.get_interval_estimates(
+            pairs, metrics.probability_of_improvement, reps=reps, random_state=_rng(seed)
+        )
+    rows = []
+    for key in pairs:
+        g, r = key.split("\t")
+        lo, hi = (float(v) for v in np.ravel(interval[key]))
+        rows.append(
+            {
+                "group": g,
+                "reference": r,
+                "probability": float(np.ravel(point[key])[0]),
+                "lo": lo,
+                "hi": hi,
+                "resolved": bool(lo > 0.5 or hi < 0.5),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def references(groups: Sequence[str], reference: str, key: str = "reward") -> dict[str, str]:
+    """Each group's counterpart with ``key=reference`` in place of its own value, where one exists.
+
+    >>> references(["reward=paper selector=paper", "reward=shaped selector=paper"], "shaped")
+    {'reward=paper selector=paper': 'reward=shaped selector=paper'}
+    """
+
+    def swapped(group: str) -> str:
+        parts = group.split()
+        return " ".join(sorted(f"{key}={reference}" if p.startswith(f"{key}=") else p for p in parts))
+
+    known = set(groups)
+    out = {}
+    for g in groups:
+        other = swapped(g)
+        if other != " ".join(sorted(g.split())) and other in known:
+            out[g] = other
+    return out
+
+
+def profile_figure(scores: Mapping[str, np.ndarray], reps: int = REPS) -> Figure:
+    """Performance profiles: the share of runs x tasks whose completion exceeds tau, with 95% bands."""
+    from rliable import library
+
+    state = np.random.get_state()
+    np.random.seed(0)  # rliable's profile bootstrap draws from numpy's global generator: seeded, then restored
+    try:
+        with _quiet():
+            profiles, bands = library.create_performance_profile(dict(scores), TAUS, reps=reps)
+    finally:
+        np.random.set_state(state)
+    fig = Figure(figsize=(7, 4.5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for g in scores:
+        ax.plot(TAUS, profiles[g], label=g, lw=1.4)
+        ax.fill_between(TAUS, bands[g][0], bands[g][1], alpha=0.2)
+    ax.set_xlabel("completion threshold tau")
+    ax.set_ylabel("fraction of runs x obstacle counts > tau")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.legend(fontsize=6, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def to_markdown(iqm: pd.DataFrame, poi: Sequence[pd.DataFrame]) -> str:
+    """The aggregate statistics as a report section."""
+    lines = [
+        "## Aggregate statistics (rliable)",
+        "",
+        "Interquartile mean (IQM) of completion across training seeds and obstacle counts, with a",
+        "stratified-bootstrap 95% interval; the probability that a run of one variant completes more than a",
+        "run of the reference on the same obstacle count. A difference is resolved when that probability's",
+        "interval excludes 0.5.",
+        "",
+        "| group | runs | tasks | IQM completion % |",
+        "|---|---:|---:|---:|",
+    ]
+    for r in iqm.itertuples():
+        lines.append(
+            f"| {r.group} | {r.runs} | {r.tasks} | {100 * r.iqm:.1f} [{100 * r.iqm_lo:.1f}, {100 * r.iqm_hi:.1f}] |"
+        )
+    for table in poi:
+        if table.empty:
+            continue
+        lines += ["", f"Probability of improvement over `{table['reference'].iloc[0]}` and its counterparts:", ""]
+        lines += ["| group | reference | P(group > reference) | resolved |", "|---|---|---:|---|"]
+        for r in table.sort_values("probability", ascending=False).itertuples():
+            verdict = ("better" if r.lo > 0.5 else "worse") if r.resolved else "not resolved"
+            lines.append(f"| {r.group} | {r.reference} | {r.probability:.2f} [{r.lo:.2f}, {r.hi:.2f}] | {verdict} |")
+    return "\n".join(lines) + "\n"
