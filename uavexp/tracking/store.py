@@ -13,6 +13,7 @@ Example:
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import urllib.error
 import urllib.parse
@@ -217,8 +218,6 @@ def setup_dashboard(
 ) -> None:
     """Tag experiment ``exp_id`` so that the MLflow UI opens it on its runs table (the model-training view) with
     the completion columns of ``obstacles`` (see :func:`dashboard_url`), and describe it."""
-    import json
-
     columns = [f"metrics.`{completion_metric(n)}`" for n in obstacles]
     client.set_experiment_tag(exp_id, KIND_TAG, KIND)
     client.set_experiment_tag(exp_id, VIEW_TAG, json.dumps({"selectedColumns": columns}))
@@ -227,8 +226,6 @@ def setup_dashboard(
 
 def show_completion(client: MlflowClient, exp_id: str, obstacles: tuple[int, ...]) -> None:
     """Add the completion columns of ``obstacles`` to the runs table's view of experiment ``exp_id``."""
-    import json
-
     exp = client.get_experiment(exp_id)
     try:
         columns = list(json.loads(exp.tags.get(VIEW_TAG, "{}")).get("selectedColumns", []))
