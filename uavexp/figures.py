@@ -167,7 +167,10 @@ def learning_curves(curves: dict[str, dict[str, list[list[tuple[int, float]]]]])
                 sd = np.nanstd(table, axis=0, ddof=1)
                 quantile = np.where(n > 1, student.ppf(0.975, np.maximum(n - 1, 1)), np.nan)
                 half = quantile * sd / np.sqrt(np.maximum(n, 1))
-                ax.fill_between(steps, mean - half, mean + half, alpha=0.2)
+                low, high = mean - half, mean + half
+                if np.nanmin(table) >= 0 and np.nanmax(table) <= 1:  # a rate: its band stays in [0, 1]
+                    low, high = np.clip(low, 0, 1), np.clip(high, 0, 1)
+                ax.fill_between(steps, low, high, alpha=0.2)
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)

@@ -92,6 +92,23 @@ def group_of(overrides: str) -> str:
     return " ".join(kept) or "defaults"
 
 
+def shared_overrides(runs: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """``runs`` without the overrides that every run shares (they tell no group apart), and those overrides.
+
+    >>> runs = pd.DataFrame({"overrides": ["+experiment=x reward=a seed=0", "+experiment=x reward=b seed=1"]})
+    >>> stripped, shared = shared_overrides(runs)
+    >>> stripped["overrides"].tolist(), shared
+    (['reward=a seed=0', 'reward=b seed=1'], '+experiment=x')
+    """
+    jobs = [str(o or "").split() for o in runs.get("overrides", pd.Series([""] * len(runs)))]
+    kept = [set(group_of(" ".join(job)).split()) - {"defaults"} for job in jobs]
+    common = set.intersection(*kept) if kept else set()
+    if not common or len(runs) < 2:
+        return runs, ""
+    stripped = runs.assign(overrides=[" ".join(o for o in job if o not in common) for job in jobs])
+    return stripped, " ".join(sorted(common))
+
+
 def with_groups(runs: pd.DataFrame) -> pd.DataFrame:
     return runs.assign(group=[group_of(o) for o in runs.get("overrides", pd.Series([""] * len(runs)))])
 
@@ -125,7 +142,7 @@ def build_table(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def to_markdown(table: pd.DataFrame, experiment: str, source: str | None = None) -> str:
+def to_markdown(table: pd.DataFrame, experiment: str, source: str | None = None, shared: str = "") -> str:
     """The comparison table as markdown; ``source`` says where the runs came from (default: the experiment's
     finished training runs, as ``uavexp-report experiment=...`` reads them)."""
     source = source or (
@@ -163,7 +180,8 @@ def to_markdown(table: pd.DataFrame, experiment: str, source: str | None = None)
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "Commands (add `seed=S` per seed; `uavexp-train` is the main job):", ""]
     for group in dict.fromkeys(table["group"]):
-        lines.append(f"- `{group}`: `uavexp-train{'' if group == 'defaults' else ' ' + group}`")
+        command = " ".join(p for p in ("uavexp-train", shared, "" if group == "defaults" else group) if p)
+        lines.append(f"- `{group}`: `{command}`")
     return "\n".join(lines) + "\n"
 
 
@@ -294,11 +312,21 @@ def write_report(
     """Write ``report.md``, ``report.csv``, ``runs.csv``, ``completion.png``, the aggregate statistics and the
     learning curves of ``runs`` into ``out``; the markdown. With ``figures``, each group's figures are copied
     beside it from the runs' store ``uri``."""
+    runs, shared = shared_overrides(runs)
+    if shared:
+        source = (source or to_markdown(build_table(runs), experiment).splitlines()[2]) + (
+            f" Every run had the overrides `{shared}`; the groups are told apart by the rest."
+        )
     table = build_table(runs)
     out.mkdir(parents=True, exist_ok=True)
     client = tracking.connect(uri)
-    markdown = to_markdown(table, experiment, source)
-    markdown += "\n" + aggregate_section(runs, out)
+    # The ranking first: a run's description (a sweep's parent) holds 8000 characters.
+    markdown = to_markdown(table, experiment, source, shared).split("\n| swept |")[0].rstrip() + "\n\n"
+    markdown += aggregate_section(runs, out)
+    markdown += (
+        "\n## Completion and failure breakdown\n\n| swept |"
+        + to_markdown(table, experiment, source, shared).split("\n| swept |", 1)[1]
+    )
     markdown += "\n" + curves_section(runs, out, client)
     markdown += "\n" + runs_markdown(runs)
     if figures:

@@ -68,15 +68,9 @@ class SweepCallback(Callback):
             runs = report.load_runs(cfg.tracking.uri, cfg.tracking.experiment, parent=self.parent.run_id)
         except ValueError:  # no job finished: nothing to compare
             return
-        # What every job shares is said once; the rows are told apart by what they sweep.
-        overrides = [str(o).split() for o in runs["overrides"]]
-        common = set.intersection(*map(set, overrides))
-        runs = runs.assign(overrides=[" ".join(o for o in job if o not in common) for job in overrides])
-        shared = " ".join(o for o in overrides[0] if o in common and not o.startswith("seed="))
         source = (
             f"The finished jobs of this sweep ({len(runs)} runs), compared as "
-            f"`uavexp-report experiment={cfg.tracking.experiment}` compares the experiment's runs"
-            + (f"; every job ran with `{shared}`." if shared else ".")
+            f"`uavexp-report experiment={cfg.tracking.experiment}` compares the experiment's runs."
         )
         with tempfile.TemporaryDirectory() as tmp:
             markdown = report.write_report(
