@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -387,9 +387,9 @@ class BatchSim:
         )
 
     # ------------------------------------------------------------------- info
-    def batch_info(self, idx: np.ndarray | slice = slice(None)) -> dict[str, np.ndarray]:
-        """The ``info`` keys of the public contract (:data:`INFO_KEYS`) for worlds ``idx``, as arrays: what the
-        vector envs return, and :meth:`info` of one world."""
+    def batch_info(self, idx: np.ndarray | slice | int = slice(None)) -> dict[str, Any]:
+        """The ``info`` keys of the public contract (:data:`INFO_KEYS`) for worlds ``idx``, as arrays (numpy
+        scalars and a row for one world ``idx``): what the vector envs return, and :meth:`info` of one world."""
         return {
             "outcome": _OUTCOME_NAMES[self.outcome[idx]],
             "battery": self.battery_j[idx] / self.energy.capacity_j,
@@ -402,7 +402,7 @@ class BatchSim:
 
     def info(self, i: int | np.integer) -> dict:
         """The per-step ``info`` dict of world ``i`` (the public contract): :meth:`batch_info` as Python values."""
-        return {key: _python(value[0]) for key, value in self.batch_info(slice(int(i), int(i) + 1)).items()}
+        return {key: _python(value) for key, value in self.batch_info(int(i)).items()}
 
     def scenario(self, i: int) -> Scenario:
         """The current world ``i`` as a :class:`Scenario` (battery as it is now)."""
