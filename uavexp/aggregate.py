@@ -51,25 +51,27 @@ def score_matrices(runs: pd.DataFrame, counts: Sequence[int], groups: pd.Series)
     return {g: m for g, m in out.items() if len(m)}
 
 
-def _rng(seed: int) -> np.random.RandomState:
-    return np.random.RandomState(seed)
-
-
 @contextlib.contextmanager
-def _quiet() -> Iterator[None]:
-    """Without arch's notice (through rliable) that its ``random_state`` argument will change."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", category=FutureWarning, module=r"arch\.")
-        yield
+def _seeded(seed: int) -> Iterator[None]:
+    """rliable's bootstrap draws from numpy's global generator (whatever ``random_state`` it is given): seed
+    it for the duration, then restore it; without arch's notice that its ``random_state`` will change."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=FutureWarning, module=r"arch\.")
+            yield
+    finally:
+        np.random.set_state(state)
 
 
 def iqm_table(scores: Mapping[str, np.ndarray], reps: int = REPS, seed: int = 0) -> pd.DataFrame:
     """Per group: the IQM of its scores with a stratified-bootstrap 95% interval, and its runs and tasks."""
     from rliable import library, metrics
 
-    with _quiet():
+    with _seeded(seed):
         point, interval = library.get_interval_estimates(
-            dict(scores), lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps, random_state=_rng(seed)
+            dict(scores), lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps
         )
     rows = [
         {
@@ -97,10 +99,8 @@ def improvement(
     pairs = {f"{g}\t{r}": (scores[g], scores[r]) for g, r in references.items() if g in scores and r in scores}
     if not pairs:
         return pd.DataFrame(columns=["group", "reference", "probability", "lo", "hi", "resolved"])
-    with _quiet():
-        point, interval = library.get_interval_estimates(
-            pairs, metrics.probability_of_improvement, reps=reps, random_state=_rng(seed)
-        )
+    with _seeded(seed):
+        point, interval = library.get_interval_estimates(pairs, metrics.probability_of_improvement, reps=reps)
     rows = []
     for key in pairs:
         g, r = key.split("\t")
@@ -142,13 +142,8 @@ def profile_figure(scores: Mapping[str, np.ndarray], reps: int = REPS) -> Figure
     """Performance profiles: the share of runs x tasks whose completion exceeds tau, with 95% bands."""
     from rliable import library
 
-    state = np.random.get_state()
-    np.random.seed(0)  # rliable's profile bootstrap draws from numpy's global generator: seeded, then restored
-    try:
-        with _quiet():
-            profiles, bands = library.create_performance_profile(dict(scores), TAUS, reps=reps)
-    finally:
-        np.random.set_state(state)
+    with _seeded(0):
+        profiles, bands = library.create_performance_profile(dict(scores), TAUS, reps=reps)
     fig = Figure(figsize=(7, 4.5), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
