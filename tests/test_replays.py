@@ -15,7 +15,7 @@ from uavexp.cli import compose
 from uavexp.config import RenderConfig, to_typed
 from uavexp.evaluate import evaluate
 from uavexp.figures import fly
-from uavexp.replays import frame_steps, render_replays, select_episodes
+from uavexp.replays import MAX_FRAMES, frame_steps, render_replays, select_episodes
 
 torch.set_num_threads(1)
 
@@ -68,7 +68,7 @@ def test_selection_only_failures():
 def test_frames_are_subsampled_with_first_and_last():
     assert frame_steps(5).tolist() == [0, 1, 2, 3, 4, 5]
     steps = frame_steps(300)
-    assert len(steps) <= 40 and steps[0] == 0 and steps[-1] == 300
+    assert len(steps) == MAX_FRAMES and steps[0] == 0 and steps[-1] == 300
 
 
 @pytest.fixture(scope="module")

@@ -194,15 +194,32 @@ def evaluate(
     batch_size: int = 500,
     deterministic: bool = True,
     shortest_paths: bool = False,
+    workers: int = 1,
 ) -> pd.DataFrame:
-    """The paper's protocol: ``episodes`` episodes (seeds ``seed + k``) for each obstacle count."""
-    frames = [
-        run_episodes(
-            policy, config, n, range(seed, seed + episodes), batch_size, deterministic, shortest_paths=shortest_paths
-        )
-        for n in obstacles
-    ]
-    return pd.concat(frames, ignore_index=True)
+    """The paper's protocol: ``episodes`` episodes (seeds ``seed + k``) for each obstacle count.
+
+    With ``workers`` > 1 the episodes of each count are split into ``workers`` shards of consecutive seeds,
+    run on that many processes (:func:`uavexp.runtime.fork_map`): the same records, as each episode depends
+    on its seed only. A policy whose actions draw random numbers (``deterministic=False``, or a policy with
+    ``stochastic = True`` such as the random one) runs in one process: its draws depend on the batching.
+    """
+    from uavexp.runtime import fork_map
+
+    parts = workers if deterministic and not getattr(policy, "stochastic", False) else 1
+    seeds = range(seed, seed + episodes)
+    size = max(1, -(-episodes // parts))  # ceil: at most `parts` shards per count
+    shards = [(n, seeds[i : i + size]) for n in obstacles for i in range(0, episodes, size)]
+    # The workers take the shards with more obstacles (longer episodes) first, so that they finish together.
+    order = sorted(range(len(shards)), key=lambda k: -shards[k][0])
+    frames = fork_map(
+        lambda shard: run_episodes(
+            policy, config, shard[0], shard[1], batch_size, deterministic, shortest_paths=shortest_paths
+        ),
+        [shards[k] for k in order],
+        parts,
+    )
+    by_shard = dict(zip(order, frames))
+    return pd.concat([by_shard[k] for k in range(len(shards))], ignore_index=True)
 
 
 def spl(records: pd.DataFrame) -> float:

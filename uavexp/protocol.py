@@ -5,53 +5,130 @@
 from ``eval.seed``), the per-episode records (``eval/episodes.csv``), the
 breakdown with Wilson intervals (``eval/breakdown.csv`` and ``.md``, also the
 run's description in the MLflow UI), the ``eval/...`` metrics, trajectory
-figures and replays. It records through :mod:`uavexp.tracking` only.
+figures and replays. It is two steps: :func:`compute` (episodes, tables and
+files on local disk; no MLflow, so that it can run in a process of its own
+while the parent opens the store) and :func:`log` (the results to the active
+run, through :mod:`uavexp.tracking` only).
+
+Example (evaluated on 2 processes, the files under ``out``; nothing logged):
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from uavexp.agents import ClimbCruisePolicy
+    >>> from uavexp.config import EvalConfig, ExperimentConfig, RenderConfig
+    >>> cfg = ExperimentConfig(eval=EvalConfig(obstacles=[0], episodes=4, trajectories=0),
+    ...                        render=RenderConfig(episodes=0))
+    >>> out = compute(ClimbCruisePolicy(cfg.sim()), cfg, Path(tempfile.mkdtemp()), workers=2)
+    >>> out.summary["episodes"].tolist(), sorted(out.files)
+    ([4], ['eval'])
 """
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
-from uavexp import figures, replays, tracking
+from uavexp import tracking
 from uavexp.config import ExperimentConfig
 from uavexp.evaluate import Policy, evaluate, format_table, metrics, summarize
+from uavexp.runtime import fork_map
 
 
-def evaluate_and_log(model: Policy, cfg: ExperimentConfig, out_dir: Path, step: int | None = None) -> pd.DataFrame:
-    """The full evaluation, logged: metrics, records, breakdown table, trajectories, replays. Returns the summary."""
+@dataclass
+class Evaluation:
+    """What :func:`compute` produced: the records, their summary and table, the wall times, and the files
+    written, by the artifact folder they are logged under (``eval``, ``figures``, ``replays``)."""
+
+    records: pd.DataFrame
+    summary: pd.DataFrame
+    table: str
+    episodes: int
+    wall_time_s: float
+    replays_wall_time_s: float | None = None
+    files: dict[str, list[Path]] = field(default_factory=dict)
+
+
+def compute(model: Policy, cfg: ExperimentConfig, out_dir: Path, workers: int = 1) -> Evaluation:
+    """The episodes of ``cfg.eval``, the tables, the trajectory figure and the replays, written under
+    ``out_dir``; the episodes and the figures are spread over ``workers`` processes
+    (:func:`uavexp.runtime.fork_map`), with the same results as one."""
+    from uavexp import figures, replays  # matplotlib: imported by the process that draws, not by log()'s
+
     e = cfg.eval
     t0 = time.perf_counter()
     records = evaluate(
-        model, cfg.sim(), e.obstacles, e.episodes, e.seed, e.batch_size, e.deterministic, shortest_paths=e.spl
+        model,
+        cfg.sim(),
+        e.obstacles,
+        e.episodes,
+        e.seed,
+        e.batch_size,
+        e.deterministic,
+        shortest_paths=e.spl,
+        workers=workers,
     )
     wall = time.perf_counter() - t0
     summary = summarize(records)
     table = format_table(summary)
-    tracking.log_metrics({**metrics(summary), "eval/wall_time_s": wall}, step=step)
-    tracking.log_completion({int(r.obstacles): float(r.completion_rate) for r in summary.itertuples()})
     out_dir.mkdir(parents=True, exist_ok=True)
     records.to_csv(out_dir / "episodes.csv", index=False)
     summary.to_csv(out_dir / "breakdown.csv", index=False)
     (out_dir / "breakdown.md").write_text(table + "\n")
-    # The run page of the MLflow UI shows the description: the result without opening a file.
-    tracking.set_note(f"Evaluation ({e.episodes} episodes per obstacle count, Wilson 95%):\n\n{table}\n")
-    for name in ("episodes.csv", "breakdown.csv", "breakdown.md"):
-        tracking.log_artifact(out_dir / name, artifact_path="eval")
-    if e.trajectories:
-        picks = records.groupby("obstacles", sort=True).head(max(1, e.trajectories // len(e.obstacles) + 1))
-        picks = picks.head(e.trajectories)
-        eps = [
-            figures.replay(model, cfg.sim(), int(r.obstacles), int(r.episode_seed), e.deterministic)
-            for r in picks.itertuples()
-        ]
-        tracking.log_figure(figures.trajectories(eps), "figures/trajectories.png")
+    result = Evaluation(records, summary, table, e.episodes, wall)
+    result.files["eval"] = [out_dir / name for name in ("episodes.csv", "breakdown.csv", "breakdown.md")]
+    # The figures: the episodes flown again in one batch, then one job for the trajectories and one per
+    # replay, balanced over the workers.
     t0 = time.perf_counter()
-    files = replays.render_replays(model, cfg.sim(), records, cfg.render.episodes, out_dir / "replays", e.deterministic)
-    for path in files:
-        tracking.log_artifact(path, artifact_path="replays")
-    if files:
-        tracking.log_metrics({"eval/replays_wall_time_s": time.perf_counter() - t0})
-    return summary
+    traj = records.groupby("obstacles", sort=True).head(max(1, e.trajectories // len(e.obstacles) + 1))
+    traj = traj.head(e.trajectories)
+    picks = replays.select_episodes(records, cfg.render.episodes)
+    episodes = [(int(r.obstacles), int(r.episode_seed)) for frame in (traj, picks) for r in frame.itertuples()]
+    # One batch per obstacle count, the counts on the workers (the flights come back pickled: small).
+    counts = sorted({n for n, _ in episodes}, reverse=True)
+    groups = [[ep for ep in episodes if ep[0] == n] for n in counts]
+    flown = fork_map(lambda group: figures.fly_many(model, cfg.sim(), group, e.deterministic), groups, workers)
+    by_episode = {(f.n_obstacles, f.seed): f for group in flown for f in group}
+    flights = [by_episode[ep] for ep in episodes]
+    traj_flights, replay_flights = flights[: len(traj)], flights[len(traj) :]
+
+    def trajectories() -> list[Path]:
+        path = out_dir / "figures" / "trajectories.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        figures.trajectories([(f.sim, f.path, f.title) for f in traj_flights]).savefig(path)
+        return [path]
+
+    jobs: list[tuple[str, Callable[[], list[Path]]]] = [("figures", trajectories)] if traj_flights else []
+    jobs += [("replays", functools.partial(replays.write_replay, f, out_dir / "replays")) for f in replay_flights]
+    for (folder, _), paths in zip(jobs, fork_map(lambda job: job[1](), jobs, workers)):
+        result.files.setdefault(folder, []).extend(paths)
+    if replay_flights:
+        result.replays_wall_time_s = time.perf_counter() - t0
+    return result
+
+
+def log(result: Evaluation, step: int | None = None) -> None:
+    """Log ``result`` to the active run: the ``eval/...`` metrics, the completion chart's values, the
+    breakdown as the run's description, and every file under its folder."""
+    extra = {"eval/wall_time_s": result.wall_time_s}
+    tracking.log_metrics({**metrics(result.summary), **extra}, step=step)
+    tracking.log_completion({int(r.obstacles): float(r.completion_rate) for r in result.summary.itertuples()})
+    # The run page of the MLflow UI shows the description: the result without opening a file.
+    tracking.set_note(f"Evaluation ({result.episodes} episodes per obstacle count, Wilson 95%):\n\n{result.table}\n")
+    for folder, paths in result.files.items():
+        for path in paths:
+            tracking.log_artifact(path, artifact_path=folder)
+    if result.replays_wall_time_s is not None:
+        tracking.log_metrics({"eval/replays_wall_time_s": result.replays_wall_time_s})
+
+
+def evaluate_and_log(
+    model: Policy, cfg: ExperimentConfig, out_dir: Path, step: int | None = None, workers: int = 1
+) -> pd.DataFrame:
+    """The full evaluation (:func:`compute`), logged (:func:`log`). Returns the summary."""
+    result = compute(model, cfg, out_dir, workers)
+    log(result, step)
+    return result.summary

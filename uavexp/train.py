@@ -1,7 +1,7 @@
 """Training: config -> envs -> model -> learn (checkpoints, periodic evaluation) -> save -> evaluate.
 
 Everything is recorded in the active run through :mod:`uavexp.tracking`; the
-final evaluation is :func:`uavexp.protocol.evaluate_and_log`. SIGINT and
+final evaluation is :func:`uavexp.protocol.evaluate_and_log` (on the job's cores). SIGINT and
 SIGTERM stop training with a final checkpoint (the caller marks the run
 KILLED); a run can be resumed from its last checkpoint to the planned number
 of steps.
@@ -221,7 +221,7 @@ def train(
     if cfg.tracking.log_model:
         tracking.log_artifact(model_path, artifact_path="model")
         _log_policy_model(cfg, model_path)
-    summary = evaluate_and_log(model, cfg, out_dir / "eval")
+    summary = evaluate_and_log(model, cfg, out_dir / "eval", workers=threads)  # a process per core of the job
     env.close()
     return model, summary
 

@@ -28,6 +28,9 @@ UP, DOWN, FORWARD, BACKWARD, LEFT, RIGHT, HOVER = range(7)
 class RandomPolicy:
     """Uniformly random actions."""
 
+    #: Its actions draw random numbers: the evaluation runs it in one process (see ``uavexp.evaluate.evaluate``).
+    stochastic = True
+
     def __init__(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
 

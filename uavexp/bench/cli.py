@@ -51,8 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=200)
     protocol = sub.add_parser("protocol", help="the shipped policy on uavexp-eval's 3 x 1000 episodes: load, evaluate")
     protocol.add_argument(
-        "--command", action="store_true", help="also time the uavexp-eval command (a new process, an MLflow run)"
+        "--command", action="store_true", help="also time the uavexp-eval command against the imports (new processes)"
     )
+    protocol.add_argument("--repeats", type=int, default=5, help="turns of the --command timings (medians)")
     scale = sub.add_parser("scale", help="batched env steps/s against batch size and against obstacle count")
     scale.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 4, 16, 64, 256, 1024])
     scale.add_argument("--n-obstacles", type=int, default=5, help="obstacles of the batch-size table")

@@ -14,7 +14,7 @@ import dataclasses
 import os
 import sys
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -185,61 +185,90 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
 
 
 # --------------------------------------------------------------------------------------------- eval
-def run_eval_job(dcfg: DictConfig) -> JobResult:
-    """The job of ``uavexp-eval`` (in a Hydra job context): evaluate a model, a run or a baseline in an MLflow run."""
+def _eval_policy(cfg: ExperimentConfig, model_path: str | None, algo: str) -> tuple[Any, ExperimentConfig, str]:
+    """The policy that ``uavexp-eval`` evaluates, the config of the env it runs in, and its name in the run's
+    name: a baseline, a model file (``model_path``, of algorithm ``algo``), or the shipped policy."""
     from uavexp.agents import ClimbCruisePolicy, RandomPolicy
     from uavexp.agents.learned import load_model
     from uavexp.agents.oracle import OraclePolicy
     from uavexp.envs.sb3 import UAVNavVecEnv
-    from uavexp.protocol import evaluate_and_log
-    from uavexp.runtime import set_threads
+
+    if cfg.policy == "random":
+        return RandomPolicy(cfg.seed), cfg, "random"
+    if cfg.policy == "heuristic":
+        return ClimbCruisePolicy(cfg.sim()), cfg, "heuristic"
+    if cfg.policy == "oracle":
+        return OraclePolicy(), cfg, "oracle"
+    if model_path is not None:
+        space = UAVNavVecEnv(1, config=cfg.sim()).observation_space  # what the model must fit
+        source = f"run-{cfg.run[:8]}" if cfg.run else Path(model_path).stem
+        return load_model(model_path, algo=algo, observation_space=space, inference=True), cfg, source
+    # Nothing named: the policy shipped in the package, in the env it was trained for.
+    from uavexp.policies import load_policy
+
+    shipped = load_policy()
+    return shipped.model, cfg.in_env_of(shipped.config), "shipped"
+
+
+def run_eval_job(dcfg: DictConfig) -> JobResult:
+    """The job of ``uavexp-eval`` (in a Hydra job context): evaluate a model, a run or a baseline in an MLflow run.
+
+    With two or more cores for the job (:func:`uavexp.runtime.threads_for`), the policy is loaded and
+    evaluated in a forked process (:class:`uavexp.runtime.Ahead`) while this one imports MLflow; its
+    episodes and figures are spread over the job's cores. The run starts once the policy has loaded: a file
+    that is no model leaves no run.
+    """
+    from uavexp import protocol
+    from uavexp.runtime import Ahead, set_threads, threads_for
 
     cfg = with_job_threads(to_typed(dcfg))
-    set_threads(cfg.train.torch_threads, parallel_jobs())
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    workers = threads_for(cfg.train.torch_threads, parallel_jobs())  # the job's cores (its torch threads)
     tmp = tempfile.TemporaryDirectory()
-    source: str
-    policy: Any
-    client = None  # connected after a model file is checked, so a bad file leaves no trace in the store
-    if cfg.policy == "random":
-        policy, source = RandomPolicy(cfg.seed), "random"
-    elif cfg.policy == "heuristic":
-        policy, source = ClimbCruisePolicy(cfg.sim()), "heuristic"
-    elif cfg.policy == "oracle":
-        policy, source = OraclePolicy(), "oracle"
-    elif cfg.model is not None:
-        space = UAVNavVecEnv(1, config=cfg.sim()).observation_space  # what the model must fit
-        policy = load_model(cfg.model, algo=cfg.algo.name, observation_space=space, inference=True)
-        source = Path(cfg.model).stem
-    elif cfg.run is not None:
+    client = None
+    model_path: str | None = cfg.model
+    algo = cfg.algo.name
+    if cfg.policy is None and cfg.model is None and cfg.run is not None:
         client = tracking.connect(cfg.tracking.uri)
         try:
             tracking.get_run(client, cfg.run)
-            model_path = tracking.download(client, cfg.run, "model/model.zip", tmp.name)
+            model_path = str(tracking.download(client, cfg.run, "model/model.zip", tmp.name))
         except ValueError:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = _stored_config(client, cfg.run, "run")
-        cfg = cfg.in_env_of(stored)
-        assert cfg.run is not None  # in_env_of keeps it
-        space = UAVNavVecEnv(1, config=cfg.sim()).observation_space
-        policy = load_model(model_path, algo=stored.algo.name, observation_space=space, inference=True)
-        source = f"run-{cfg.run[:8]}"
-    else:
-        # Nothing named: the policy shipped in the package, in the env it was trained for.
-        from uavexp.policies import load_policy
+        cfg, algo = cfg.in_env_of(stored), stored.algo.name
 
-        shipped = load_policy()
-        cfg = cfg.in_env_of(shipped.config)
-        policy, source = shipped.model, "shipped"
-    if client is None:
-        client = tracking.connect(cfg.tracking.uri)
-    run_id = start_job_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
-    if cfg.run:
-        tracking.set_tags({"uavexp.evaluated_run": cfg.run})
-    summary = evaluate_and_log(policy, cfg, out_dir / "eval")
+    asked = cfg
+
+    def evaluation() -> Generator[tuple[ExperimentConfig, str], None, protocol.Evaluation]:
+        import uavexp.replays  # noqa: F401  (matplotlib, while this process's parent opens the store)
+
+        set_threads(asked.train.torch_threads, parallel_jobs())
+        policy, env_cfg, source = _eval_policy(asked, model_path, algo)
+        yield env_cfg, source
+        return protocol.compute(policy, env_cfg, out_dir / "eval", workers)
+
+    ahead = Ahead(evaluation, fork=workers > 1)
+    try:
+        if client is None and ahead.forked and cfg.policy is None and model_path is None:
+            client = tracking.connect(cfg.tracking.uri)  # the shipped policy: no input of the user's to refuse
+        elif client is None and ahead.forked:
+            tracking.warm_up(cfg.tracking.uri)  # MLflow's imports while the policy loads; the store untouched
+        cfg, source = ahead.next()
+        if client is None:  # connected after a model file is checked, so a bad file leaves no trace in the store
+            client = tracking.connect(cfg.tracking.uri)
+        run_id = start_job_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
+        if cfg.run:
+            tracking.set_tags({"uavexp.evaluated_run": cfg.run})
+        result = ahead.result()
+    finally:
+        ahead.close()
+    protocol.log(result)
     tracking.end_run("FINISHED")
     tmp.cleanup()
-    return JobResult(run_id, client.tracking_uri, out_dir, summary, tracking.get_run(client, run_id).experiment_id)
+    return JobResult(
+        run_id, client.tracking_uri, out_dir, result.summary, tracking.get_run(client, run_id).experiment_id
+    )
 
 
 # ------------------------------------------------------------------------------ the API's job context

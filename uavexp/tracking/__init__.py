@@ -51,6 +51,7 @@ from uavexp.tracking.store import (
     experiment_id,
     project_root,
     resolve_uri,
+    warm_up,
 )
 
 if TYPE_CHECKING:  # the store's client, for type hints elsewhere (MLflow is imported when a store is opened)
@@ -92,4 +93,5 @@ __all__ = [
     "set_tags",
     "start_run",
     "versions",
+    "warm_up",
 ]

@@ -101,6 +101,23 @@ def _check_sqlite_file(uri: str, db: Path) -> None:
         raise ValueError(f"invalid tracking.uri={uri!r}: {db} is not a SQLite database")
 
 
+def warm_up(uri: str | None) -> None:
+    """Import what :func:`connect` to ``uri`` needs (MLflow and its store's module, most of its time) without
+    touching the store: a caller can do it while another process checks its input, and connect only then.
+
+    Example:
+        >>> warm_up("sqlite:////tmp/never-created.db")
+        >>> import os; os.path.exists("/tmp/never-created.db")
+        False
+    """
+    import mlflow
+
+    if check_uri(uri).startswith(("http://", "https://")):
+        import mlflow.store.tracking.rest_store
+    else:
+        import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
+
+
 def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
     """Point MLflow at ``uri`` and check, in seconds, that the store is usable.
 
