@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -74,22 +75,38 @@ def free_port() -> int:
 
 
 class MlflowServer:
-    """A real ``mlflow server`` on 127.0.0.1 and a free port, in its own process group; its log in ``server.log``."""
+    """A real ``mlflow server`` on 127.0.0.1 and a free port, in its own process group; its log in ``server.log``.
+
+    :meth:`stop` takes the whole group down (the server runs its workers as children) and checks the port
+    closed; :meth:`start` brings it back on the same port and store.
+    """
 
     def __init__(self, tmp: Path, backend: str, artifacts: list[str]) -> None:
-        self.tmp, self.backend = tmp, backend
+        self.tmp, self.backend, self.artifacts = tmp, backend, artifacts
         self.url = f"http://127.0.0.1:{free_port()}"
-        port = self.url.rsplit(":", 1)[1]
-        cmd = [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", port, "--workers", "1"]
-        self.log = open(tmp / "server.log", "w")  # noqa: SIM115 (closed in stop(), after the server)
+        self.log = open(tmp / "server.log", "a")  # noqa: SIM115 (closed in stop(), after the server)
+        self.start()
+
+    @property
+    def port(self) -> int:
+        return int(self.url.rsplit(":", 1)[1])
+
+    def start(self) -> None:
+        if self.log.closed:
+            self.log = open(self.tmp / "server.log", "a")  # noqa: SIM115
+        cmd = [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(self.port), "--workers", "1"]
         self.process = subprocess.Popen(
-            [*cmd, "--backend-store-uri", backend, *artifacts],
-            cwd=tmp,
+            [*cmd, "--backend-store-uri", self.backend, *self.artifacts],
+            cwd=self.tmp,
             env=env(),
             stdout=self.log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
+
+    def port_open(self) -> bool:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            return s.connect_ex(("127.0.0.1", self.port)) == 0
 
     def log_tail(self) -> str:
         return (self.tmp / "server.log").read_text()[-3000:]
@@ -106,23 +123,35 @@ class MlflowServer:
             except OSError:
                 time.sleep(0.3)
 
-    def stop(self) -> None:
+    def stop(self, sig: int = signal.SIGTERM) -> None:
+        """Take the server down: its whole process group, until nothing listens on its port."""
         if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGTERM)  # the server and its workers: the group it leads
+            os.killpg(self.process.pid, sig)  # the server and its workers: the group it leads
             try:
                 self.process.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 os.killpg(self.process.pid, signal.SIGKILL)
                 self.process.wait(timeout=20)
+        t0 = time.time()
+        while self.port_open():  # workers of the group may outlive the leader for a moment
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.process.pid, signal.SIGKILL)
+            assert time.time() - t0 < 20, f"port {self.port} still open after the server's group was killed"
+            time.sleep(0.2)
         self.log.close()
+
+
+def proxied_server(tmp_path: Path) -> MlflowServer:
+    """A started server on a temporary SQLite file with proxied artifacts (uploaded through it)."""
+    return MlflowServer(
+        tmp_path, f"sqlite:///{tmp_path / 'server.db'}", ["--artifacts-destination", str(tmp_path / "server-artifacts")]
+    )
 
 
 @contextmanager
 def mlflow_server(tmp_path: Path) -> Iterator[tuple[str, str]]:
     """A healthy server on a temporary SQLite file with proxied artifacts (uploaded through it): (URL, backend URI)."""
-    server = MlflowServer(
-        tmp_path, f"sqlite:///{tmp_path / 'server.db'}", ["--artifacts-destination", str(tmp_path / "server-artifacts")]
-    )
+    server = proxied_server(tmp_path)
     try:
         server.wait_healthy()
         yield server.url, server.backend

@@ -1,4 +1,4 @@
-"""Four parallel training jobs (the joblib launcher) writing to one store: a SQLite file, then a local `mlflow server`.
+"""Eight parallel training jobs (the joblib launcher) writing to one store: a SQLite file, then a local `mlflow server`.
 
 Every job must end FINISHED with all its metrics and artifacts, and each run's
 artifacts must be its own (the seed in its stored config, metrics equal to its
@@ -18,7 +18,7 @@ from runner_helpers import QUICK, TRAIN_ARTIFACTS, artifact_paths, run_cli, runs
 
 from uavexp.agents.learned import load_model
 
-SEEDS = (0, 1, 2, 3)
+SEEDS = tuple(range(8))
 EPISODES = 4
 OBSTACLES = (0, 5, 10)
 TIMESTEPS = 512
@@ -32,7 +32,7 @@ SWEEP = [
     "eval.trajectories=0",
     f"seed={','.join(map(str, SEEDS))}",
     "hydra/launcher=joblib",
-    "hydra.launcher.n_jobs=4",
+    f"hydra.launcher.n_jobs={len(SEEDS)}",
 ]
 RATES = ("completion", "collision", "low_battery", "stuck")
 OUTCOME_OF = {"completion": "success", "collision": "collision", "low_battery": "low_battery", "stuck": "stuck"}
@@ -52,7 +52,7 @@ def _most_at_once(runs: list) -> int:
 
 
 def _check_sweep(uri: str, tmp: Path) -> list:
-    """The sweep in store ``uri`` is complete: one parent, four FINISHED children, nothing lost or mixed up."""
+    """The sweep in store ``uri`` is complete: one parent, eight FINISHED children, nothing lost or mixed up."""
     client = MlflowClient(uri)
     runs = runs_of(uri)
     parents = [r for r in runs if r.data.tags.get("uavexp.kind") == "sweep"]
@@ -99,9 +99,9 @@ def _check_sweep(uri: str, tmp: Path) -> list:
 
 
 @pytest.mark.slow
-def test_four_parallel_jobs_on_one_sqlite_store(tmp_path):
+def test_eight_parallel_jobs_on_one_sqlite_store(tmp_path):
     uri = uri_of(tmp_path)
-    proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={uri}"], tmp_path, timeout=240)
+    proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={uri}"], tmp_path, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     children = _check_sweep(uri, tmp_path)
     # artifacts beside the SQLite file, where the store says they are
@@ -109,11 +109,11 @@ def test_four_parallel_jobs_on_one_sqlite_store(tmp_path):
 
 
 @pytest.mark.slow
-def test_four_parallel_jobs_on_a_local_mlflow_server(tmp_path, mlflow_server):
+def test_eight_parallel_jobs_on_a_local_mlflow_server(tmp_path, mlflow_server):
     url, backend = mlflow_server
     work = tmp_path / "work"
     work.mkdir()
-    proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={url}"], work, timeout=240)
+    proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={url}"], work, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:] + (tmp_path / "server.log").read_text()[-2000:]
     children = _check_sweep(url, work)
     # everything went through the server: its database holds the runs, its artifact store the files

@@ -126,3 +126,34 @@ def test_ahead_close_stops_a_child_the_parent_gave_up_on():
     ahead.close()
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
+
+
+TORCH_AFTER_THREADS = """
+import torch
+from uavexp.runtime import Ahead, fork_map
+torch.set_num_threads(2)
+a = torch.randn(1500, 1500)
+for _ in range(3):
+    a = torch.linalg.qr(a @ a.T).Q  # OpenMP regions on two threads: the pool exists in this process
+def init(_=None):
+    w = torch.empty(256, 256)
+    torch.nn.init.orthogonal_(w)  # SB3's weight init, where a forked child hung
+    return float(w.sum())
+def lane():
+    yield init()
+    return torch.get_num_threads()
+ahead = Ahead(lane)
+ahead.next()
+assert ahead.result() == 1
+assert len(fork_map(init, list(range(4)), workers=2)) == 4
+print("ok")
+"""
+
+
+@forking
+def test_forked_workers_of_a_process_that_ran_torch_on_threads_do_not_hang(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", TORCH_AFTER_THREADS], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]

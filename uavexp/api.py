@@ -110,6 +110,9 @@ def _run(job: Callable[[DictConfig], cli.JobResult], overrides: list[str], out_d
         except KeyboardInterrupt:
             tracking.end_run("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
             raise
+        except tracking.TrackingUnavailable:
+            tracking.abandon_run("FAILED")  # the store is away: the end waits in the spool, for uavexp-sync
+            raise
         except BaseException:
             tracking.end_run("FAILED")
             raise

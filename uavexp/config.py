@@ -156,8 +156,14 @@ class TrackingConfig:
     parent_run: str | None = None
     #: The experiment's description in the MLflow UI (markdown), set when a run creates the experiment.
     description: str | None = None
+    #: Seconds a job waits out a tracking server that does not answer, its records kept on local disk.
+    outage_limit_s: float = 300.0
 
     def __post_init__(self) -> None:
+        if isinstance(self.outage_limit_s, bool) or not isinstance(self.outage_limit_s, (int, float)):
+            invalid("tracking.outage_limit_s", self.outage_limit_s, "expected seconds, a number > 0")
+        if not self.outage_limit_s > 0:
+            invalid("tracking.outage_limit_s", self.outage_limit_s, "expected seconds, a number > 0")
         if self.uri is not None:
             schemes = ("sqlite:///", "http://", "https://", "file:", "postgresql", "mysql", "databricks")
             if not isinstance(self.uri, str) or not self.uri.startswith(schemes):

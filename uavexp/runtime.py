@@ -87,6 +87,19 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
             signal.signal(sig, old)
 
 
+def _child_setup(parent: int) -> None:
+    """First thing in a forked worker: die with its parent, and one torch thread if torch is loaded.
+
+    One thread: a parent that ran torch on several threads forks its OpenMP pool's state but not its
+    threads, and a parallel region in the child would wait for them forever. The workers are the
+    parallelism (one per core); inside each, torch runs single-threaded.
+    """
+    _die_with_parent(parent)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
 def _die_with_parent(parent: int) -> None:
     """In a forked worker: be killed when the process that forked it dies (Linux's ``PR_SET_PDEATHSIG``), so
     that a parent killed outright leaves no worker computing for nobody."""
@@ -146,7 +159,7 @@ def fork_map(fn: Callable[[T], R], items: Sequence[T], workers: int) -> list[R]:
     parent = os.getpid()
 
     def child(send: Connection) -> None:
-        _die_with_parent(parent)
+        _child_setup(parent)
         try:
             send.send(work())
         except KeyboardInterrupt:  # the parent, in the same process group, was interrupted too: it reports
@@ -205,7 +218,7 @@ class Ahead(Generic[T]):
         parent = os.getpid()
 
         def child() -> None:
-            _die_with_parent(parent)
+            _child_setup(parent)
             g = gen()
             try:
                 while True:

@@ -229,13 +229,11 @@ def train(
 def _log_policy_model(cfg: ExperimentConfig, model_path: Path) -> None:
     """The trained policy as the run's MLflow model ``policy`` (:mod:`uavexp.tracking.models`), with a few
     observations of the test protocol's first worlds as its input example."""
-    from uavexp.tracking.models import log_policy_model
-
     env = UAVNavVecEnv(4, config=cfg.sim())
     env.seed(cfg.eval.seed)
     observations = env.reset()
     env.close()
-    log_policy_model(model_path, observations)
+    tracking.log_policy_model(model_path, observations)
 
 
 def _has_progress_bar() -> bool:

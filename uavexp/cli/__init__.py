@@ -1,4 +1,5 @@
-"""Command-line apps, and the one place that knows Hydra: ``uavexp-train``, ``uavexp-eval``, ``uavexp-report``.
+"""Command-line apps, and the one place that knows Hydra: ``uavexp-train``, ``uavexp-eval``, ``uavexp-report``,
+``uavexp-sync``.
 
 - :mod:`~uavexp.cli.compose`: the schemas registered with Hydra, composition, the command line's pre-check.
 - :mod:`~uavexp.cli.jobs`: the train and eval jobs in a Hydra job context (also the Python API's).
@@ -60,6 +61,7 @@ __all__ = [
     "run_eval_job",
     "run_train_job",
     "split_argv",
+    "sync_main",
     "train_main",
 ]
 
@@ -120,3 +122,28 @@ def report_main(argv: Sequence[str] | None = None) -> None:
     from uavexp.report import main
 
     sys.exit(main(sys.argv[1:] if argv is None else list(argv)))
+
+
+def sync_main(argv: Sequence[str] | None = None) -> None:
+    """The ``uavexp-sync`` command: deliver what a job kept on local disk while its tracking server was away.
+
+    Example:
+        uavexp-sync outputs/2026-12-17/10-00-00-cli/tracking-spool
+        uavexp-sync DIR --tracking-uri http://127.0.0.1:5000 --wait 120
+    """
+    import argparse
+
+    from uavexp import tracking
+
+    parser = argparse.ArgumentParser(
+        prog="uavexp-sync", description="Deliver the records a job kept while its tracking server was away."
+    )
+    parser.add_argument("folder", help="a job's tracking-spool folder (its failure message names it)")
+    parser.add_argument("--tracking-uri", default=None, help="the store to deliver to (default: the run's own)")
+    parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the store to answer")
+    args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    try:
+        run_id, n = tracking.sync(args.folder, args.tracking_uri, args.wait)
+    except (ValueError, tracking.TrackingUnavailable) as e:
+        die("uavexp-sync", one_line(e))
+    print(f"run {run_id}: {n} kept records delivered")

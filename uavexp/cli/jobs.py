@@ -101,12 +101,39 @@ def run_name(cfg: ExperimentConfig, prefix: str | None = None) -> str:
     return "-".join(str(p) for p in parts)
 
 
+def sweep_parent() -> str | None:
+    """The id of this job's sweep parent run (a ``-m`` multirun's job), else None."""
+    return os.environ.get(tracking.PARENT_ENV) if _multirun() else None
+
+
+def job_key(overrides: list[str]) -> str:
+    """What identifies a job within its sweep (tag ``uavexp.job_key``): its overrides, sorted, less ``resume=``.
+
+    Example:
+        >>> job_key(["seed=1", "resume=abc", "reward=shaped"])
+        'reward=shaped seed=1'
+    """
+    return " ".join(sorted(o for o in overrides if not o.lstrip("+~").startswith("resume=")))
+
+
+def spool_dir(out_dir: str | Path) -> Path:
+    """Where a job's records wait while its tracking server is away (:mod:`uavexp.tracking.spool`)."""
+    return Path(out_dir) / "tracking-spool"
+
+
+def job_connect(cfg: ExperimentConfig) -> Client:
+    """The job's store. A sweep's job waits up to ``tracking.outage_limit_s`` for a server that does not
+    answer (the sweep's driver reached it); a single job fails at once on a URI that answers nothing."""
+    return tracking.connect(cfg.tracking.uri, wait_s=cfg.tracking.outage_limit_s if sweep_parent() else 0.0)
+
+
 def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, name: str) -> str:
     """The job's run, active: the Hydra context as tags, the config as params and ``config.yaml``."""
     hc = HydraConfig.get()
-    parent = cfg.tracking.parent_run or (os.environ.get(tracking.PARENT_ENV) if _multirun() else None)
+    parent = cfg.tracking.parent_run or sweep_parent()
     tags = {
         "uavexp.overrides": " ".join(hc.overrides.task),
+        "uavexp.job_key": job_key(list(hc.overrides.task)),
         "uavexp.output_dir": hc.runtime.output_dir,
         **{f"uavexp.choice.{k}": str(v) for k, v in hc.runtime.choices.items() if not k.startswith("hydra")},
     }
@@ -121,6 +148,8 @@ def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind:
         parent=parent,
         activate=True,
         description=cfg.tracking.description,
+        spool_dir=spool_dir(hc.runtime.output_dir),
+        outage_limit_s=cfg.tracking.outage_limit_s,
     )
     return run.run_id
 
@@ -129,6 +158,12 @@ def guarded(prog: str, body: Callable[[], Any]) -> Any:
     """Run ``body``: user errors in one line (exit 2), interruption marks the run KILLED (exit 130)."""
     try:
         return body()
+    except tracking.TrackingUnavailable as e:
+        # The store is away: the run's end waits in its spool with the rest, for uavexp-sync.
+        run_id = tracking.abandon_run("FAILED")
+        then = f"; then continue it with: uavexp-train resume={run_id}" if prog == "uavexp-train" and run_id else ""
+        print(f"{prog}: {e}{then}", file=sys.stderr)
+        sys.exit(1)
     except (UserError, ValueError) as e:
         tracking.end_run("FAILED")
         die(prog, one_line(e))
@@ -156,14 +191,48 @@ def _stored_config(client: Client, run_id: str, key: str) -> ExperimentConfig:
         return load_typed(path)
 
 
+def _previous_job_run(client: Client, cfg: ExperimentConfig) -> tracking.RunRecord | None:
+    """This job's latest run under sweep ``cfg.resume`` (same :func:`job_key`), its dead runs marked FAILED
+    first; UserError if it is running in another process."""
+    key = job_key(list(HydraConfig.get().overrides.task))
+    runs = [
+        r
+        for r in tracking.search_runs(client, cfg.tracking.experiment, f"tags.uavexp.sweep_parent = '{cfg.resume}'")
+        if r.tags.get("uavexp.job_key") == key
+    ]
+    if not runs:
+        return None
+    tracking.mark_dead_runs_failed(client, runs[0].experiment_id)
+    latest = max((tracking.get_run(client, r.run_id) for r in runs), key=lambda r: r.start_time)
+    if latest.status == "RUNNING":
+        where = f"process {latest.tags.get('uavexp.pid', '?')} on {latest.tags.get('uavexp.host', '?')}"
+        raise UserError(f"invalid resume={cfg.resume!r}: job '{key}' is running in run {latest.run_id} ({where})")
+    return latest
+
+
+def _stored_summary(client: Client, run_id: str) -> pd.DataFrame:
+    """The evaluation breakdown (``eval/breakdown.csv``) of finished run ``run_id``."""
+    import pandas as pd
+
+    with tempfile.TemporaryDirectory() as tmp:
+        return pd.read_csv(tracking.download(client, run_id, "eval/breakdown.csv", tmp))
+
+
 # -------------------------------------------------------------------------------------------- train
 def run_train_job(dcfg: DictConfig) -> JobResult:
     """The job of ``uavexp-train`` (in a Hydra job context): train, evaluate and log in one MLflow run."""
     from uavexp.train import train
 
     cfg = with_job_threads(to_typed(dcfg))
-    client = tracking.connect(cfg.tracking.uri)
+    client = job_connect(cfg)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.resume and cfg.resume == sweep_parent():  # -m ... resume=<the sweep's parent>: this job's own run
+        previous = _previous_job_run(client, cfg)
+        if previous is not None and previous.status == "FINISHED":
+            print(f"uavexp-train: skipped, finished in run {previous.run_id} of sweep {cfg.resume}", file=sys.stderr)
+            summary = _stored_summary(client, previous.run_id)
+            return JobResult(previous.run_id, client.tracking_uri, out_dir, summary, previous.experiment_id)
+        cfg = dataclasses.replace(cfg, resume=None if previous is None else previous.run_id)
     if cfg.resume:
         try:
             tracking.get_run(client, cfg.resume)
@@ -176,7 +245,13 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
             )
         )
         assert cfg.resume is not None  # kept by the replace above
-        run_id = tracking.resume_run(client, cfg.resume, {"uavexp.resumed_in": str(out_dir)}).run_id
+        run_id = tracking.resume_run(
+            client,
+            cfg.resume,
+            {"uavexp.resumed_in": str(out_dir)},
+            spool_dir=spool_dir(out_dir),
+            outage_limit_s=cfg.tracking.outage_limit_s,
+        ).run_id
     else:
         run_id = start_job_run(client, cfg, dcfg, "train", run_name(cfg))
     _, summary = train(cfg, out_dir, client, resume=cfg.resume, parallel_jobs=parallel_jobs())
@@ -229,7 +304,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     model_path: str | None = cfg.model
     algo = cfg.algo.name
     if cfg.policy is None and cfg.model is None and cfg.run is not None:
-        client = tracking.connect(cfg.tracking.uri)
+        client = job_connect(cfg)
         try:
             tracking.get_run(client, cfg.run)
             model_path = str(tracking.download(client, cfg.run, "model/model.zip", tmp.name))
@@ -243,7 +318,8 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     def evaluation() -> Generator[tuple[ExperimentConfig, str], None, protocol.Evaluation]:
         import uavexp.replays  # noqa: F401  (matplotlib, while this process's parent opens the store)
 
-        set_threads(asked.train.torch_threads, parallel_jobs())
+        # Forked, it runs torch on one thread (uavexp.runtime._child_setup): the job's cores are its workers.
+        set_threads(asked.train.torch_threads if workers <= 1 else 1, parallel_jobs())
         policy, env_cfg, source = _eval_policy(asked, model_path, algo)
         yield env_cfg, source
         return protocol.compute(policy, env_cfg, out_dir / "eval", workers)
@@ -251,12 +327,12 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     ahead = Ahead(evaluation, fork=workers > 1)
     try:
         if client is None and ahead.forked and cfg.policy is None and model_path is None:
-            client = tracking.connect(cfg.tracking.uri)  # the shipped policy: no input of the user's to refuse
+            client = job_connect(cfg)  # the shipped policy: no input of the user's to refuse
         elif client is None and ahead.forked:
             tracking.warm_up(cfg.tracking.uri)  # MLflow's imports while the policy loads; the store untouched
         cfg, source = ahead.next()
         if client is None:  # connected after a model file is checked, so a bad file leaves no trace in the store
-            client = tracking.connect(cfg.tracking.uri)
+            client = job_connect(cfg)
         run_id = start_job_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
         if cfg.run:
             tracking.set_tags({"uavexp.evaluated_run": cfg.run})

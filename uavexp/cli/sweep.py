@@ -7,6 +7,7 @@ machine (basic, joblib), a Ray worker or a SLURM node alike.
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 import tempfile
@@ -32,17 +33,22 @@ class SweepCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         cfg = to_typed(config)
         client = tracking.connect(cfg.tracking.uri)
-        self.parent = tracking.start_run(
-            client,
-            cfg.tracking.experiment,
-            f"sweep-{Path(str(config.hydra.sweep.dir)).name}",
-            "sweep",
-            tags={
-                "uavexp.overrides": " ".join(config.hydra.overrides.task),
-                "uavexp.sweep_dir": str(config.hydra.sweep.dir),
-            },
-            description=cfg.tracking.description,
-        )
+        overrides = list(config.hydra.overrides.task)
+        if cfg.resume:
+            self.parent = _resumed_parent(client, cfg.resume, cfg.tracking.experiment, overrides)
+        else:
+            self.parent = tracking.start_run(
+                client,
+                cfg.tracking.experiment,
+                f"sweep-{Path(str(config.hydra.sweep.dir)).name}",
+                "sweep",
+                tags={
+                    "uavexp.overrides": " ".join(overrides),
+                    "uavexp.overrides_json": json.dumps(overrides),
+                    "uavexp.sweep_dir": str(config.hydra.sweep.dir),
+                },
+                description=cfg.tracking.description,
+            )
         # Every job's config is composed from these overrides (Hydra's load_sweep_config).
         with read_write(config.hydra.overrides):
             config.hydra.overrides.hydra.append(f"++hydra.job.env_set.{tracking.PARENT_ENV}={self.parent.run_id}")
@@ -50,8 +56,11 @@ class SweepCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if self.parent is None:
             return
+        cfg = to_typed(config)
         try:
-            self._compare(to_typed(config))
+            # A server away at the sweep's end is waited for, as its jobs wait (tracking.outage_limit_s).
+            tracking.connect(cfg.tracking.uri, wait_s=cfg.tracking.outage_limit_s)
+            self._compare(cfg)
         except Exception as e:  # the jobs are done and tracked: a failed comparison does not fail the sweep
             print(f"note: sweep run {self.parent.run_id}: no comparison ({type(e).__name__}: {e})", file=sys.stderr)
         finally:
@@ -82,6 +91,45 @@ class SweepCallback(Callback):
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         pass
+
+
+def _resumed_parent(client: tracking.Client, run_id: str, experiment: str, overrides: list[str]) -> tracking.Run:
+    """Sweep ``run_id`` made RUNNING again under this driver, for ``uavexp-train -m ... resume=<run_id>``; the
+    command line's error (exit 2) if it is no sweep's parent, another driver runs it, or the overrides differ."""
+    from uavexp.cli.compose import die
+    from uavexp.cli.jobs import job_key
+
+    try:
+        record = tracking.get_run(client, run_id)
+    except ValueError:
+        die("uavexp-train", f"invalid resume={run_id!r}: no such run in {client.tracking_uri}")
+    kind = record.tags.get("uavexp.kind")
+    if kind != "sweep":
+        die(
+            "uavexp-train",
+            f"invalid resume={run_id!r}: run {run_id} is a {kind or 'foreign'} run, not a sweep's parent "
+            "(resume a single run without -m)",
+        )
+    tracking.mark_dead_runs_failed(client, record.experiment_id)  # the killed driver's parent and jobs
+    record = tracking.get_run(client, run_id)
+    if record.status == "RUNNING":
+        die("uavexp-train", f"invalid resume={run_id!r}: the sweep is still running ({_process(record)})")
+    stored = record.tags.get("uavexp.overrides_json")
+    before = json.loads(stored) if stored else record.tags.get("uavexp.overrides", "").split()
+    if job_key(before) != job_key(overrides):
+        die(
+            "uavexp-train",
+            f"invalid resume={run_id!r}: the sweep ran with the overrides '{job_key(before)}', this command has "
+            f"'{job_key(overrides)}'; give the same ones",
+        )
+    client.update_run(run_id, status="RUNNING")
+    for key, value in tracking.process_tags().items():  # this driver's, for dead-run detection
+        client.set_tag(run_id, key, value)
+    return tracking.Run(client, run_id)
+
+
+def _process(record: tracking.RunRecord) -> str:
+    return f"process {record.tags.get('uavexp.pid', '?')} on {record.tags.get('uavexp.host', '?')}"
 
 
 #: MLflow keeps tag values of up to 8000 characters.

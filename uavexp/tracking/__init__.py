@@ -24,6 +24,7 @@ from uavexp.tracking.provenance import flatten, git_commit, machine, process_tag
 from uavexp.tracking.runs import (
     Run,
     RunRecord,
+    abandon_run,
     active_run_id,
     download,
     end_run,
@@ -33,13 +34,17 @@ from uavexp.tracking.runs import (
     log_figure,
     log_metrics,
     log_params,
+    log_policy_model,
     metric_history,
     resume_run,
     search_runs,
     set_note,
     set_tags,
+    spool_dir,
     start_run,
+    sync,
 )
+from uavexp.tracking.spool import TrackingUnavailable
 from uavexp.tracking.store import (
     NOTE_TAG,
     PARENT_ENV,
@@ -63,6 +68,8 @@ __all__ = [
     "Client",
     "Run",
     "RunRecord",
+    "TrackingUnavailable",
+    "abandon_run",
     "active_run_id",
     "check_uri",
     "completion_metric",
@@ -80,6 +87,7 @@ __all__ = [
     "log_figure",
     "log_metrics",
     "log_params",
+    "log_policy_model",
     "machine",
     "mark_dead_runs_failed",
     "metric_history",
@@ -91,7 +99,9 @@ __all__ = [
     "search_runs",
     "set_note",
     "set_tags",
+    "spool_dir",
     "start_run",
+    "sync",
     "versions",
     "warm_up",
 ]

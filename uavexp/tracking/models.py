@@ -1,6 +1,6 @@
 """A trained policy as an MLflow model: a pyfunc that maps a batch of observations to actions.
 
-Every training run logs its policy this way (``tracking.log_model``), beside the SB3 zip
+Every training run logs its policy this way (``tracking.log_policy_model``), beside the SB3 zip
 ``model/model.zip``. The model then appears under the experiment's Models in the MLflow UI, can be
 registered, and loads without knowing SB3::
 
@@ -56,16 +56,23 @@ set_model(PolicyModel())
 """
 
 
-def log_policy_model(model_zip: str | Path, observations: np.ndarray) -> str:
-    """Log the SB3 zip ``model_zip`` to the active run as the pyfunc model ``policy``; its model URI.
-
-    :param observations: a small batch of observations: the input example, from which MLflow infers the
-        signature by running the model once.
-    """
+def deliver_model(client: Any, run_id: str, op: dict[str, Any]) -> None:
+    """Log the model of operation ``op`` to run ``run_id`` (the spool's handler of ``model`` operations); not
+    again if an earlier try may have reached the store and the run has its model already."""
     import logging
     import tempfile
     from importlib import metadata
 
+    from mlflow.models import Model
+
+    exp_id = client.get_run(run_id).info.experiment_id
+    # Model.log creates the model in MLflow's current store and experiment: the run's.
+    mlflow.set_tracking_uri(client.tracking_uri)
+    mlflow.set_experiment(experiment_id=exp_id)
+    if op.get("uncertain"):
+        found = client.search_logged_models(experiment_ids=[exp_id], filter_string=f"source_run_id = '{run_id}'")
+        if any(m.name == MODEL_NAME for m in found):
+            return
     with tempfile.TemporaryDirectory() as tmp:
         code = Path(tmp) / "policy_model.py"
         code.write_text(_MODEL_CODE)
@@ -73,14 +80,16 @@ def log_policy_model(model_zip: str | Path, observations: np.ndarray) -> str:
         level = quiet.level
         quiet.setLevel(logging.WARNING)  # not the note that the signature is inferred from the example
         try:
-            info = mlflow.pyfunc.log_model(
+            Model.log(
+                None,  # the artifact path: MLflow 3 names a model by ``name``
                 name=MODEL_NAME,
+                flavor=mlflow.pyfunc,
+                run_id=run_id,
                 python_model=str(code),
-                artifacts={"sb3_zip": str(model_zip)},
-                input_example=np.asarray(observations, dtype=np.float32),
+                artifacts={"sb3_zip": op["zip"]},
+                input_example=np.load(op["observations"]),
                 # The package (and through it SB3 and torch) is what loading needs; nothing is inferred.
                 pip_requirements=[f"uavexp=={metadata.version('uavexp')}"],
             )
         finally:
             quiet.setLevel(level)
-    return str(info.model_uri)

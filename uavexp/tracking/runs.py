@@ -23,6 +23,7 @@ Example:
 from __future__ import annotations
 
 import sys
+import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 from uavexp.tracking.dead import mark_dead_runs_failed
 from uavexp.tracking.provenance import process_tags, provenance_tags
+from uavexp.tracking.spool import DEFAULT_LIMIT_S, Spool, batch_op, metrics_op, read_meta
 from uavexp.tracking.store import NOTE_TAG, completion_metric, experiment_id, show_completion
 
 if TYPE_CHECKING:
@@ -51,6 +53,8 @@ class RunRecord:
     tags: dict[str, str]
     params: dict[str, str]
     metrics: dict[str, float]
+    #: When it started, in ms since the epoch (MLflow's ``start_time``).
+    start_time: int = 0
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,8 @@ def start_run(
     parent: str | None = None,
     activate: bool = False,
     description: str | None = None,
+    spool_dir: Path | None = None,
+    outage_limit_s: float | None = None,
 ) -> Run:
     """Create a run in ``experiment`` (created if missing) with the framework's tags, params and text artifacts.
 
@@ -100,7 +106,9 @@ def start_run(
     :param params: logged as MLflow params, values as strings.
     :param texts: artifact path -> text, e.g. ``{"config.yaml": ...}``.
     :param parent: the parent run's id (a sweep's jobs, a study's trials).
-    :param activate: make it MLflow's active run, which the ``log_*`` functions write to.
+    :param activate: make it this process's active run, which the ``log_*`` functions write to, through a
+        :class:`~uavexp.tracking.spool.Spool` in ``spool_dir`` (a temporary folder if None) that keeps what
+        the store cannot receive for up to ``outage_limit_s`` seconds (5 minutes if None).
     :param description: the experiment's description, when this run creates it.
     """
     exp_id = experiment_id(client, experiment, description)
@@ -115,13 +123,14 @@ def start_run(
         all_tags["mlflow.parentRunId"] = parent
         all_tags["uavexp.sweep_parent"] = parent
     all_tags.update(tags or {})
-    if activate:
-        import mlflow
-
-        run_id = mlflow.start_run(experiment_id=exp_id, run_name=name, tags=all_tags).info.run_id
-    else:
-        run_id = client.create_run(exp_id, run_name=name, tags=all_tags).info.run_id
+    run_id = client.create_run(exp_id, run_name=name, tags=all_tags).info.run_id
     run = Run(client, run_id)
+    if activate:  # what follows goes through the run's spool, as everything the job logs later
+        _activate(client, run_id, exp_id, spool_dir, outage_limit_s)
+        log_params(params or {})
+        for path, text in (texts or {}).items():
+            log_text(text, path)
+        return run
     items = [(k, str(v)) for k, v in (params or {}).items()]
     for i in range(0, len(items), _PARAMS_PER_CALL):
         client.log_batch(run_id, params=[_param(k, v) for k, v in items[i : i + _PARAMS_PER_CALL]])
@@ -130,23 +139,72 @@ def start_run(
     return run
 
 
+class _Active:
+    """This process's active run: its spool (every record goes through it) and experiment."""
+
+    spool: Spool | None = None
+    experiment_id: str = ""
+
+
+def _activate(client: MlflowClient, run_id: str, exp_id: str, spool_dir: Path | None, limit_s: float | None) -> None:
+    if _Active.spool is not None:
+        raise RuntimeError(f"run {_Active.spool.run_id} is active in this process; end it first")
+    directory = Path(spool_dir) if spool_dir is not None else Path(tempfile.mkdtemp(prefix="uavexp-spool-"))
+    _Active.spool = Spool(client, run_id, directory, DEFAULT_LIMIT_S if limit_s is None else limit_s, handlers=HANDLERS)
+    _Active.experiment_id = exp_id
+
+
+def _spool() -> Spool:
+    if _Active.spool is None:
+        raise RuntimeError("no active run: start one with start_run(..., activate=True)")
+    return _Active.spool
+
+
+def _deliver_view(client: MlflowClient, run_id: str, op: dict[str, Any]) -> None:
+    show_completion(client, op["experiment_id"], tuple(op["counts"]))
+
+
+def _deliver_model(client: MlflowClient, run_id: str, op: dict[str, Any]) -> None:
+    from uavexp.tracking.models import deliver_model
+
+    deliver_model(client, run_id, op)
+
+
+#: How the spool delivers the operations of this package that are not plain MLflow calls.
+HANDLERS = {"view": _deliver_view, "model": _deliver_model}
+
+
 def _param(key: str, value: str) -> Any:
     from mlflow.entities import Param
 
     return Param(key, value)
 
 
-def resume_run(client: MlflowClient, run_id: str, tags: Mapping[str, str]) -> Run:
-    """Make an existing run the active one again (to continue it), with this process's tags and ``tags``."""
-    import mlflow
-
-    mlflow.start_run(run_id=run_id)
-    mlflow.set_tags({**process_tags(), **tags})
+def resume_run(
+    client: MlflowClient,
+    run_id: str,
+    tags: Mapping[str, str],
+    spool_dir: Path | None = None,
+    outage_limit_s: float | None = None,
+) -> Run:
+    """Make an existing run the active one again (to continue it: RUNNING), with this process's tags and ``tags``."""
+    client.update_run(run_id, status="RUNNING")
+    client.log_batch(run_id, tags=[_tag(k, v) for k, v in {**process_tags(), **tags}.items()])
+    _activate(client, run_id, client.get_run(run_id).info.experiment_id, spool_dir, outage_limit_s)
     return Run(client, run_id)
 
 
+def _tag(key: str, value: str) -> Any:
+    from mlflow.entities import RunTag
+
+    return RunTag(key, value)
+
+
 def active_run_id() -> str | None:
-    """The id of MLflow's active run in this process, if any (without importing MLflow when nothing did)."""
+    """The id of this process's active run, else of MLflow's own active run if any (without importing MLflow
+    when nothing did)."""
+    if _Active.spool is not None:
+        return _Active.spool.run_id
     mlflow = sys.modules.get("mlflow")
     active = getattr(mlflow, "active_run", None)
     run = active() if active is not None else None
@@ -154,43 +212,62 @@ def active_run_id() -> str | None:
 
 
 def end_run(status: str = "FINISHED") -> str | None:
-    """End the active run, if there is one, with ``status``; its id."""
-    run_id = active_run_id()
-    if run_id is not None:
-        sys.modules["mlflow"].end_run(status)
-    return run_id
+    """End the active run, if there is one, with ``status``, once the store has received all of it; its id.
+
+    TrackingUnavailable if the store stays away past the limit: the run's records, its end included, stay in
+    the spool's folder (``uavexp-sync`` delivers them), and the run is no longer active here.
+    """
+    spool = _Active.spool
+    if spool is None:
+        return None
+    try:
+        spool.submit({"kind": "terminate", "status": status})
+        spool.close()
+    finally:
+        _Active.spool = None
+    return spool.run_id
+
+
+def abandon_run(status: str) -> str | None:
+    """End the active run without waiting for the store (it is away): ``status`` is kept in the spool's folder
+    after what it has not received, for ``uavexp-sync``; the run's id."""
+    spool = _Active.spool
+    if spool is None:
+        return None
+    _Active.spool = None
+    spool.pending.append({"kind": "terminate", "status": status})
+    spool.keep()
+    return spool.run_id
+
+
+def spool_dir() -> Path | None:
+    """The folder where the active run's records wait while the store is away (None without an active run)."""
+    return None if _Active.spool is None else _Active.spool.directory
 
 
 def log_metrics(metrics: Mapping[str, float], step: int | None = None) -> None:
     """Log metrics to the active run."""
-    import mlflow
-
-    mlflow.log_metrics(dict(metrics), step=step)
+    _spool().submit(metrics_op(metrics, step))
 
 
 def log_params(params: Mapping[str, Any]) -> None:
     """Log params to the active run."""
-    import mlflow
-
-    mlflow.log_params(dict(params))
+    items = list(params.items())
+    for i in range(0, len(items), _PARAMS_PER_CALL):
+        _spool().submit(batch_op(params=dict(items[i : i + _PARAMS_PER_CALL])))
 
 
 def set_tags(tags: Mapping[str, str]) -> None:
     """Set tags of the active run."""
-    import mlflow
-
-    mlflow.set_tags(dict(tags))
+    _spool().submit(batch_op(tags=tags))
 
 
 def log_completion(completion: dict[int, float]) -> None:
     """Log completion per obstacle count to the active run as the short metrics ``completion_N`` that its
     experiment's runs table shows, adding any new count to the table's view."""
-    import mlflow
-
-    run = mlflow.active_run()
-    assert run is not None, "log_completion needs an active run"
-    mlflow.log_metrics({completion_metric(n): rate for n, rate in completion.items()})
-    show_completion(mlflow.MlflowClient(), run.info.experiment_id, tuple(sorted(completion)))
+    spool = _spool()
+    spool.submit(metrics_op({completion_metric(n): rate for n, rate in completion.items()}))
+    spool.submit({"kind": "view", "experiment_id": _Active.experiment_id, "counts": sorted(completion)})
 
 
 def set_note(markdown: str) -> None:
@@ -200,16 +277,58 @@ def set_note(markdown: str) -> None:
 
 def log_artifact(path: str | Path, artifact_path: str | None = None) -> None:
     """Log a local file to the active run, under ``artifact_path``."""
-    import mlflow
+    _spool().submit({"kind": "artifact", "path": str(path), "artifact_path": artifact_path})
 
-    mlflow.log_artifact(str(path), artifact_path=artifact_path)
+
+def log_text(text: str, artifact_file: str) -> None:
+    """Log ``text`` to the active run as the file ``artifact_file`` (e.g. ``config.yaml``)."""
+    spool = _spool()
+    path = spool.directory / "files" / "texts" / artifact_file
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    folder = str(Path(artifact_file).parent)
+    spool.submit({"kind": "artifact", "path": str(path), "artifact_path": None if folder == "." else folder})
 
 
 def log_figure(figure: Figure, artifact_file: str) -> None:
     """Log a matplotlib figure to the active run as ``artifact_file`` (e.g. ``figures/x.png``)."""
-    import mlflow
+    spool = _spool()
+    path = spool.directory / "files" / "figures" / artifact_file
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path)
+    folder = str(Path(artifact_file).parent)
+    spool.submit({"kind": "artifact", "path": str(path), "artifact_path": None if folder == "." else folder})
 
-    mlflow.log_figure(figure, artifact_file)
+
+def sync(directory: str | Path, uri: str | None = None, limit_s: float = 60.0) -> tuple[str, int]:
+    """Deliver what spool folder ``directory`` kept (``uavexp-sync``) to its run's store, or to ``uri``; returns
+    the run id and the number of operations delivered. TrackingUnavailable if the store does not answer
+    within ``limit_s``; ValueError if ``directory`` is no spool folder."""
+    from uavexp.tracking.store import connect
+
+    meta = read_meta(Path(directory))
+    client = connect(uri or meta["tracking_uri"], wait_s=limit_s)
+    spool = Spool(client, meta["run_id"], Path(directory), limit_s, handlers=HANDLERS)
+    n = len(spool.pending)
+    spool.close()
+    return meta["run_id"], n
+
+
+def log_policy_model(model_zip: str | Path, observations: Any) -> None:
+    """Log the SB3 zip ``model_zip`` to the active run as the pyfunc model ``policy``
+    (:mod:`uavexp.tracking.models`), through the run's spool (kept on local disk while the store is away).
+
+    :param observations: a small batch of observations: the input example, from which MLflow infers the
+        signature by running the model once.
+    """
+    import numpy as np
+
+    with tempfile.TemporaryDirectory() as tmp:
+        example = Path(tmp) / "input_example.npy"
+        np.save(example, np.asarray(observations, dtype=np.float32))
+        # A kept operation holds copies of its files: these may go once it is submitted.
+        op = {"kind": "model", "zip": str(model_zip), "observations": str(example), "files": ["zip", "observations"]}
+        _spool().submit(op)
 
 
 def get_run(client: MlflowClient, run_id: str) -> RunRecord:
@@ -230,6 +349,7 @@ def _record(run: Any) -> RunRecord:
         tags=dict(run.data.tags),
         params=dict(run.data.params),
         metrics=dict(run.data.metrics),
+        start_time=int(run.info.start_time or 0),
     )
 
 

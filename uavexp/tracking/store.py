@@ -15,6 +15,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import time
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -118,12 +119,38 @@ def warm_up(uri: str | None) -> None:
         import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
 
 
-def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
+#: MLflow's own HTTP retries, kept short: a job's records wait out an outage in its spool
+#: (:mod:`uavexp.tracking.spool`), not in a call that backs off for minutes (MLflow's default: 7 retries).
+HTTP_RETRIES = {
+    "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2",
+    "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
+    "MLFLOW_HTTP_REQUEST_TIMEOUT": "30",
+}
+
+
+def _wait_healthy(uri: str, timeout_s: float, wait_s: float) -> None:
+    """Until the server at ``uri`` answers its health check (ValueError after ``wait_s`` seconds; at once if 0)."""
+    deadline, pause = time.monotonic() + wait_s, 1.0
+    while True:
+        try:
+            with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout_s) as response:
+                response.read()
+            return
+        except (urllib.error.URLError, OSError) as e:
+            if time.monotonic() + pause > deadline:
+                waited = f" for {wait_s:.0f} s" if wait_s else ""
+                raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers{waited} ({e})") from None
+        time.sleep(pause)
+        pause = min(2 * pause, 30.0)
+
+
+def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0) -> MlflowClient:
     """Point MLflow at ``uri`` and check, in seconds, that the store is usable.
 
     Raises ValueError naming ``tracking.uri`` when MLflow refuses the store
     (see :func:`check_uri`), the directory of a SQLite store cannot be written,
-    a server does not answer, or MLflow cannot open the store.
+    a server does not answer (within ``wait_s`` seconds: a sweep's job waits out an
+    outage; a single command fails at once), or MLflow cannot open the store.
     """
     uri = check_uri(uri)
     if uri.startswith("sqlite:///"):
@@ -137,11 +164,9 @@ def connect(uri: str | None, timeout_s: float = 10.0) -> MlflowClient:
             raise ValueError(f"invalid tracking.uri={uri!r}: cannot write {db.parent} ({e.strerror})") from None
         _check_sqlite_file(uri, db)  # else MLflow retries for minutes
     elif uri.startswith(("http://", "https://")):
-        try:
-            with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout_s) as response:
-                response.read()
-        except (urllib.error.URLError, OSError) as e:
-            raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers ({e})") from None
+        _wait_healthy(uri, timeout_s, wait_s)
+        for key, value in HTTP_RETRIES.items():
+            os.environ.setdefault(key, value)
     # Downloads print no progress bars into the logs of jobs (a run's artifacts are small).
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     import mlflow

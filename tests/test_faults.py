@@ -1,0 +1,181 @@
+"""Long sweeps survive faults: a tracking server that goes away and comes back, one that never comes back,
+a sweep killed with SIGKILL and resumed. Real processes and a real ``mlflow server`` on 127.0.0.1."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from mlflow.tracking import MlflowClient
+from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, proxied_server, run_cli, runs_of, uri_of
+
+from uavexp.tracking.spool import JOURNAL, read_journal
+
+#: Small jobs that checkpoint and log often, so that a fault lands in the middle of one.
+JOB = [*QUICK, "train.n_envs=2", "train.torch_threads=1", "eval.episodes=4", "eval.trajectories=0"]
+KIND = "uavexp.kind"
+
+
+def _start(args: list[str], cwd: Path) -> subprocess.Popen:
+    """``uavexp-train ARGS`` in its own process group (so that a SIGKILL takes all of it)."""
+    return subprocess.Popen(
+        [str(BIN / "uavexp-train"), *args],
+        cwd=cwd,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _wait_for(what: str, check, timeout: float = 180.0, proc: subprocess.Popen | None = None):
+    t0 = time.time()
+    while True:
+        got = check()
+        if got:
+            return got
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the command ended (exit {proc.returncode}) before {what}: {proc.stderr.read()}")
+        assert time.time() - t0 < timeout, f"no {what} after {timeout:.0f} s"
+        time.sleep(0.2)
+
+
+def _children(uri: str) -> list:
+    return sorted((r for r in runs_of(uri) if r.data.tags.get(KIND) == "train"), key=lambda r: r.info.start_time)
+
+
+def _complete(client: MlflowClient, run) -> None:
+    """A training run with everything it logs."""
+    assert run.info.status == "FINISHED", (run.info.run_name, run.info.status)
+    arts = artifact_paths(client, run.info.run_id)
+    assert arts >= TRAIN_ARTIFACTS, sorted(TRAIN_ARTIFACTS - arts)
+    assert {"eval/mean_completion_rate", "time/total_timesteps", "train/wall_time_s"} <= set(run.data.metrics)
+
+
+@pytest.mark.slow
+def test_a_sweep_goes_on_through_a_server_outage_longer_than_mlflows_retries(tmp_path):
+    server = proxied_server(tmp_path)
+    work = tmp_path / "work"
+    work.mkdir()
+    try:
+        server.wait_healthy()
+        args = ["-m", *JOB, "train.timesteps=8192", "seed=0,1", f"tracking.uri={server.url}"]
+        proc = _start([*args, "tracking.outage_limit_s=180"], work)
+        first = _wait_for("a first job's run", lambda: _children(server.backend), proc=proc)[0]
+        server.stop()  # the whole process group, and its port checked closed
+        down = time.time()
+        assert not server.port_open()
+        time.sleep(25)  # the job's calls, 2 retries at most, would each have given up several times by now
+        assert proc.poll() is None, proc.stderr.read()  # the sweep waits the outage out
+        spooled = read_journal(work.glob("outputs/multirun/*/*/0/tracking-spool").__next__())
+        assert spooled, "nothing was kept while the server was away"
+        server.start()
+        server.wait_healthy()
+        up = time.time()
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err[-3000:]
+        client = MlflowClient(server.url)
+        runs = runs_of(server.backend)
+        parents = [r for r in runs if r.data.tags.get(KIND) == "sweep"]
+        children = _children(server.backend)
+        assert len(parents) == 1 and parents[0].info.status == "FINISHED" and len(children) == 2
+        for child in children:
+            _complete(client, child)
+            assert child.data.tags["mlflow.parentRunId"] == parents[0].info.run_id
+        # the first job trained on while the server was away: metrics stamped in the outage, each step once
+        history = client.get_metric_history(first.info.run_id, "time/total_timesteps")
+        assert any(down * 1000 < m.timestamp < up * 1000 for m in history), "no record made during the outage"
+        steps = [m.step for m in history]
+        assert len(steps) == len(set(steps)), "a metric was delivered twice"
+        assert not (work.glob("outputs/multirun/*/*/0/tracking-spool").__next__() / JOURNAL).exists()  # all delivered
+    finally:
+        server.stop()
+
+
+@pytest.mark.slow
+def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_records(tmp_path):
+    server = proxied_server(tmp_path)
+    work = tmp_path / "work"
+    work.mkdir()
+    try:
+        server.wait_healthy()
+        args = [*JOB, "train.timesteps=16384", f"tracking.uri={server.url}", "tracking.outage_limit_s=8"]
+        proc = _start(args, work)
+        run = _wait_for("the job's run", lambda: _children(server.backend), proc=proc)[0]
+        server.stop()
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 1, err[-3000:]
+        lines = [line for line in err.splitlines() if line.startswith("uavexp-train:")]
+        assert len(lines) == 1 and "did not answer" in lines[0] and "uavexp-sync " in lines[0], err[-3000:]
+        assert "Traceback" not in err
+        folder = Path(lines[0].rsplit("uavexp-sync ", 1)[1].split(";")[0].strip())
+        kept = read_journal(folder)
+        assert kept[-1] == {"kind": "terminate", "status": "FAILED"}
+        assert any(op["kind"] == "artifact" and op["path"].endswith("last.zip") for op in kept)
+        assert next(work.rglob("last.zip")).is_file()  # the local checkpoint too
+        # The server back: uavexp-sync delivers the records; the run can then be continued.
+        server.start()
+        server.wait_healthy()
+        sync = subprocess.run([str(BIN / "uavexp-sync"), str(folder)], env=env(), capture_output=True, text=True)
+        assert sync.returncode == 0, sync.stderr
+        client = MlflowClient(server.url)
+        record = client.get_run(run.info.run_id)
+        assert record.info.status == "FAILED"
+        assert "checkpoints/last.zip" in artifact_paths(client, run.info.run_id)
+    finally:
+        server.stop()
+
+
+@pytest.mark.slow
+def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_jobs(tmp_path):
+    uri = uri_of(tmp_path)
+    sweep = ["-m", *JOB, "train.timesteps=12288", "train.checkpoint_freq=2048", "seed=0,1,2", f"tracking.uri={uri}"]
+    proc = _start(sweep, tmp_path)
+
+    def second_job_checkpointed():
+        children = _children(uri)
+        done = [c for c in children if c.info.status == "FINISHED"]
+        busy = [c for c in children if "uavexp.checkpoint_steps" in c.data.tags and c.info.status == "RUNNING"]
+        return (done, busy) if len(done) == 1 and busy else None
+
+    wanted = "a finished job and a checkpointed second one"
+    (finished,), (killed,) = _wait_for(wanted, second_job_checkpointed, 300, proc)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    parent = next(r for r in runs_of(uri) if r.data.tags.get(KIND) == "sweep")
+    assert parent.info.status == "RUNNING" and MlflowClient(uri).get_run(killed.info.run_id).info.status == "RUNNING"
+
+    # Another start on the store finds the dead driver's runs.
+    probe = run_cli("uavexp-eval", ["policy=random", "eval=quick", "eval.episodes=2", f"tracking.uri={uri}"], tmp_path)
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    client = MlflowClient(uri)
+    assert client.get_run(parent.info.run_id).info.status == "FAILED"
+    assert client.get_run(killed.info.run_id).info.status == "FAILED"
+
+    # Other overrides than the sweep's: refused in one line.
+    other = [*sweep[:-2], "seed=0,1,2,3", f"tracking.uri={uri}", f"resume={parent.info.run_id}"]
+    refused = run_cli("uavexp-train", other, tmp_path)
+    assert refused.returncode == 2 and "give the same ones" in refused.stderr and "Traceback" not in refused.stderr
+
+    resumed = run_cli("uavexp-train", [*sweep, f"resume={parent.info.run_id}"], tmp_path, timeout=400)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "skipped, finished in run " + finished.info.run_id in resumed.stderr
+    children = _children(uri)
+    assert len(children) == 3, [(c.info.run_name, c.info.status) for c in children]  # no job ran twice
+    for child in children:
+        _complete(client, child)
+        assert child.data.tags["mlflow.parentRunId"] == parent.info.run_id
+    by_id = {c.info.run_id: c for c in children}
+    assert by_id[finished.info.run_id].info.end_time == finished.info.end_time  # not rerun
+    continued = by_id[killed.info.run_id]
+    assert "uavexp.resumed_in" in continued.data.tags  # in its own run, from its checkpoint
+    steps = [m.step for m in client.get_metric_history(continued.info.run_id, "time/total_timesteps")]
+    ckpt = int(killed.data.tags["uavexp.checkpoint_steps"])
+    redone = {s for s in steps if steps.count(s) > 1}  # what ran again: only steps after the checkpoint
+    assert ckpt >= 2048 and all(s > ckpt for s in redone) and max(steps) >= 12288, (ckpt, sorted(redone))
+    assert client.get_run(parent.info.run_id).info.status == "FINISHED"

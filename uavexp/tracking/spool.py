@@ -1,0 +1,253 @@
+"""A job's records on their way to the store: sent at once, or kept on local disk while the tracking server is
+away, and delivered in order when it answers again.
+
+Every record a job's run gets (metrics, params, tags, files, the model, the final status) is an *operation*
+submitted to the run's :class:`Spool`. While the store answers, an operation is sent at once, as a plain MLflow
+call would be. When a call fails because the store is unreachable (connection refused or reset, a timeout, a
+502/503/504, a locked SQLite file), the operation and every later one are kept, in order, in the spool's
+folder (``pending.jsonl``, the files they log copied beside it), and the job goes on; each later submission
+retries the oldest one, with a backoff from 1 to 30 s. When the store answers again, everything kept is
+delivered, oldest first. The end of the run (:meth:`Spool.close`) waits for the last delivery.
+
+A store that stays away longer than ``limit_s`` (``tracking.outage_limit_s``, 5 minutes by default) raises
+:class:`TrackingUnavailable`, naming the folder that holds what it did not receive; ``uavexp-sync FOLDER``
+delivers it later (:func:`uavexp.tracking.runs.sync`).
+
+Nothing is sent twice: params, tags, files and the status are the same when sent again; metrics whose first
+send may have reached the store (a timeout after the request went out) are sent again only where the run's
+history lacks them, and a model only if the run has none of that name.
+
+Example (a store that answers: each operation is delivered at once, nothing is kept):
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from uavexp.tracking.store import connect
+    >>> client = connect(f"sqlite:///{tempfile.mkdtemp()}/mlflow.db")
+    >>> run_id = client.create_run(client.create_experiment("spool-demo")).info.run_id
+    >>> spool = Spool(client, run_id, Path(tempfile.mkdtemp()), limit_s=60)
+    >>> spool.submit(metrics_op({"loss": 0.5}, step=3))
+    >>> spool.pending, client.get_run(run_id).data.metrics["loss"]
+    ([], 0.5)
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mlflow.tracking import MlflowClient
+
+#: How long a store may be away before a job gives up on it (``tracking.outage_limit_s``).
+DEFAULT_LIMIT_S = 300.0
+#: The spool's record of what the store has not received yet, one operation per line.
+JOURNAL = "pending.jsonl"
+#: The run the spool belongs to, and its store.
+META = "spool.json"
+_BACKOFF_S = (1.0, 30.0)
+
+#: What an unreachable store looks like from MLflow's client (HTTP through ``requests``, or SQLite).
+_TRANSIENT = re.compile(
+    r"Max retries exceeded|Connection refused|Connection aborted|Connection reset|RemoteDisconnected|"
+    r"timed out|NewConnectionError|error code (502|503|504)|TEMPORARILY_UNAVAILABLE|database is locked"
+)
+#: ... of which these say that the request never left: it cannot have been received.
+_NOT_SENT = re.compile(r"Connection refused|NewConnectionError|Failed to establish a new connection")
+
+
+class TrackingUnavailable(RuntimeError):
+    """The store did not answer for longer than the limit; ``directory`` keeps what it did not receive."""
+
+    def __init__(self, uri: str, seconds: float, directory: Path) -> None:
+        self.uri, self.seconds, self.directory = uri, seconds, directory
+        super().__init__(
+            f"the tracking store {uri} did not answer for {seconds:.0f} s; what it did not receive is kept in "
+            f"{directory}; deliver it when the store is back with: uavexp-sync {directory}"
+        )
+
+
+def transient(error: BaseException) -> bool:
+    """Whether ``error`` (from an MLflow call) says the store is unreachable for now, not that the call is wrong."""
+    return bool(_TRANSIENT.search(f"{type(error).__name__}: {error}"))
+
+
+def metrics_op(metrics: Mapping[str, float], step: int | None = None) -> dict[str, Any]:
+    """The operation of logging ``metrics`` at ``step``, stamped now (as MLflow stamps them)."""
+    now = int(time.time() * 1000)
+    return {"kind": "batch", "metrics": [[k, float(v), now, int(step or 0)] for k, v in metrics.items()]}
+
+
+def batch_op(params: Mapping[str, Any] | None = None, tags: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The operation of logging ``params`` and setting ``tags``."""
+    return {
+        "kind": "batch",
+        "params": [[k, str(v)] for k, v in (params or {}).items()],
+        "tags": [[k, str(v)] for k, v in (tags or {}).items()],
+    }
+
+
+class Spool:
+    """The operations of run ``run_id`` on their way to ``client``'s store, kept in ``directory`` while it is away.
+
+    ``handlers`` deliver operation kinds of other modules (``{"model": fn(client, run_id, op)}``); ``clock``
+    and ``sleep`` are the time source (tests pass their own).
+    """
+
+    def __init__(
+        self,
+        client: MlflowClient,
+        run_id: str,
+        directory: Path,
+        limit_s: float = DEFAULT_LIMIT_S,
+        handlers: Mapping[str, Callable[[MlflowClient, str, dict[str, Any]], None]] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.client, self.run_id, self.directory, self.limit_s = client, run_id, Path(directory), float(limit_s)
+        self.handlers = dict(handlers or {})
+        self.clock, self.sleep = clock, sleep
+        self.pending: list[dict[str, Any]] = read_journal(self.directory)
+        self.offline_since: float | None = clock() if self.pending else None
+        self._next_try = 0.0
+        self._backoff = _BACKOFF_S[0]
+        self._files = 0
+
+    # ------------------------------------------------------------------------------------------ submitting
+    def submit(self, op: dict[str, Any]) -> None:
+        """Deliver ``op`` now, or keep it (after the ones kept before it) if the store is away."""
+        if not self.pending:
+            try:
+                self._deliver(op)
+                return
+            except Exception as e:
+                if not transient(e):
+                    raise
+                self._offline(e, op)
+        self.pending.append(self._kept(op))
+        self._write_journal()
+        self.flush(wait=False)
+
+    def flush(self, wait: bool = True) -> None:
+        """Deliver what is kept, oldest first: until all is delivered (``wait``), or while the store answers
+        (``wait=False``: one try per backoff interval). TrackingUnavailable past the limit."""
+        while self.pending:
+            now = self.clock()
+            if now < self._next_try:
+                self._check_limit(now)
+                if not wait:
+                    return
+                self.sleep(min(self._next_try - now, 5.0))
+                continue
+            op = self.pending[0]
+            try:
+                self._deliver(op)
+            except Exception as e:
+                if not transient(e):
+                    raise
+                self._offline(e, op)
+                self._check_limit(self.clock())
+                continue
+            self.pending.pop(0)
+            self._write_journal()
+            if not self.pending:
+                self.offline_since, self._backoff, self._next_try = None, _BACKOFF_S[0], 0.0
+
+    def keep(self) -> None:
+        """Write what is kept to the folder now (the process is about to end without delivering it)."""
+        self.pending = [self._kept(op) for op in self.pending]
+        self._write_journal()
+
+    def close(self) -> None:
+        """Wait until everything kept is delivered (TrackingUnavailable past the limit), then remove the folder's
+        journal and files."""
+        self.flush(wait=True)
+        for path in (self.directory / JOURNAL, self.directory / META):
+            path.unlink(missing_ok=True)
+        shutil.rmtree(self.directory / "files", ignore_errors=True)
+
+    # ------------------------------------------------------------------------------------------ internals
+    def _offline(self, error: BaseException, op: dict[str, Any]) -> None:
+        now = self.clock()
+        if self.offline_since is None:
+            self.offline_since = now
+        if not _NOT_SENT.search(str(error)):
+            op["uncertain"] = True  # it may have arrived: check before sending it again
+        self._next_try = now + self._backoff
+        self._backoff = min(2 * self._backoff, _BACKOFF_S[1])
+
+    def _check_limit(self, now: float) -> None:
+        if self.offline_since is not None and now - self.offline_since > self.limit_s:
+            self._write_journal()
+            raise TrackingUnavailable(self.client.tracking_uri, now - self.offline_since, self.directory)
+
+    def _kept(self, op: dict[str, Any]) -> dict[str, Any]:
+        """``op`` as it is kept: the files it logs copied into the spool (the job may change or remove them)."""
+        if op["kind"] in ("artifact", "model") and not op.get("kept"):
+            self._files += 1
+            folder = self.directory / "files" / f"{len(self.pending):05d}-{self._files}"
+            folder.mkdir(parents=True, exist_ok=True)
+            for key in op.get("files", ["path"]):
+                src = Path(op[key])
+                dst = folder / src.name
+                shutil.copy2(src, dst)
+                op[key] = str(dst)
+            op["kept"] = True
+        return op
+
+    def _write_journal(self) -> None:
+        self.directory.mkdir(parents=True, exist_ok=True)
+        meta = {"run_id": self.run_id, "tracking_uri": self.client.tracking_uri}
+        (self.directory / META).write_text(json.dumps(meta) + "\n")
+        tmp = self.directory / (JOURNAL + ".tmp")
+        tmp.write_text("".join(json.dumps(op) + "\n" for op in self.pending))
+        tmp.replace(self.directory / JOURNAL)
+
+    def _deliver(self, op: dict[str, Any]) -> None:
+        kind = op["kind"]
+        if kind in self.handlers:
+            self.handlers[kind](self.client, self.run_id, op)
+        elif kind == "batch":
+            self._deliver_batch(op)
+        elif kind == "artifact":
+            self.client.log_artifact(self.run_id, op["path"], op.get("artifact_path"))
+        elif kind == "terminate":
+            self.client.set_terminated(self.run_id, op["status"])
+        else:
+            raise ValueError(f"unknown tracking operation {kind!r}")
+
+    def _deliver_batch(self, op: dict[str, Any]) -> None:
+        from mlflow.entities import Metric, Param, RunTag
+
+        metrics = op.get("metrics", [])
+        if op.get("uncertain") and metrics:  # drop what the store received the first time
+            have = {
+                key: {(m.timestamp, m.step, m.value) for m in self.client.get_metric_history(self.run_id, key)}
+                for key in {m[0] for m in metrics}
+            }
+            metrics = [m for m in metrics if (m[2], m[3], m[1]) not in have[m[0]]]
+        self.client.log_batch(
+            self.run_id,
+            metrics=[Metric(k, v, ts, step) for k, v, ts, step in metrics],
+            params=[Param(k, v) for k, v in op.get("params", [])],
+            tags=[RunTag(k, v) for k, v in op.get("tags", [])],
+        )
+
+
+def read_journal(directory: Path) -> list[dict[str, Any]]:
+    """The operations kept in spool folder ``directory`` (none if it has no journal)."""
+    path = Path(directory) / JOURNAL
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def read_meta(directory: Path) -> dict[str, str]:
+    """The run id and tracking URI of spool folder ``directory``; ValueError if it is not one."""
+    path = Path(directory) / META
+    if not path.is_file():
+        raise ValueError(f"invalid spool folder {str(directory)!r}: no {META} (not a run's kept records)")
+    return dict(json.loads(path.read_text()))
