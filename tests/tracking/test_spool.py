@@ -42,7 +42,7 @@ def test_an_unreachable_store_is_told_from_a_wrong_call(message, want):
 
 def test_a_store_that_answers_gets_each_record_at_once(tmp_path):
     client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
-    run_id = client.create_run(client.create_experiment("s")).info.run_id
+    run_id = client.create_run(client.create_experiment("s", (tmp_path / "art").as_uri())).info.run_id
     spool = Spool(client, run_id, tmp_path / "spool", limit_s=5)
     spool.submit(metrics_op({"loss": 1.0}, step=1))
     spool.submit(batch_op(params={"seed": 3}, tags={"t": "x"}))
@@ -58,7 +58,7 @@ def test_a_store_that_answers_gets_each_record_at_once(tmp_path):
 
 def test_a_batch_that_may_have_arrived_is_not_logged_twice(tmp_path):
     client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
-    run_id = client.create_run(client.create_experiment("s")).info.run_id
+    run_id = client.create_run(client.create_experiment("s", (tmp_path / "art").as_uri())).info.run_id
     op = metrics_op({"a": 1.0, "b": 2.0}, step=7)
     client.log_batch(run_id, metrics=[Metric("a", 1.0, op["metrics"][0][2], 7)])  # the first try got "a" in
     spool = Spool(client, run_id, tmp_path / "spool", limit_s=5)

@@ -22,7 +22,8 @@ Example (a store that answers: each operation is delivered at once, nothing is k
     >>> from pathlib import Path
     >>> from uavexp.tracking.store import connect
     >>> client = connect(f"sqlite:///{tempfile.mkdtemp()}/mlflow.db")
-    >>> run_id = client.create_run(client.create_experiment("spool-demo")).info.run_id
+    >>> from uavexp.tracking.store import experiment_id
+    >>> run_id = client.create_run(experiment_id(client, "spool-demo")).info.run_id
     >>> spool = Spool(client, run_id, Path(tempfile.mkdtemp()), limit_s=60)
     >>> spool.submit(metrics_op({"loss": 0.5}, step=3))
     >>> spool.pending, client.get_run(run_id).data.metrics["loss"]
