@@ -343,3 +343,25 @@ def test_garbage_through_env_reset_raises_only_value_error(spec):
     except ValueError:
         return
     assert env.observation_space.contains(obs)
+
+
+def test_the_dense30_family_is_thirty_separate_boxes_of_the_papers_generator():
+    import gymnasium as gym
+
+    from uavexp.sim.presets import load
+
+    world = WorldConfig(**load("world", "dense30"))
+    assert world.n_obstacles == 30 and world == WorldConfig(n_obstacles=30)  # the paper's generator otherwise
+    for seed in range(20):
+        s = sample_scenario(np.random.default_rng(seed), world)
+        o = s.obstacles
+        assert o.shape == (30, 5) and (o[:, 2:4] <= 100.0 + 1e-9).all() and (o[:, 2:4] >= 20.0).all()
+        x0, y0, x1, y1 = o[:, 0], o[:, 1], o[:, 0] + o[:, 2], o[:, 1] + o[:, 3]
+        overlap = (
+            (x0[:, None] < x1[None]) & (x0[None] < x1[:, None]) & (y0[:, None] < y1[None]) & (y0[None] < y1[:, None])
+        )
+        assert not (overlap & ~np.eye(30, dtype=bool)).any()
+    env = gym.make("uavexp/UAVNav-v0", world="dense30")
+    env.reset(seed=3)
+    assert env.unwrapped.sim.scenario(0).obstacles.shape == (30, 5)
+    env.close()
