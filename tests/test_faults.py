@@ -132,50 +132,57 @@ def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_rec
 
 
 @pytest.mark.slow
-def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_jobs(tmp_path):
+@pytest.mark.parametrize(
+    "launcher", [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]], ids=["basic", "joblib"]
+)
+def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_jobs(tmp_path, launcher):
     uri = uri_of(tmp_path)
-    sweep = ["-m", *JOB, "train.timesteps=12288", "train.checkpoint_freq=2048", "seed=0,1,2", f"tracking.uri={uri}"]
+    sweep = ["-m", *JOB, "train.timesteps=12288", "train.checkpoint_freq=2048", "seed=0,1,2", *launcher]
+    sweep.append(f"tracking.uri={uri}")
     proc = _start(sweep, tmp_path)
 
-    def second_job_checkpointed():
+    def a_job_done_and_one_checkpointed():
         children = _children(uri)
         done = [c for c in children if c.info.status == "FINISHED"]
         busy = [c for c in children if "uavexp.checkpoint_steps" in c.data.tags and c.info.status == "RUNNING"]
-        return (done, busy) if len(done) == 1 and busy else None
+        return (done, busy) if done and busy and len(done) < 3 else None
 
-    wanted = "a finished job and a checkpointed second one"
-    (finished,), (killed,) = _wait_for(wanted, second_job_checkpointed, 300, proc)
+    wanted = "a finished job and a checkpointed running one"
+    finished, killed = _wait_for(wanted, a_job_done_and_one_checkpointed, 300, proc)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
+    client = MlflowClient(uri)
     parent = next(r for r in runs_of(uri) if r.data.tags.get(KIND) == "sweep")
-    assert parent.info.status == "RUNNING" and MlflowClient(uri).get_run(killed.info.run_id).info.status == "RUNNING"
+    assert parent.info.status == "RUNNING" and client.get_run(killed[0].info.run_id).info.status == "RUNNING"
 
     # Another start on the store finds the dead driver's runs.
     probe = run_cli("uavexp-eval", ["policy=random", "eval=quick", "eval.episodes=2", f"tracking.uri={uri}"], tmp_path)
     assert probe.returncode == 0, probe.stderr[-2000:]
-    client = MlflowClient(uri)
     assert client.get_run(parent.info.run_id).info.status == "FAILED"
-    assert client.get_run(killed.info.run_id).info.status == "FAILED"
+    assert {client.get_run(k.info.run_id).info.status for k in killed} == {"FAILED"}
 
     # Other overrides than the sweep's: refused in one line.
-    other = [*sweep[:-2], "seed=0,1,2,3", f"tracking.uri={uri}", f"resume={parent.info.run_id}"]
+    other = [*sweep[:-1], "seed=0,1,2,3", f"tracking.uri={uri}", f"resume={parent.info.run_id}"]
     refused = run_cli("uavexp-train", other, tmp_path)
     assert refused.returncode == 2 and "give the same ones" in refused.stderr and "Traceback" not in refused.stderr
 
     resumed = run_cli("uavexp-train", [*sweep, f"resume={parent.info.run_id}"], tmp_path, timeout=400)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
-    assert "skipped, finished in run " + finished.info.run_id in resumed.stderr
+    for f in finished:
+        assert "skipped, finished in run " + f.info.run_id in resumed.stderr
     children = _children(uri)
     assert len(children) == 3, [(c.info.run_name, c.info.status) for c in children]  # no job ran twice
     for child in children:
         _complete(client, child)
         assert child.data.tags["mlflow.parentRunId"] == parent.info.run_id
     by_id = {c.info.run_id: c for c in children}
-    assert by_id[finished.info.run_id].info.end_time == finished.info.end_time  # not rerun
-    continued = by_id[killed.info.run_id]
-    assert "uavexp.resumed_in" in continued.data.tags  # in its own run, from its checkpoint
-    steps = [m.step for m in client.get_metric_history(continued.info.run_id, "time/total_timesteps")]
-    ckpt = int(killed.data.tags["uavexp.checkpoint_steps"])
-    redone = {s for s in steps if steps.count(s) > 1}  # what ran again: only steps after the checkpoint
-    assert ckpt >= 2048 and all(s > ckpt for s in redone) and max(steps) >= 12288, (ckpt, sorted(redone))
+    for f in finished:
+        assert by_id[f.info.run_id].info.end_time == f.info.end_time  # not rerun
+    for k in killed:
+        continued = by_id[k.info.run_id]
+        assert "uavexp.resumed_in" in continued.data.tags  # in its own run, from its checkpoint
+        steps = [m.step for m in client.get_metric_history(continued.info.run_id, "time/total_timesteps")]
+        ckpt = int(k.data.tags["uavexp.checkpoint_steps"])
+        redone = {s for s in steps if steps.count(s) > 1}  # what ran again: only steps after the checkpoint
+        assert ckpt >= 2048 and all(s > ckpt for s in redone) and max(steps) >= 12288, (ckpt, sorted(redone))
     assert client.get_run(parent.info.run_id).info.status == "FINISHED"
