@@ -61,3 +61,11 @@ def test_no_model_is_logged_with_log_model_false(tmp_path):
     mlflow.set_tracking_uri(uri)
     exp = mlflow.get_experiment_by_name("uavexp")
     assert mlflow.search_logged_models(experiment_ids=[exp.experiment_id], output_format="list") == []
+
+
+def test_logging_the_model_leaves_mlflows_current_experiment_alone(trained):
+    import os
+
+    from mlflow.tracking import fluent
+
+    assert fluent._active_experiment_id is None and "MLFLOW_EXPERIMENT_ID" not in os.environ

@@ -19,6 +19,9 @@ Example:
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -66,9 +69,6 @@ def deliver_model(client: Any, run_id: str, op: dict[str, Any]) -> None:
     from mlflow.models import Model
 
     exp_id = client.get_run(run_id).info.experiment_id
-    # Model.log creates the model in MLflow's current store and experiment: the run's.
-    mlflow.set_tracking_uri(client.tracking_uri)
-    mlflow.set_experiment(experiment_id=exp_id)
     if op.get("uncertain"):
         found = client.search_logged_models(experiment_ids=[exp_id], filter_string=f"source_run_id = '{run_id}'")
         if any(m.name == MODEL_NAME for m in found):
@@ -80,16 +80,38 @@ def deliver_model(client: Any, run_id: str, op: dict[str, Any]) -> None:
         level = quiet.level
         quiet.setLevel(logging.WARNING)  # not the note that the signature is inferred from the example
         try:
-            Model.log(
-                None,  # the artifact path: MLflow 3 names a model by ``name``
-                name=MODEL_NAME,
-                flavor=mlflow.pyfunc,
-                run_id=run_id,
-                python_model=str(code),
-                artifacts={"sb3_zip": op["zip"]},
-                input_example=np.load(op["observations"]),
-                # The package (and through it SB3 and torch) is what loading needs; nothing is inferred.
-                pip_requirements=[f"uavexp=={metadata.version('uavexp')}"],
-            )
+            with _fluent_store(client.tracking_uri, exp_id):
+                Model.log(
+                    None,  # the artifact path: MLflow 3 names a model by ``name``
+                    name=MODEL_NAME,
+                    flavor=mlflow.pyfunc,
+                    run_id=run_id,
+                    python_model=str(code),
+                    artifacts={"sb3_zip": op["zip"]},
+                    input_example=np.load(op["observations"]),
+                    # The package (and through it SB3 and torch) is what loading needs; nothing is inferred.
+                    pip_requirements=[f"uavexp=={metadata.version('uavexp')}"],
+                )
         finally:
             quiet.setLevel(level)
+
+
+@contextmanager
+def _fluent_store(uri: str, experiment_id: str) -> Iterator[None]:
+    """MLflow's current store and experiment (where ``Model.log`` creates a model) set to ``uri`` and
+    ``experiment_id`` for the duration, and put back after: a user's own ``mlflow.set_experiment`` stands."""
+    from mlflow.tracking import fluent
+
+    uri_before, exp_before = mlflow.get_tracking_uri(), fluent._active_experiment_id
+    env_before = os.environ.get("MLFLOW_EXPERIMENT_ID")
+    mlflow.set_tracking_uri(uri)
+    setattr(fluent, "_active_experiment_id", experiment_id)  # noqa: B010 (MLflow types the global None)
+    try:
+        yield
+    finally:
+        mlflow.set_tracking_uri(uri_before)
+        fluent._active_experiment_id = exp_before
+        if env_before is None:
+            os.environ.pop("MLFLOW_EXPERIMENT_ID", None)
+        else:
+            os.environ["MLFLOW_EXPERIMENT_ID"] = env_before

@@ -282,20 +282,20 @@ def log_artifact(path: str | Path, artifact_path: str | None = None) -> None:
 
 def log_text(text: str, artifact_file: str) -> None:
     """Log ``text`` to the active run as the file ``artifact_file`` (e.g. ``config.yaml``)."""
-    spool = _spool()
-    path = spool.directory / "files" / "texts" / artifact_file
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    folder = str(Path(artifact_file).parent)
-    spool.submit({"kind": "artifact", "path": str(path), "artifact_path": None if folder == "." else folder})
+    _log_written("texts", artifact_file, lambda path: path.write_text(text))
 
 
 def log_figure(figure: Figure, artifact_file: str) -> None:
     """Log a matplotlib figure to the active run as ``artifact_file`` (e.g. ``figures/x.png``)."""
+    _log_written("figures", artifact_file, figure.savefig)
+
+
+def _log_written(kind: str, artifact_file: str, write: Any) -> None:
+    """Write a file with ``write(path)`` into the spool's folder and log it as ``artifact_file``."""
     spool = _spool()
-    path = spool.directory / "files" / "figures" / artifact_file
+    path = spool.directory / "files" / kind / artifact_file
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path)
+    write(path)
     folder = str(Path(artifact_file).parent)
     spool.submit({"kind": "artifact", "path": str(path), "artifact_path": None if folder == "." else folder})
 
