@@ -193,3 +193,45 @@ def test_planner_update_switches_to_charge_only_when_the_target_is_out_of_reach(
     task = selector.update(np.ones(3, bool), np.array([False, False, True]), pos, target, cs, cols, battery,
                            unused, unused, None)  # fmt: skip
     assert task.tolist() == [False, True, True]  # charging sends it back to the target
+
+
+# ------------------------------------------------------- reach: the planner's decision without the map
+def test_reach_goes_to_the_target_iff_its_l1_path_fits_in_the_battery():
+    cfg = make_config(metric="reach", margin=0.0, climb_power=True)  # a climb costs W·V̄ more than a level move
+    selector = TaskSelector(cfg.selector, cfg.world, BatchSim(cfg, 1).energy)
+    range_m = 1.0 / selector.range_per_joule  # joules per metre of level flight
+    pos = np.array([[500.0, 500, 50]] * 4)
+    level, above = np.array([[900.0, 700, 50]] * 2), np.array([[500.0, 500, 150]] * 2)  # 600 m level; 100 m up
+    battery = np.array([599.0, 601.0, 100.0 * selector.climb_factor - 1, 100.0 * selector.climb_factor + 1])
+    task = selector.start(pos, np.concatenate([level, above]), pos, np.zeros((5, 0, 4)), battery * range_m)
+    assert task.tolist() == [False, True, False, True]
+    assert selector.climb_factor > 1.0  # a metre of climb costs more than a metre of level flight
+    wide = TaskSelector(make_config(metric="reach", margin=0.1).selector, cfg.world, selector.energy)
+    assert wide.start(pos[:1], level[:1], pos[:1], np.zeros((5, 0, 1)), np.array([650.0 * range_m])).tolist() == [
+        False
+    ]  # 600 m, 10% longer: 660 m do not fit in 650
+
+
+def test_reach_never_reads_the_map(monkeypatch):
+    """No lattice (the planner, its distance fields, the oracle) and no line of sight (eq. 9's rule) is built
+    for an env with the reach selector: either fails the test."""
+    import uavexp.sim.planner as planner
+    import uavexp.sim.selector as selector_module
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the reach selector asked for the map")
+
+    monkeypatch.setattr(planner.Grid, "__init__", refuse)
+    monkeypatch.setattr(selector_module, "plan_task", refuse)
+    monkeypatch.setattr(TaskSelector, "rule", refuse)
+    cfg = make_config(n_obstacles=10, metric="reach")
+    sim = BatchSim(cfg, 16)
+    sim.reset_worlds(range(16), rngs=[np.random.default_rng(i) for i in range(16)])
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        sim.step(rng.integers(0, 7, size=16))
+    assert 0 < sim.task_target.sum() <= 16
+    with pytest.raises(AssertionError, match="asked for the map"):  # the guard works: the planner trips it
+        BatchSim(make_config(n_obstacles=10, metric="planner"), 2).reset_worlds(
+            range(2), rngs=[np.random.default_rng(i) for i in range(2)]
+        )

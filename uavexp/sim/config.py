@@ -28,7 +28,7 @@ MAX_GROUND_FILL = 0.3
 
 OBSERVATIONS = ("default", "paper", "extended", "lookahead")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
-METRICS = ("euclidean", "manhattan", "planner")
+METRICS = ("euclidean", "manhattan", "planner", "reach")
 GOAL_DISTANCES = ("euclidean", "geodesic")
 REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step", "charge")
 
@@ -239,15 +239,19 @@ class SelectorConfig:
     path, ``margin`` longer, fits in the battery, else the charging station;
     during the flight it switches to the charging station only when the target
     is provably out of reach (the L1 bound), and back to the target after
-    charging. ``delta`` applies to eq. (9) only, ``margin`` to the planner only.
+    charging. ``metric="reach"`` decides the same way without the map: the
+    target when an axis-aligned path to it (its L1 distance, climbs counted at
+    their energy), ``margin`` longer, fits in the battery. ``delta`` applies to
+    eq. (9) only, ``margin`` to the planner and to ``reach``.
     """
 
     delta: float = 0.5
-    #: "euclidean" (eq. 9, the paper), "manhattan" (eq. 9 with L1 distances) or "planner" (path lengths).
+    #: "euclidean" (eq. 9, the paper), "manhattan" (eq. 9 with L1 distances), "planner" (path lengths, reads the
+    #: map) or "reach" (the target iff its L1 path fits in the battery; no map).
     metric: str = "euclidean"
     #: Charge -> target only after charging (no flip-flop near the boundary); the planner always latches.
     latch: bool = True
-    #: The planner's safety margin on path length (0.1: the path is taken as 10% longer).
+    #: The planner's (and ``reach``'s) safety margin on path length (0.1: the path is taken as 10% longer).
     margin: float = 0.1
 
     def __post_init__(self) -> None:

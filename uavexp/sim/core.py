@@ -123,7 +123,7 @@ class BatchSim:
         self.obs_dim = self.observer.dim
         self.directions = self.observer.directions
         self.selector = TaskSelector(config.selector, w, self.energy)
-        self._planner = self.selector.planner
+        self._no_los = self.selector.planner or self.selector.reach  # rules that need no line of sight
 
         #: (5, N, B) column layout of :mod:`uavexp.sim.geometry`.
         self.boxes = np.zeros((5, w.n_obstacles, b))
@@ -318,7 +318,7 @@ class BatchSim:
         task_before = self.task_target
         new = np.minimum(np.maximum(old + self._moves[a], self.low), self.high)
         self.distance_m += np.abs(new - old).sum(axis=1)
-        if self._planner:  # eq. (9)'s line of sight is not needed
+        if self._no_los:  # eq. (9)'s line of sight is not needed
             collided, blocked = self._collisions(old, new, a), None
         elif self._touch_boxes is self.boxes:
             collided = self._collisions(old, new, a)

@@ -10,6 +10,11 @@ Two selectors (docs/model.md, 'Task selector'):
   flight it switches to the charging station only when the target is out of
   reach on the battery left (the L1 bound), and back to the target after
   charging.
+* reach (``metric="reach"``): the planner's decision without the map. At the
+  start, the target iff an axis-aligned path to it fits in the battery: its L1
+  distance with each metre of climb counted at the energy of a climbing move,
+  ``margin`` longer; in flight, as the planner. It reads the UAV's and the
+  target's positions and the battery, nothing of the boxes.
 
 :class:`TaskSelector` works on arrays of the worlds asked about; the task flags
 are state of :class:`~uavexp.sim.core.BatchSim`, which calls
@@ -63,6 +68,9 @@ class TaskSelector:
         self.energy = energy
         self.planner = config.metric == "planner"
         self.manhattan = config.metric == "manhattan"
+        self.reach = config.metric == "reach"
+        # A metre of climb costs (P(V̄) + W·V̄)/P(V̄) metres of level flight (the UP action's energy).
+        self.climb_factor = (energy.move_power_w + energy.climb_extra_w) / energy.move_power_w
         self.range_per_joule = float(energy.reachable_distance_m(1.0))
 
     def rule(
@@ -109,6 +117,14 @@ class TaskSelector:
             dtype=bool,
         )
 
+    def reaches(self, pos: np.ndarray, target: np.ndarray, battery_j: np.ndarray) -> np.ndarray:
+        """``reach``'s decision at the start: True (target) iff the L1 path to it, climbs counted at their
+        energy and ``margin`` longer, fits in the range of the battery. No boxes: it reads no map."""
+        d = target - pos
+        level = np.abs(d[:, 0]) + np.abs(d[:, 1]) + np.where(d[:, 2] < 0, -d[:, 2], 0.0)
+        need = (level + np.maximum(d[:, 2], 0.0) * self.climb_factor) * (1.0 + self.config.margin)
+        return battery_j * self.range_per_joule > need
+
     def out_of_reach(self, pos: np.ndarray, target: np.ndarray, battery_j: np.ndarray) -> np.ndarray:
         """Worlds whose target no path can reach on the battery left (the L1 bound)."""
         lb = moves_lower_bound(pos, target, self.world.goal_radius_m, self.world.stride_m)
@@ -117,9 +133,11 @@ class TaskSelector:
     def start(
         self, pos: np.ndarray, target: np.ndarray, cs: np.ndarray, cols: np.ndarray, battery_j: np.ndarray
     ) -> np.ndarray:
-        """The task at an episode's start: the planner's decision, or eq. (9)."""
+        """The task at an episode's start: the planner's decision, reach's, or eq. (9)."""
         if self.planner:
             return self.plan(pos, target, cs, cols, battery_j)
+        if self.reach:
+            return self.reaches(pos, target, battery_j)
         return self.rule(pos, target, cs, cols, battery_j)
 
     def update(
@@ -142,7 +160,7 @@ class TaskSelector:
             the target and the station; ``blocked``: whether the target is out of line of sight (None:
             computed here; the planner does not need it).
         """
-        if self.planner:
+        if self.planner or self.reach:
             return charging | (task_before & ~self.out_of_reach(pos, target, battery_j))
         rule = self.rule(pos, target, cs, cols, battery_j, d_t, d_cs, blocked)
         return (rule & (task_before | charging)) if self.config.latch else rule
