@@ -1,4 +1,5 @@
-"""The shipped policy: it loads, builds the env it expects for any obstacle count, and flies."""
+"""The shipped policies: each loads, builds the env it expects for any obstacle count, and flies; the
+``paper_inputs`` one decides when to charge without the map."""
 
 from __future__ import annotations
 
@@ -12,9 +13,15 @@ from uavexp.policies import env_kwargs_of, load_policy
 from uavexp.sim.config import RewardConfig, WorldConfig
 
 
-@pytest.fixture(scope="module")
-def policy():
-    return uavexp.load_policy()
+@pytest.fixture(scope="module", params=["default", "paper_inputs"])
+def policy(request):
+    return uavexp.load_policy(request.param)
+
+
+def test_both_policies_are_listed():
+    assert uavexp.policies.available() == ["default", "paper_inputs"]
+    assert load_policy("paper_inputs").env_kwargs["selector"]["metric"] == "reach"
+    assert load_policy().config.selector.metric == "planner"  # the default reads the map: its charge decision
 
 
 def test_the_default_env_needs_no_kwargs_and_a_changed_one_gets_only_its_changes():
@@ -50,7 +57,17 @@ def test_env_kwargs_build_the_env_the_policy_expects(policy, n_obstacles):
     ],
     ids=["direct", "charge-first"],
 )  # fmt: skip
-def test_the_shipped_policy_completes_easy_scenarios(policy, scenario):
+def test_the_shipped_policy_completes_easy_scenarios(policy, scenario, monkeypatch):
+    if policy.config.selector.metric != "planner":  # paper_inputs: its env must not read the map
+        import uavexp.sim.planner as planner
+        import uavexp.sim.selector as selector
+
+        def refuse(*args, **kwargs):
+            raise AssertionError("the paper_inputs env asked for the map")
+
+        monkeypatch.setattr(planner.Grid, "__init__", refuse)
+        monkeypatch.setattr(selector, "plan_task", refuse)
+        monkeypatch.setattr(selector.TaskSelector, "rule", refuse)  # eq. 9's line of sight neither
     env = gym.make("uavexp/UAVNav-v0", **policy.env_kwargs)
     obs, info = env.reset(seed=0, options={"scenario": scenario})
     for _ in range(env.unwrapped.sim.max_steps):
@@ -67,7 +84,12 @@ def test_the_shipped_policy_records_where_it_came_from(policy):
     assert {"run_id", "command", "completion"} <= set(policy.info)
 
 
-def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(policy, tmp_path):
+@pytest.fixture(scope="module")
+def default_policy():
+    return uavexp.load_policy()
+
+
+def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(default_policy, tmp_path):
     from mlflow import MlflowClient
 
     from uavexp import api
@@ -78,7 +100,7 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(pol
     # The command's world.observation is replaced by the one the policy was trained with.
     run = MlflowClient(uri).get_run(df.attrs["run_id"])
     assert run.info.run_name == "eval-shipped-s0" and run.data.params["world.observation"] == "lookahead"
-    direct = evaluate(policy.model, policy.config.sim(), [0, 5, 10], 3, 1_000_000)
+    direct = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 3, 1_000_000)
     assert df.drop(columns=[c for c in df.columns if c not in direct.columns]).equals(direct)
 
 
@@ -88,12 +110,12 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(pol
 SHIPPED_RECORDS_SHA256 = "1a9de82d0418a68d8693117b6f36ab71c14e2cc2c44d135918d77b142fe37dfd"
 
 
-def test_the_shipped_policy_s_evaluation_records_are_byte_identical_to_the_recorded_ones(policy):
+def test_the_shipped_policy_s_evaluation_records_are_byte_identical_to_the_recorded_ones(default_policy):
     import hashlib
 
     from uavexp.evaluate import evaluate
 
-    records = evaluate(policy.model, policy.config.sim(), [0, 5, 10], 1000, 1_000_000)
+    records = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 1000, 1_000_000)
     text = records.to_csv(index=False)
     assert len(records) == 3000
     assert hashlib.sha256(text.encode()).hexdigest() == SHIPPED_RECORDS_SHA256

@@ -1,0 +1,104 @@
+seed: 0
+world:
+  size_m: 1000.0
+  h_min_m: 0.0
+  h_max_m: 160.0
+  n_obstacles: 5
+  obstacle_size_min_m: 20.0
+  obstacle_size_max_m: 150.0
+  obstacle_height_min_m: 20.0
+  obstacle_height_max_m: 160.0
+  goal_radius_m: 10.0
+  speed_mps: 10.0
+  dt_s: 1.0
+  n_rays: 16
+  r_fov_m: 100.0
+  max_steps: null
+  observation: lookahead
+  near_field_m: 30.0
+energy:
+  battery_preset: paper
+  capacity_mah: 4000.0
+  voltage_v: null
+  p0_w: 79.86
+  pi_w: 88.63
+  u_tip_mps: 120.0
+  v0_mps: 4.03
+  d0: 0.6
+  rho_kgpm3: 1.225
+  solidity: 0.05
+  rotor_area_m2: 0.503
+  climb_power: false
+  weight_n: 20.0
+  charge_power_w: null
+reward:
+  terms:
+    progress: 0.1
+    success: 100.0
+    collision: 100.0
+    empty_battery: 100.0
+    charge: 50.0
+  progress_gamma: 1.0
+  goal_distance: euclidean
+selector:
+  delta: 0.5
+  metric: reach
+  latch: true
+  margin: 0.0
+algo:
+  name: ppo
+  policy: MlpPolicy
+  kwargs:
+    n_steps: 64
+    batch_size: 512
+    n_epochs: 10
+    learning_rate: 0.0003
+    gamma: 0.99
+    gae_lambda: 0.95
+    ent_coef: 0.0
+    clip_range: 0.2
+    policy_kwargs:
+      net_arch:
+      - 128
+      - 128
+train:
+  timesteps: 600000
+  n_envs: 64
+  obstacles: null
+  eval_freq: 50000
+  eval_episodes: 200
+  checkpoint_freq: 50000
+  torch_threads: 1
+  progress_bar: true
+  log_every: 50000
+eval:
+  obstacles:
+  - 0
+  - 5
+  - 10
+  episodes: 1000
+  seed: 2000000
+  deterministic: true
+  batch_size: 500
+  trajectories: 4
+  spl: false
+tracking:
+  uri: sqlite:////tmp/study16/mlflow.db
+  experiment: paper_inputs
+  run_name: null
+  log_model: true
+  parent_run: null
+  description: Runs of uavexp-train and uavexp-eval with the project's defaults unless
+    their overrides say otherwise.
+  outage_limit_s: 300.0
+render:
+  episodes: 2
+resources:
+  cpus_per_job: 1
+  torch_threads: null
+  mem_gb: 4
+  timeout_min: 120
+model: null
+run: null
+policy: null
+resume: null
