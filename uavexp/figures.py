@@ -173,12 +173,6 @@ def _fly(
     return flights
 
 
-def replay(policy, config, n_obstacles: int, seed: int, deterministic: bool = True) -> tuple[BatchSim, np.ndarray, str]:
-    """Fly episode ``seed`` again in a single world: (sim, (T, 3) path, title) for :func:`trajectories`."""
-    f = fly(policy, config, n_obstacles, seed, deterministic)
-    return f.sim, f.path, f.title
-
-
 def learning_curves(curves: dict[str, dict[str, list[list[tuple[int, float]]]]]) -> Figure:
     """Learning curves, one panel per metric: per group the mean across its seeds against env steps, with a
     band of the 95% Student-t interval across seeds (none for one seed).

@@ -89,7 +89,7 @@ def compute(model: Policy, cfg: ExperimentConfig, out_dir: Path, workers: int = 
     episodes = [(int(r.obstacles), int(r.episode_seed)) for frame in (traj, picks) for r in frame.itertuples()]
     # One batch per obstacle count, the counts on the workers (the flights come back pickled: small).
     counts = sorted({n for n, _ in episodes}, reverse=True)
-    groups = [[ep for ep in episodes if ep[0] == n] for n in counts]
+    groups = [[ep for ep in dict.fromkeys(episodes) if ep[0] == n] for n in counts]  # each episode flown once
     flown = fork_map(lambda group: figures.fly_many(model, cfg.sim(), group, e.deterministic), groups, workers)
     by_episode = {(f.n_obstacles, f.seed): f for group in flown for f in group}
     flights = [by_episode[ep] for ep in episodes]

@@ -205,9 +205,15 @@ def _previous_job_run(client: Client, cfg: ExperimentConfig) -> tracking.RunReco
     tracking.mark_dead_runs_failed(client, runs[0].experiment_id)
     latest = max((tracking.get_run(client, r.run_id) for r in runs), key=lambda r: r.start_time)
     if latest.status == "RUNNING":
-        where = f"process {latest.tags.get('uavexp.pid', '?')} on {latest.tags.get('uavexp.host', '?')}"
-        raise UserError(f"invalid resume={cfg.resume!r}: job '{key}' is running in run {latest.run_id} ({where})")
+        raise UserError(
+            f"invalid resume={cfg.resume!r}: job '{key}' is running in run {latest.run_id} ({running_in(latest)})"
+        )
     return latest
+
+
+def running_in(record: tracking.RunRecord) -> str:
+    """Where run ``record`` runs, from its process tags: ``process PID on HOST``."""
+    return f"process {record.tags.get('uavexp.pid', '?')} on {record.tags.get('uavexp.host', '?')}"
 
 
 def _stored_summary(client: Client, run_id: str) -> pd.DataFrame:

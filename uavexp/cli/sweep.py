@@ -97,7 +97,7 @@ def _resumed_parent(client: tracking.Client, run_id: str, experiment: str, overr
     """Sweep ``run_id`` made RUNNING again under this driver, for ``uavexp-train -m ... resume=<run_id>``; the
     command line's error (exit 2) if it is no sweep's parent, another driver runs it, or the overrides differ."""
     from uavexp.cli.compose import die
-    from uavexp.cli.jobs import job_key
+    from uavexp.cli.jobs import job_key, running_in
 
     try:
         record = tracking.get_run(client, run_id)
@@ -113,7 +113,7 @@ def _resumed_parent(client: tracking.Client, run_id: str, experiment: str, overr
     tracking.mark_dead_runs_failed(client, record.experiment_id)  # the killed driver's parent and jobs
     record = tracking.get_run(client, run_id)
     if record.status == "RUNNING":
-        die("uavexp-train", f"invalid resume={run_id!r}: the sweep is still running ({_process(record)})")
+        die("uavexp-train", f"invalid resume={run_id!r}: the sweep is still running ({running_in(record)})")
     stored = record.tags.get("uavexp.overrides_json")
     before = json.loads(stored) if stored else record.tags.get("uavexp.overrides", "").split()
     if job_key(before) != job_key(overrides):
@@ -126,10 +126,6 @@ def _resumed_parent(client: tracking.Client, run_id: str, experiment: str, overr
     for key, value in tracking.process_tags().items():  # this driver's, for dead-run detection
         client.set_tag(run_id, key, value)
     return tracking.Run(client, run_id)
-
-
-def _process(record: tracking.RunRecord) -> str:
-    return f"process {record.tags.get('uavexp.pid', '?')} on {record.tags.get('uavexp.host', '?')}"
 
 
 #: MLflow keeps tag values of up to 8000 characters.

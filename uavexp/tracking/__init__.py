@@ -40,7 +40,6 @@ from uavexp.tracking.runs import (
     search_runs,
     set_note,
     set_tags,
-    spool_dir,
     start_run,
     sync,
 )
@@ -99,7 +98,6 @@ __all__ = [
     "search_runs",
     "set_note",
     "set_tags",
-    "spool_dir",
     "start_run",
     "sync",
     "versions",

@@ -131,9 +131,8 @@ def start_run(
         for path, text in (texts or {}).items():
             log_text(text, path)
         return run
-    items = [(k, str(v)) for k, v in (params or {}).items()]
-    for i in range(0, len(items), _PARAMS_PER_CALL):
-        client.log_batch(run_id, params=[_param(k, v) for k, v in items[i : i + _PARAMS_PER_CALL]])
+    for chunk in _param_chunks(params or {}):
+        client.log_batch(run_id, params=[_param(k, str(v)) for k, v in chunk.items()])
     for path, text in (texts or {}).items():
         client.log_text(run_id, text, path)
     return run
@@ -240,11 +239,6 @@ def abandon_run(status: str) -> str | None:
     return spool.run_id
 
 
-def spool_dir() -> Path | None:
-    """The folder where the active run's records wait while the store is away (None without an active run)."""
-    return None if _Active.spool is None else _Active.spool.directory
-
-
 def log_metrics(metrics: Mapping[str, float], step: int | None = None) -> None:
     """Log metrics to the active run."""
     _spool().submit(metrics_op(metrics, step))
@@ -252,9 +246,14 @@ def log_metrics(metrics: Mapping[str, float], step: int | None = None) -> None:
 
 def log_params(params: Mapping[str, Any]) -> None:
     """Log params to the active run."""
+    for chunk in _param_chunks(params):
+        _spool().submit(batch_op(params=chunk))
+
+
+def _param_chunks(params: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """``params`` in pieces of at most the number MLflow takes in one call."""
     items = list(params.items())
-    for i in range(0, len(items), _PARAMS_PER_CALL):
-        _spool().submit(batch_op(params=dict(items[i : i + _PARAMS_PER_CALL])))
+    return [dict(items[i : i + _PARAMS_PER_CALL]) for i in range(0, len(items), _PARAMS_PER_CALL)]
 
 
 def set_tags(tags: Mapping[str, str]) -> None:
