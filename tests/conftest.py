@@ -44,6 +44,7 @@ INFO_TYPES: dict[str, Any] = {
     "task": str,
     "charges": int,
     "position": list,
+    "wind": list,
 }
 OUTCOMES = ("success", "collision", "low_battery", "stuck")
 
@@ -206,6 +207,7 @@ def check_info_contract(info: dict) -> None:
     assert info["outcome"] is None or info["outcome"] in OUTCOMES
     assert info["task"] in ("target", "charge")
     assert len(info["position"]) == 3 and all(isinstance(c, float) for c in info["position"])
+    assert len(info["wind"]) == 3 and all(isinstance(c, float) for c in info["wind"])
 
 
 #: Small worlds, where a random walk meets walls, obstacles, the CS and an empty battery.

@@ -30,7 +30,7 @@ from runner_helpers import run_cli, runs_of, uri_of
 
 from uavexp import tracking
 from uavexp.cli import check_command_line
-from uavexp.sim.world import SCENARIO_KEYS
+from uavexp.sim.world import ALL_SCENARIO_KEYS, SCENARIO_KEYS
 
 
 def fuzz(examples: int) -> settings:
@@ -644,7 +644,7 @@ def bad_scenarios(draw: st.DrawFn) -> tuple[Any, str]:
     if kind == "unknown":
         key = draw(
             st.one_of(st.text(max_size=8), st.integers(), st.tuples(st.integers())).filter(
-                lambda k: k not in SCENARIO_KEYS
+                lambda k: k not in ALL_SCENARIO_KEYS
             )
         )
         spec[key] = draw(json_like)

@@ -21,7 +21,7 @@ def _make_vec(num_envs, **kwargs):
 def _assert_info_row(infos, i, info):
     for key in INFO_TYPES:
         got = infos[key][i]
-        if key == "position":
+        if key in ("position", "wind"):
             assert got.tolist() == info[key], key
         else:
             assert got == info[key], (key, got, info[key])

@@ -118,7 +118,7 @@ def test_scenario_boxes_property():
         obstacles=np.array([[1.0, 2.0, 3.0, 4.0, 5.0]]),
         start=np.zeros(3),
         target=np.ones(3),
-        charging_station=np.ones(3),
+        charging_stations=np.ones(3),
     )
     np.testing.assert_array_equal(s.boxes, [[1.0, 2.0, 4.0, 6.0, 5.0]])
 

@@ -60,6 +60,15 @@ class UAVNavEnv(gym.Env[np.ndarray, np.int64]):
         self._path = [self.sim.pos[0].copy()]
         return obs[0], self.sim.info(0)
 
+    @property
+    def scenario(self) -> dict[str, Any]:
+        """The current episode's scenario as it began, as the dict ``reset(options={"scenario": ...})`` takes.
+
+        Its battery is the one drawn at the reset, its boxes, velocities and wind those of the first step, so
+        resetting to it replays the episode (:meth:`uavexp.sim.world.Scenario.to_dict`).
+        """
+        return self.sim.initial_scenario(0).to_dict()
+
     def step(self, action):
         res = self.sim.step(np.asarray(action).reshape(1))
         self._path.append(self.sim.pos[0].copy())

@@ -27,6 +27,8 @@ from uavexp.sim import presets
 MAX_GROUND_FILL = 0.3
 
 OBSERVATIONS = ("default", "paper", "extended", "lookahead")
+#: How the boxes are laid out: the paper's generator, or a Manhattan grid of building blocks.
+LAYOUTS = ("random", "grid")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
 METRICS = ("euclidean", "manhattan", "planner", "reach")
 GOAL_DISTANCES = ("euclidean", "geodesic")
@@ -90,6 +92,27 @@ class WorldConfig:
     #: (in strides, clipped to [-1, 1]; <= 0: that move arrives) and whether it would touch a box (0 or 1).
     observation: str = "default"
     near_field_m: float = 100.0
+    #: "random": ``n_obstacles`` non-overlapping boxes anywhere (the paper's generator); "grid": a Manhattan
+    #: grid of square blocks of ``block_size_m`` between streets ``street_min_m``-``street_max_m`` wide, with a
+    #: building on ``n_obstacles`` of the blocks (all of them when there are fewer).
+    layout: str = "random"
+    block_size_m: float = 100.0
+    street_min_m: float = 30.0
+    street_max_m: float = 60.0
+    #: Grid: the share of the buildings taller than the airspace (``h_max_m`` + one stride): no flying over them.
+    tall_share: float = 0.0
+    #: The share of the boxes that move horizontally at a constant velocity, reflecting off the airspace's
+    #: sides; their speeds are uniform in [``obstacle_speed_min_mps``, ``obstacle_speed_max_mps``], their
+    #: directions uniform.
+    moving_share: float = 0.0
+    obstacle_speed_min_mps: float = 1.0
+    obstacle_speed_max_mps: float = 5.0
+    #: A horizontal wind per episode: speed uniform in [``wind_speed_min_mps``, ``wind_speed_max_mps``]
+    #: (0 and 0: no wind), direction uniform.
+    wind_speed_min_mps: float = 0.0
+    wind_speed_max_mps: float = 0.0
+    #: Charging stations per world; arriving at any of them charges.
+    n_charging_stations: int = 1
 
     def __post_init__(self) -> None:
         for name in (
@@ -112,6 +135,32 @@ class WorldConfig:
         if self.max_steps is not None:
             _positive("world.max_steps", self.max_steps, integer=True)
         _choice("world.observation", self.observation, OBSERVATIONS)
+        _choice("world.layout", self.layout, LAYOUTS)
+        for name in ("block_size_m", "street_min_m", "street_max_m"):
+            _positive(f"world.{name}", getattr(self, name))
+        for name in ("obstacle_speed_min_mps", "obstacle_speed_max_mps", "wind_speed_min_mps", "wind_speed_max_mps"):
+            _positive(f"world.{name}", getattr(self, name), zero=True)
+        for name in ("tall_share", "moving_share"):
+            if not 0.0 <= _number(f"world.{name}", getattr(self, name)) <= 1.0:
+                invalid(f"world.{name}", getattr(self, name), "must be a share in [0, 1]")
+        _positive("world.n_charging_stations", self.n_charging_stations, integer=True)
+        for low, high in (
+            ("street_min_m", "street_max_m"),
+            ("obstacle_speed_min_mps", "obstacle_speed_max_mps"),
+            ("wind_speed_min_mps", "wind_speed_max_mps"),
+        ):
+            if getattr(self, high) < getattr(self, low):
+                invalid(
+                    f"world.{high}",
+                    getattr(self, high),
+                    f"the range is empty: must be >= world.{low}={getattr(self, low)}",
+                )
+        if self.layout == "grid" and self.block_size_m + 2 * self.street_min_m > self.size_m:
+            invalid(
+                "world.block_size_m",
+                self.block_size_m,
+                f"no block fits: block_size_m + 2 * street_min_m must be <= world.size_m={self.size_m}",
+            )
         if self.h_max_m <= self.h_min_m:
             invalid("world.h_max_m", self.h_max_m, f"must be > world.h_min_m={self.h_min_m}")
         if self.obstacle_size_max_m < self.obstacle_size_min_m:

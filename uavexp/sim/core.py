@@ -1,9 +1,10 @@
 """The simulation core: B worlds stepped together in numpy; their state, the dynamics and the step order.
 
-One step, in order (docs/model.md, 'One step, in order'): drain the action's energy
-(clamped at 0) → move, clipped to the airspace → collision of the move's
+One step, in order (docs/model.md, 'One step, in order'): moving boxes move
+(reflecting off the airspace's sides) → drain the action's energy (clamped at
+0; with wind, at the action's airspeed) → move, clipped to the airspace → collision of the move's
 segment → success within the goal radius of the target → low battery (empty
-and not at the CS) → charging at the CS → task selector with its latch →
+and not at a CS) → charging at any CS → task selector with its latch →
 step limit (truncation, outcome "stuck").
 
 The observation (layout, bounds, sensors, the lookahead) lives in
@@ -28,6 +29,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -72,7 +74,7 @@ N_ACTIONS = len(MOVES)
 OUTCOMES = (None, "success", "collision", "low_battery", "stuck")
 RUNNING, SUCCESS, COLLISION, LOW_BATTERY, STUCK = range(5)
 #: The keys of every step's ``info`` (the public contract; :meth:`BatchSim.batch_info`).
-INFO_KEYS = ("outcome", "battery", "energy_used_j", "distance_m", "task", "charges", "position")
+INFO_KEYS = ("outcome", "battery", "energy_used_j", "distance_m", "task", "charges", "position", "wind")
 _OUTCOME_NAMES = np.array(OUTCOMES, dtype=object)
 _TASK_NAMES = np.array(["charge", "target"], dtype=object)
 
@@ -98,6 +100,29 @@ def _norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
+def move_boxes(boxes: np.ndarray, velocities: np.ndarray, dt: float, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """The boxes (5, N, B) after ``dt`` at horizontal velocities (2, N, B), reflecting off the map's sides.
+
+    A box whose footprint would cross a side is mirrored back by its overshoot and that velocity component
+    flips, axis by axis. Returns new arrays (the inputs are not changed).
+
+    Example:
+        >>> boxes = np.array([10.0, 0.0, 30.0, 20.0, 50.0]).reshape(5, 1, 1)  # x 10-30 m
+        >>> moved, vel = move_boxes(boxes, np.array([-15.0, 0.0]).reshape(2, 1, 1), 1.0, 1000.0)
+        >>> moved[[0, 2], 0, 0].tolist(), vel[:, 0, 0].tolist()  # 5 m past x = 0, mirrored to x = 5
+        ([5.0, 25.0], [15.0, 0.0])
+    """
+    out = boxes.copy()
+    vel = velocities.copy()
+    for axis in (0, 1):
+        lo, hi = out[axis] + vel[axis] * dt, out[axis + 2] + vel[axis] * dt
+        below, above = lo < 0.0, hi > size
+        shift = np.where(below, -2.0 * lo, 0.0) + np.where(above, -2.0 * (hi - size), 0.0)
+        out[axis], out[axis + 2] = lo + shift, hi + shift
+        vel[axis] = np.where(below | above, -vel[axis], vel[axis])
+    return out, vel
+
+
 class BatchSim:
     """State and dynamics of ``num_worlds`` independent worlds."""
 
@@ -117,6 +142,10 @@ class BatchSim:
         self._moves = MOVES * w.stride_m
         self._drain = np.where(np.arange(N_ACTIONS) == HOVER, self.energy.hover_energy_j, self.energy.move_energy_j)
         self._drain[UP] += self.energy.climb_extra_w * self.energy.dt_s
+        #: Per world: its wind (B, 3) and its action energies (B, A), used when any world has a wind.
+        self.wind = np.zeros((b, 3))
+        self._drains = np.tile(self._drain, (b, 1))
+        self._windy = False
         #: The observation, its lookahead on the dynamics' move table and airspace.
         self.observer = ObservationModel(w, self.energy.capacity_j, self._moves, self.low, self.high)
         self.layout = self.observer.layout
@@ -128,8 +157,14 @@ class BatchSim:
         #: (5, N, B) column layout of :mod:`uavexp.sim.geometry`.
         self.boxes = np.zeros((5, w.n_obstacles, b))
         self.boxes[4] = PAD_HEIGHT
+        #: (2, N, B) horizontal velocities of the boxes, used when any box of any world moves.
+        self.box_vel = np.zeros((2, w.n_obstacles, b))
+        self._moving = False
         self.pos = np.zeros((b, 3))
         self.target = np.zeros((b, 3))
+        #: Every world's charging stations (B, K, 3; a world with fewer repeats its first) and the charge
+        #: goal among them, ``cs`` (B, 3): the station the selector chose (:meth:`TaskSelector.choose_station`).
+        self.stations = np.zeros((b, w.n_charging_stations, 3))
         self.cs = np.zeros((b, 3))
         self.battery_j = np.zeros(b)
         self.energy_used_j = np.zeros(b)
@@ -139,6 +174,9 @@ class BatchSim:
         self.task_target = np.ones(b, dtype=bool)
         self.in_cs = np.zeros(b, dtype=bool)
         self.outcome = np.zeros(b, dtype=np.int8)
+        #: Each world's episode as it began: its scenario and initial battery (fraction), for ``scenario``.
+        self.initial: list[Scenario | None] = [None] * b
+        self.initial_battery = np.zeros(b)
         self.rngs: list[np.random.Generator | None] = [None] * b
         #: Per-world obstacle counts of sampled worlds (None: every world has ``world.n_obstacles``).
         self.obstacle_counts: np.ndarray | None = None
@@ -170,6 +208,15 @@ class BatchSim:
             grown[4] = PAD_HEIGHT
             grown[:, : self.boxes.shape[1]] = self.boxes
             self.boxes = grown
+            vel = np.zeros((2, n, self.num_worlds))
+            vel[:, : self.box_vel.shape[1]] = self.box_vel
+            self.box_vel = vel
+
+    def _fit_stations(self, k: int) -> None:
+        if k > self.stations.shape[1]:
+            grown = np.repeat(self.stations[:, :1], k, axis=1)
+            grown[:, : self.stations.shape[1]] = self.stations
+            self.stations = grown
 
     def reset_worlds(
         self,
@@ -199,23 +246,44 @@ class BatchSim:
             self.boxes[:, :, i] = 0.0
             self.boxes[4, :, i] = PAD_HEIGHT
             self.boxes[:, : len(boxes), i] = boxes.T
+            vel = scenario.obstacle_velocities
+            if vel is not None or self._moving:
+                self.box_vel[:, :, i] = 0.0
+                if vel is not None:
+                    self.box_vel[:, : len(vel), i] = vel.T
+                    self._moving = self._moving or bool(np.any(vel != 0))
             self.pos[i] = scenario.start
             self.target[i] = scenario.target
-            self.cs[i] = scenario.charging_station
+            stations = scenario.charging_stations
+            self._fit_stations(len(stations))
+            self.stations[i] = stations[0]
+            self.stations[i, : len(stations)] = stations
+            self.cs[i] = stations[0]
+            wind = scenario.wind
+            if wind is not None or self._windy:
+                self.wind[i] = 0.0 if wind is None else wind
+                self._drains[i] = self._drain if wind is None else self.energy.action_energy_j(wind[None], MOVES, UP)[0]
+                self._windy = self._windy or bool(wind is not None and np.any(wind != 0))
             cap = self.energy.capacity_j
             if scenario.battery is None:
-                # b_min solves d_b(b_min) = d_CS (Sec. III-C); at most a full battery.
-                d_cs = float(np.linalg.norm(scenario.start - scenario.charging_station))
+                # b_min solves d_b(b_min) = d_CS (Sec. III-C), to the nearest station; at most a full battery.
+                d_cs = min(float(np.linalg.norm(scenario.start - c)) for c in stations)
                 b_min = min(float(self.energy.energy_for_distance_j(d_cs)), cap)
                 self.battery_j[i] = rng.uniform(b_min, cap)
             else:
                 self.battery_j[i] = scenario.battery * cap
+            self.initial[i] = scenario
+            self.initial_battery[i] = self.battery_j[i] / cap
         self.energy_used_j[idx] = 0.0
         self.distance_m[idx] = 0.0
         self.steps[idx] = 0
         self.charges[idx] = 0
         self.outcome[idx] = RUNNING
-        self.in_cs[idx] = _norm(self.pos[idx] - self.cs[idx]) <= self.world.goal_radius_m
+        if self.stations.shape[1] > 1:
+            self.cs[idx] = self.stations[
+                idx, self.selector.choose_station(self.pos[idx], self.stations[idx], self.boxes[:, :, idx])
+            ]
+        self.in_cs[idx] = self._at_station(self.pos[idx], idx)
         self.task_target[idx] = task = self.selector.start(
             self.pos[idx], self.target[idx], self.cs[idx], self.boxes[:, :, idx], self.battery_j[idx]
         )
@@ -228,10 +296,19 @@ class BatchSim:
             self._d_goal[idx] = _norm(goal - self.pos[idx])
         return self._observe(idx, *self._sense(idx))
 
-    #: Per-world state, first axis the world (boxes: the last axis).
+    def _at_station(self, pos: np.ndarray, sel: np.ndarray | slice) -> np.ndarray:
+        """Whether each position of worlds ``sel`` is within the goal radius of one of its stations."""
+        radius = self.world.goal_radius_m
+        if self.stations.shape[1] == 1:
+            return _norm(self.cs[sel] - pos) <= radius
+        off = self.stations[sel] - pos[:, None, :]
+        return (np.einsum("bkj,bkj->bk", off, off) <= radius * radius).any(axis=1)
+
+    #: Per-world state, first axis the world (boxes and their velocities: the last axis).
     _WORLD_ARRAYS = (
-        "pos", "target", "cs", "battery_j", "energy_used_j", "distance_m", "steps", "charges", "task_target",
-        "in_cs", "outcome", "_d_goal", "_touch", "_touch_pos",
+        "pos", "target", "cs", "stations", "battery_j", "energy_used_j", "distance_m", "steps", "charges",
+        "task_target", "in_cs", "outcome", "_d_goal", "_touch", "_touch_pos", "wind", "_drains",
+        "initial_battery",
     )  # fmt: skip
 
     def keep_worlds(self, idx: Sequence[int] | np.ndarray) -> None:
@@ -249,12 +326,39 @@ class BatchSim:
             setattr(self, name, getattr(self, name)[idx])
         touch_valid = self._touch_boxes is self.boxes
         self.boxes = np.ascontiguousarray(self.boxes[:, :, idx])
+        self.box_vel = np.ascontiguousarray(self.box_vel[:, :, idx])
         self._touch_boxes = self.boxes if touch_valid else None
         self.rngs = [self.rngs[int(i)] for i in idx]
+        self.initial = [self.initial[int(i)] for i in idx]
         if self.obstacle_counts is not None:
             self.obstacle_counts = self.obstacle_counts[idx]
         self.num_worlds = len(idx)
         self._rows = np.arange(self.num_worlds)
+
+    # ------------------------------------------------------------- queries
+    @property
+    def moving(self) -> bool:
+        """Whether any box of any world has moved or may move (a world was reset with box velocities)."""
+        return self._moving
+
+    def action_energies_j(self, i: int) -> np.ndarray:
+        """World ``i``'s energy of each action (A,) in joules: the windless table, or its wind's."""
+        return (self._drains[i] if self._windy else self._drain).copy()
+
+    def move_hits(
+        self, actions: np.ndarray, boxes: np.ndarray, worlds: Sequence[int] | np.ndarray | None = None
+    ) -> np.ndarray:
+        """Whether each action of worlds ``worlds`` (default: all, in order) would touch one of ``boxes``
+        (5, N, B): the step's collision test from where each UAV is now, for boxes given by the caller."""
+        sel = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds, dtype=np.int64)
+        return cast(
+            np.ndarray, segment_hits_boxes(self.pos[sel], self.move_ends(actions, sel), boxes[:, :, sel]).any(axis=0)
+        )
+
+    def move_ends(self, actions: np.ndarray, worlds: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Where each action of worlds ``worlds`` would take its UAV from where it is now (clipped to the airspace)."""
+        old = self.pos[np.asarray(worlds, dtype=np.int64)]
+        return np.minimum(np.maximum(old + self._moves[np.asarray(actions, dtype=np.int64)], self.low), self.high)
 
     # ------------------------------------------------------------ observation
     def _sense(self, sel: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -308,8 +412,12 @@ class BatchSim:
         w, e = self.world, self.energy
         radius = w.goal_radius_m
 
-        # 1. energy of the action (any move, even one clipped at the boundary; hover)
-        drain = self._drain[a]
+        # 0. moving boxes move first (new arrays: the lookahead's touch bits were for the boxes before)
+        if self._moving:
+            self.boxes, self.box_vel = move_boxes(self.boxes, self.box_vel, w.dt_s, w.size_m)
+
+        # 1. energy of the action (any move, even one clipped at the boundary; hover), at its airspeed
+        drain = self._drains[self._rows, a] if self._windy else self._drain[a]
         self.battery_j = np.maximum(self.battery_j - drain, 0.0)
         self.energy_used_j += drain
 
@@ -336,7 +444,7 @@ class BatchSim:
         d_t = _norm(self.target - new)
         d_cs = _norm(self.cs - new)
         success = (d_t <= radius) & ~collided
-        in_cs = d_cs <= radius
+        in_cs = d_cs <= radius if self.stations.shape[1] == 1 else self._at_station(new, slice(None))
         low_battery = (self.battery_j <= 0.0) & ~(in_cs | collided | success)
         terminated = collided | success | low_battery
         charging = in_cs & ~terminated
@@ -352,6 +460,13 @@ class BatchSim:
         self.task_target = self.selector.update(
             task_before, charging, new, self.target, self.cs, self.boxes, self.battery_j, d_t, d_cs, blocked
         )
+        if self.stations.shape[1] > 1:  # a new charge goal: the nearest station from here
+            turned = np.flatnonzero(task_before & ~self.task_target)
+            if turned.size:
+                pick = self.selector.choose_station(new[turned], self.stations[turned], self.boxes[:, :, turned])
+                self.cs[turned] = self.stations[turned, pick]
+                d_cs = d_cs.copy()
+                d_cs[turned] = _norm(self.cs[turned] - new[turned])
 
         # 8. step limit
         self.steps += 1
@@ -398,6 +513,7 @@ class BatchSim:
             "task": _TASK_NAMES[self.task_target[idx].astype(np.int64)],
             "charges": self.charges[idx].copy(),
             "position": self.pos[idx].copy(),
+            "wind": self.wind[idx].copy(),
         }
 
     def info(self, i: int | np.integer) -> dict:
@@ -405,15 +521,26 @@ class BatchSim:
         return {key: _python(value) for key, value in self.batch_info(int(i)).items()}
 
     def scenario(self, i: int) -> Scenario:
-        """The current world ``i`` as a :class:`Scenario` (battery as it is now)."""
-        boxes = self.boxes[:, :, i].T[self.boxes[4, :, i] > PAD_HEIGHT]
+        """The current world ``i`` as a :class:`Scenario` (battery, position and boxes as they are now)."""
+        real = self.boxes[4, :, i] > PAD_HEIGHT
+        boxes = self.boxes[:, :, i].T[real]
         obstacles = boxes.copy()
         obstacles[:, 2] = boxes[:, 2] - boxes[:, 0]
         obstacles[:, 3] = boxes[:, 3] - boxes[:, 1]
+        k = 1 if self.initial[i] is None else len(self.initial[i].charging_stations)  # type: ignore[union-attr]
         return Scenario(
             obstacles=obstacles,
             start=self.pos[i].copy(),
             target=self.target[i].copy(),
-            charging_station=self.cs[i].copy(),
+            charging_stations=self.stations[i, :k].copy(),
             battery=float(self.battery_j[i] / self.energy.capacity_j),
+            wind=self.wind[i].copy(),
+            obstacle_velocities=self.box_vel[:, :, i].T[real].copy(),
         )
+
+    def initial_scenario(self, i: int) -> Scenario:
+        """World ``i``'s episode as it began, its drawn battery included: resetting to it replays the episode."""
+        scenario = self.initial[i]
+        if scenario is None:
+            raise ValueError(f"world {i} has not been reset")
+        return dataclasses.replace(scenario, battery=float(self.initial_battery[i]))

@@ -14,7 +14,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -67,6 +67,8 @@ class EnergyModel:
     hover_power_w: float
     climb_extra_w: float
     charge_power_w: float | None
+    #: The config the powers were computed from (for the power at other airspeeds: :meth:`action_energy_j`).
+    config: EnergyConfig = field(default_factory=EnergyConfig)
 
     @classmethod
     def from_config(cls, cfg: EnergyConfig, speed_mps: float, dt_s: float = 1.0) -> EnergyModel:
@@ -79,7 +81,30 @@ class EnergyModel:
             hover_power_w=float(rotor_power(0.0, cfg)),
             climb_extra_w=cfg.weight_n * speed_mps if cfg.climb_power else 0.0,
             charge_power_w=cfg.charge_power_w,
+            config=cfg,
         )
+
+    def action_energy_j(self, wind: ArrayLike, directions: ArrayLike, up: int) -> np.ndarray:
+        """Energy of each action in each wind: (B, 3) winds, (A, 3) unit moves (0 for hover) -> (B, A) joules.
+
+        The UAV keeps its ground velocity V̄·u (the stride along the action's axis), so the rotors work at the
+        airspeed |V̄·u − wind|: Zeng's P at that speed for Δt, plus the climb term on action ``up`` as without
+        wind. Hover in a wind of speed w costs P(w)·Δt; without wind every entry is the windless table's.
+
+        Example:
+            >>> from uavexp.sim.config import EnergyConfig
+            >>> model = EnergyModel.from_config(EnergyConfig(), speed_mps=10.0)
+            >>> e = model.action_energy_j([[-5.0, 0.0, 0.0]], [[1, 0, 0], [-1, 0, 0], [0, 0, 0]], up=-1)
+            >>> [round(float(x), 2) for x in e[0]]  # into the wind (15 m/s of air), with it (5 m/s), hover (5 m/s)
+            [138.55, 143.61, 143.61]
+        """
+        air = (
+            self.speed_mps * np.asarray(directions, dtype=float)[None, :, :] - np.asarray(wind, dtype=float)[:, None, :]
+        )
+        energy = rotor_power(np.sqrt(np.einsum("bak,bak->ba", air, air)), self.config) * self.dt_s
+        if 0 <= up < energy.shape[1]:
+            energy[:, up] += self.climb_extra_w * self.dt_s
+        return energy
 
     @property
     def move_energy_j(self) -> float:

@@ -220,16 +220,58 @@ class Grid:
             dist[frontier] = layer
         return dist
 
-    def descend(self, start: int, dist: np.ndarray) -> tuple[list[int], int]:
-        """Directions (indices into DIRECTIONS) down ``dist`` from ``start`` to a source, and the node reached."""
+    def energy_distances(self, sources: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        """Least energy from every node into ``sources`` when a move along direction d costs ``costs[d]`` (J):
+        Dijkstra (:func:`scipy.sparse.csgraph.dijkstra`) on the reversed move graph; ``inf`` where none.
+
+        With equal costs this is :meth:`distances` times the cost. With a wind the moves differ in energy,
+        and the fewest moves need not be the least energy.
+        """
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        n = len(self.free)
+        tails, heads, weights = [], [], []
+        for d, o in enumerate(self.offsets):
+            a = np.flatnonzero(self.allowed[d])
+            # Reversed edges: node a + o -> a, so the distance from the sources is the distance to them.
+            tails.append(a + o)
+            heads.append(a)
+            weights.append(np.full(len(a), float(costs[d])))
+        graph = csr_matrix((np.concatenate(weights), (np.concatenate(tails), np.concatenate(heads))), shape=(n, n))
+        sources = np.unique(np.asarray(sources, dtype=np.int64))
+        sources = sources[self.free[sources]]
+        if not len(sources):
+            return np.full(n, np.inf)
+        return np.asarray(dijkstra(graph, directed=True, indices=sources, min_only=True))
+
+    def descend(self, start: int, dist: np.ndarray, costs: np.ndarray | None = None) -> tuple[list[int], int]:
+        """Directions (indices into DIRECTIONS) down ``dist`` from ``start`` to a source, and the node reached.
+
+        ``dist`` is :meth:`distances` (moves), or with ``costs`` :meth:`energy_distances` of those costs.
+        """
         moves: list[int] = []
         node = start
-        while dist[node] > 0:
+        if costs is None:
+            while dist[node] > 0:
+                for d, (a, o) in enumerate(zip(self.allowed, self.offsets)):
+                    if a[node] and dist[node + o] == dist[node] - 1:
+                        moves.append(d)
+                        node = int(node + o)
+                        break
+            return moves, node
+        tol = 1e-9 * max(float(np.max(costs)), 1.0)
+        while dist[node] > 0 and np.isfinite(dist[node]):
+            best, best_d = np.inf, -1
             for d, (a, o) in enumerate(zip(self.allowed, self.offsets)):
-                if a[node] and dist[node + o] == dist[node] - 1:
-                    moves.append(d)
-                    node = int(node + o)
-                    break
+                if a[node]:
+                    gap = abs(dist[node] - (costs[d] + dist[node + o]))
+                    if gap < best:
+                        best, best_d = gap, d
+            if best > tol * (len(moves) + 1):
+                break
+            moves.append(best_d)
+            node = int(node + self.offsets[best_d])
         return moves, node
 
 

@@ -42,7 +42,7 @@ import numpy as np
 from uavexp.sim.config import SelectorConfig, WorldConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import segment_hits_boxes
-from uavexp.sim.planner import moves_lower_bound, plan_task
+from uavexp.sim.planner import UNREACHED, Grid, moves_lower_bound, plan_task
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
@@ -124,6 +124,29 @@ class TaskSelector:
         level = np.abs(d[:, 0]) + np.abs(d[:, 1]) + np.where(d[:, 2] < 0, -d[:, 2], 0.0)
         need = (level + np.maximum(d[:, 2], 0.0) * self.climb_factor) * (1.0 + self.config.margin)
         return battery_j * self.range_per_joule > need
+
+    def choose_station(self, pos: np.ndarray, stations: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Which of each world's stations (B', K, 3) is the charge goal: the nearest by the selector's metric.
+
+        Euclidean for eq. (9) with Euclidean distances, L1 for ``manhattan`` and ``reach`` (neither reads the
+        map), the fewest lattice moves for the planner (:meth:`~uavexp.sim.planner.Grid.search`, which reads
+        the map; a station no path reaches counts as infinitely far). Ties go to the lower index.
+        """
+        off = stations - pos[:, None, :]
+        if self.planner:
+            r = self.world.goal_radius_m
+            best = np.empty(len(pos), dtype=np.int64)
+            for k in range(len(pos)):
+                grid = Grid(pos[k], cols[:, :, k : k + 1], self.world)
+                moves = np.array(grid.search([grid.goal_nodes(c, r) for c in stations[k]]), dtype=float)
+                moves[moves == UNREACHED] = np.inf
+                euclid = np.sqrt(np.einsum("kj,kj->k", off[k], off[k]))
+                # Unreachable everywhere: the nearest in a straight line.
+                best[k] = int(np.argmin(moves)) if np.isfinite(moves).any() else int(np.argmin(euclid))
+            return best
+        if self.manhattan or self.reach:
+            return np.abs(off).sum(axis=2).argmin(axis=1)
+        return np.einsum("bkj,bkj->bk", off, off).argmin(axis=1)
 
     def out_of_reach(self, pos: np.ndarray, target: np.ndarray, battery_j: np.ndarray) -> np.ndarray:
         """Worlds whose target no path can reach on the battery left (the L1 bound)."""

@@ -1,7 +1,7 @@
 """World sampling and explicit scenarios.
 
-A :class:`Scenario` is one world: obstacles, start, target, charging station
-and initial battery. :func:`sample_scenario` draws one from a world config
+A :class:`Scenario` is one world: obstacles (and their velocities), start,
+target, charging stations, initial battery and wind. :func:`sample_scenario` draws one from a world config
 with a given generator; :func:`parse_scenario` validates a user's dict (the
 ``reset(options={"scenario": ...})`` contract).
 
@@ -26,7 +26,11 @@ import numpy as np
 from uavexp.sim.config import MAX_GROUND_FILL, WorldConfig
 from uavexp.sim.geometry import columns, points_in_boxes, to_boxes
 
+#: The keys every scenario has (``charging_station`` or, in its place, ``charging_stations``).
 SCENARIO_KEYS = ("start", "target", "charging_station", "obstacles", "battery")
+#: The keys a scenario may add: a wind, the boxes' velocities, several stations in place of one.
+OPTIONAL_SCENARIO_KEYS = ("charging_stations", "wind", "obstacle_velocities")
+ALL_SCENARIO_KEYS = SCENARIO_KEYS + OPTIONAL_SCENARIO_KEYS
 _PLACEMENT_TRIES = 200
 
 
@@ -34,19 +38,56 @@ _PLACEMENT_TRIES = 200
 class Scenario:
     """One world. ``obstacles`` rows are ``[x_min, y_min, length_x, width_y, height]``.
 
-    ``battery`` is the initial charge as a fraction of capacity; None means
-    "draw it uniformly from [b_min, b]" (Sec. IV).
+    ``charging_stations`` is (K, 3), one row per station. ``battery`` is the
+    initial charge as a fraction of capacity; None means "draw it uniformly
+    from [b_min, b]" (Sec. IV). ``wind`` is the episode's wind [wx, wy, wz] in
+    m/s and ``obstacle_velocities`` (N, 2) the boxes' horizontal velocities in
+    m/s; None means none.
     """
 
     obstacles: np.ndarray
     start: np.ndarray
     target: np.ndarray
-    charging_station: np.ndarray
+    charging_stations: np.ndarray
     battery: float | None = None
+    wind: np.ndarray | None = None
+    obstacle_velocities: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        # One station may be given as its point [x, y, z].
+        object.__setattr__(self, "charging_stations", np.atleast_2d(np.asarray(self.charging_stations, dtype=float)))
 
     @property
     def boxes(self) -> np.ndarray:
         return to_boxes(self.obstacles)
+
+    @property
+    def charging_station(self) -> np.ndarray:
+        """The first charging station (the only one in the paper's worlds)."""
+        return self.charging_stations[0]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as the plain dict :func:`parse_scenario` takes back (``reset(options={"scenario": ...})``).
+
+        One station is written as ``charging_station``, several as ``charging_stations``; ``wind`` and
+        ``obstacle_velocities`` only where there are any. ``battery`` None (drawn at reset) stays None, which
+        :func:`parse_scenario` refuses: record the drawn battery first (the env's ``scenario`` does).
+        """
+        spec: dict[str, Any] = {
+            "start": self.start.tolist(),
+            "target": self.target.tolist(),
+            "obstacles": self.obstacles.tolist(),
+            "battery": self.battery,
+        }
+        if len(self.charging_stations) == 1:
+            spec["charging_station"] = self.charging_stations[0].tolist()
+        else:
+            spec["charging_stations"] = self.charging_stations.tolist()
+        if self.wind is not None and np.any(self.wind != 0):
+            spec["wind"] = self.wind.tolist()
+        if self.obstacle_velocities is not None and np.any(self.obstacle_velocities != 0):
+            spec["obstacle_velocities"] = self.obstacle_velocities.tolist()
+        return spec
 
 
 def _overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -112,40 +153,112 @@ _CANDIDATES = 16
 
 
 def _free_points(rng: np.random.Generator, world: WorldConfig, cols: np.ndarray) -> np.ndarray:
-    """Target, charging station and start: uniform points of the airspace outside every box.
+    """Target, the K charging stations and start: uniform points of the airspace outside every box, (K + 2, 3).
 
     One draw gives 16 candidates for each; the first free one is taken. The
     start must also lie beyond the goal radius of the target.
     """
     lo = np.array([0.0, 0.0, world.h_min_m])
     span = np.array([world.size_m, world.size_m, world.h_max_m - world.h_min_m])
-    chosen = np.empty((3, 3))
+    k = world.n_charging_stations + 2
+    fixed = np.arange(k - 1)
+    chosen = np.empty((k, 3))
     for _ in range(1000):
-        p = lo + span * rng.random((3 * _CANDIDATES, 3))
-        free = ~points_in_boxes(p, cols).any(axis=0).reshape(3, _CANDIDATES)
+        p = lo + span * rng.random((k * _CANDIDATES, 3))
+        free = ~points_in_boxes(p, cols).any(axis=0).reshape(k, _CANDIDATES)
         first = free.argmax(axis=1)
-        if not free[[0, 1], first[:2]].all():
+        if not free[fixed, first[:-1]].all():
             continue
-        chosen[:2] = p.reshape(3, _CANDIDATES, 3)[[0, 1], first[:2]]
-        starts = p[2 * _CANDIDATES :]
+        chosen[:-1] = p.reshape(k, _CANDIDATES, 3)[fixed, first[:-1]]
+        starts = p[(k - 1) * _CANDIDATES :]
         off = starts - chosen[0]
         # np.linalg.norm(off, axis=1)'s arithmetic, without its Python overhead.
-        ok = free[2] & (np.sqrt(np.add.reduce(off * off, axis=1)) > world.goal_radius_m)
+        ok = free[-1] & (np.sqrt(np.add.reduce(off * off, axis=1)) > world.goal_radius_m)
         if ok.any():
-            chosen[2] = starts[ok.argmax()]
+            chosen[-1] = starts[ok.argmax()]
             return chosen
     raise RuntimeError("could not place points outside the obstacles; the world is too full")
 
 
+def _streets(rng: np.random.Generator, world: WorldConfig) -> np.ndarray:
+    """The block intervals ``[lo, hi]`` along one axis: a street, a block, a street, ... inside the map."""
+    size, block = world.size_m, world.block_size_m
+    lo, hi = world.street_min_m, world.street_max_m
+    # Enough street widths for the most blocks that fit; one draw per axis.
+    widths = lo + (hi - lo) * rng.random(int(size // (block + lo)) + 1)
+    edges = []
+    at = widths[0]
+    for w in widths[1:]:
+        if at + block + lo > size:
+            break
+        edges.append((at, at + block))
+        at += block + w
+    return np.array(edges).reshape(-1, 2)
+
+
+def sample_grid_city(rng: np.random.Generator, world: WorldConfig, n: int) -> np.ndarray:
+    """A Manhattan grid's buildings as obstacle rows: one square block each, on ``n`` of the grid's blocks.
+
+    Streets between the blocks are uniform in [``street_min_m``, ``street_max_m``] (one width per street), the
+    first street starts at the map's edge. The buildings stand on ``min(n, blocks)`` blocks chosen at random;
+    their heights are uniform in the config's height range, except a share ``tall_share`` (rounded) that are
+    taller than the airspace, so that nothing flies over them.
+    """
+    xs, ys = _streets(rng, world), _streets(rng, world)
+    cells = np.array([(x0, y0) for x0, _ in xs for y0, _ in ys]).reshape(-1, 2)
+    n = min(n, len(cells))
+    built = cells[rng.permutation(len(cells))[:n]]
+    h_min, h_max = world.obstacle_height_min_m, world.obstacle_height_max_m
+    heights = h_min + (h_max - h_min) * rng.random(n)
+    tall = rng.permutation(n)[: round(world.tall_share * n)]
+    heights[tall] = world.h_max_m + world.stride_m
+    side = np.full(n, world.block_size_m)
+    return np.column_stack([built, side, side, heights])
+
+
+def sample_velocities(rng: np.random.Generator, world: WorldConfig, n: int) -> np.ndarray | None:
+    """Horizontal velocities (n, 2) of the boxes: a share ``moving_share`` (rounded) of them move, at speeds
+    uniform in the config's range and uniform directions; the others stand still. None when none moves."""
+    moving = round(world.moving_share * n)
+    if moving == 0:
+        return None
+    u = rng.random((3, n))
+    speed = world.obstacle_speed_min_mps + (world.obstacle_speed_max_mps - world.obstacle_speed_min_mps) * u[0]
+    angle = 2.0 * np.pi * u[1]
+    vel = np.column_stack([speed * np.cos(angle), speed * np.sin(angle)])
+    vel[np.argsort(u[2])[moving:]] = 0.0
+    return vel
+
+
+def sample_wind(rng: np.random.Generator, world: WorldConfig) -> np.ndarray | None:
+    """The episode's horizontal wind [wx, wy, 0]: speed uniform in the config's range, direction uniform.
+    None when the range is 0 to 0."""
+    if world.wind_speed_max_mps == 0.0:
+        return None
+    u = rng.random(2)
+    speed = world.wind_speed_min_mps + (world.wind_speed_max_mps - world.wind_speed_min_mps) * u[0]
+    angle = 2.0 * np.pi * u[1]
+    return np.array([speed * np.cos(angle), speed * np.sin(angle), 0.0])
+
+
 def sample_scenario(rng: np.random.Generator, world: WorldConfig, n_obstacles: int | None = None) -> Scenario:
-    """Draw obstacles, then target, charging station and start outside all of them.
+    """Draw obstacles, then target, charging stations and start outside all of them, then the boxes'
+    velocities and the wind (each only where the world has them, so the paper's worlds draw what they drew).
 
     The start is more than one goal radius from the target, so no episode is
     won before it begins. The initial battery is left to the simulator (None).
     """
-    obstacles = sample_obstacles(rng, world, world.n_obstacles if n_obstacles is None else n_obstacles)
-    target, cs, start = _free_points(rng, world, columns(to_boxes(obstacles)[None]))
-    return Scenario(obstacles=obstacles, start=start, target=target, charging_station=cs)
+    n = world.n_obstacles if n_obstacles is None else n_obstacles
+    obstacles = sample_grid_city(rng, world, n) if world.layout == "grid" else sample_obstacles(rng, world, n)
+    points = _free_points(rng, world, columns(to_boxes(obstacles)[None]))
+    return Scenario(
+        obstacles=obstacles,
+        start=points[-1],
+        target=points[0],
+        charging_stations=points[1:-1],
+        obstacle_velocities=sample_velocities(rng, world, len(obstacles)),
+        wind=sample_wind(rng, world),
+    )
 
 
 def _numbers(value: Any) -> np.ndarray:
@@ -201,30 +314,83 @@ def _obstacles(value: Any, world: WorldConfig) -> np.ndarray:
     return np.array(rows).reshape(-1, 5)
 
 
+def _rows(name: str, value: Any, width: int, what: str) -> np.ndarray:
+    """A list of rows of ``width`` finite numbers, (K, width); ValueError naming ``scenario.<name>``."""
+    if (
+        isinstance(value, (str, bytes, Mapping))
+        or not isinstance(value, (Sequence, np.ndarray))
+        or (isinstance(value, np.ndarray) and value.ndim == 0)
+    ):
+        raise ValueError(f"scenario.{name}={value!r}: expected a list of {what}")
+    rows = []
+    for i, row in enumerate(value):
+        try:
+            r = _numbers(row)
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f"scenario.{name}[{i}]={row!r}: expected {what}") from None
+        if r.shape != (width,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"scenario.{name}[{i}]={row!r}: expected {what}, {width} finite numbers")
+        rows.append(r)
+    return np.array(rows).reshape(-1, width)
+
+
+def _wind(value: Any) -> np.ndarray:
+    try:
+        w = _numbers(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"scenario.wind={value!r}: expected [wx, wy, wz] in m/s") from None
+    if w.shape != (3,) or not np.all(np.isfinite(w)):
+        raise ValueError(f"scenario.wind={value!r}: expected [wx, wy, wz], three finite numbers in m/s")
+    return w
+
+
 def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
     """Validate a scenario dict and return a :class:`Scenario`; ValueError names the bad field.
 
     Required keys: ``start``, ``target``, ``charging_station`` ([x, y, z] metres),
     ``obstacles`` (list of [x_min, y_min, length_x, width_y, height]; may be empty),
-    ``battery`` (fraction of capacity in [0, 1]).
+    ``battery`` (fraction of capacity in [0, 1]). Optional: ``charging_stations``
+    ([[x, y, z], ...], at least one, in place of ``charging_station``: exactly one
+    of the two), ``wind`` ([wx, wy, wz] m/s), ``obstacle_velocities`` ([[vx, vy],
+    ...] m/s, one row per obstacle).
     """
     if not isinstance(spec, Mapping):
         raise ValueError(f"scenario={spec!r}: expected a dict with keys {', '.join(SCENARIO_KEYS)}")
     for key in spec:
-        if key not in SCENARIO_KEYS:
-            raise ValueError(f"scenario.{key}: unknown key; valid keys are {', '.join(SCENARIO_KEYS)}")
+        if key not in ALL_SCENARIO_KEYS:
+            raise ValueError(f"scenario.{key}: unknown key; valid keys are {', '.join(ALL_SCENARIO_KEYS)}")
+    if "charging_station" in spec and "charging_stations" in spec:
+        raise ValueError("scenario.charging_stations: give charging_station or charging_stations, not both")
     for key in SCENARIO_KEYS:
-        if key not in spec:
+        if key not in spec and not (key == "charging_station" and "charging_stations" in spec):
             raise ValueError(f"scenario.{key}: missing; a scenario needs {', '.join(SCENARIO_KEYS)}")
     obstacles = _obstacles(spec["obstacles"], world)
     cols = columns(to_boxes(obstacles)[None])
-    points = {}
-    for key in ("start", "target", "charging_station"):
-        p = _point(key, spec[key], world)
+
+    def free_point(key: str, value: Any) -> np.ndarray:
+        p = _point(key, value, world)
         inside = np.flatnonzero(points_in_boxes(p[None], cols)[:, 0])
         if inside.size:
             raise ValueError(f"scenario.{key}={p.tolist()}: inside obstacle {int(inside[0])}")
-        points[key] = p
+        return p
+
+    points = {key: free_point(key, spec[key]) for key in ("start", "target")}
+    if "charging_stations" in spec:
+        raw = _rows("charging_stations", spec["charging_stations"], 3, "[x, y, z] in metres")
+        if not len(raw):
+            raise ValueError("scenario.charging_stations=[]: expected at least one station")
+        stations = np.array([free_point(f"charging_stations[{i}]", r) for i, r in enumerate(raw)])
+    else:
+        stations = free_point("charging_station", spec["charging_station"])[None]
+    velocities = None
+    if spec.get("obstacle_velocities") is not None:
+        velocities = _rows("obstacle_velocities", spec["obstacle_velocities"], 2, "[vx, vy] in m/s")
+        if len(velocities) != len(obstacles):
+            raise ValueError(
+                f"scenario.obstacle_velocities: {len(velocities)} rows for {len(obstacles)} obstacles; "
+                "expected one [vx, vy] per obstacle"
+            )
+    wind = None if spec.get("wind") is None else _wind(spec["wind"])
     battery = spec["battery"]
     if isinstance(battery, bool) or not isinstance(battery, (int, float, np.integer, np.floating)):
         raise ValueError(f"scenario.battery={battery!r}: expected a fraction of capacity in [0, 1]")
@@ -234,4 +400,11 @@ def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
         fraction = math.inf
     if not 0.0 <= fraction <= 1.0:
         raise ValueError(f"scenario.battery={battery!r}: must be a fraction of capacity in [0, 1]")
-    return Scenario(obstacles=obstacles, battery=fraction, **points)
+    return Scenario(
+        obstacles=obstacles,
+        battery=fraction,
+        charging_stations=stations,
+        wind=wind,
+        obstacle_velocities=velocities,
+        **points,
+    )
