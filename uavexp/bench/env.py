@@ -5,11 +5,13 @@ vector env (``vector_entry_point``) of the same size, each the best of ``--repea
 ``--seconds``::
 
     uavexp-bench env --obstacles 0 5 10 --num-envs 64 --seconds 1 --repeats 3 [--recipe]
+    uavexp-bench env --worlds urban5 grid_city dense30 dynamic windy multi_cs   # a row per world family
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -90,16 +92,34 @@ def bench_env(
     return rows
 
 
-def format_env_table(rows: list[dict[str, float]], num_envs: int) -> str:
-    """The env table: a row per obstacle count, the three rates and the batched / sync ratio."""
+def bench_worlds(
+    worlds: Sequence[str], num_envs: int, seconds: float, repeats: int, config: Any = None
+) -> list[dict[str, Any]]:
+    """:func:`bench_env` of each world family (``conf/world/<name>.yaml`` over ``config``'s world), a row each."""
+    from uavexp.sim.config import make_config
+    from uavexp.sim.presets import load
+
+    base = make_config(config)
+    rows: list[dict[str, Any]] = []
+    for name in worlds:
+        cfg = dataclasses.replace(base, world=dataclasses.replace(base.world, **load("world", name)))
+        row: dict[str, Any] = bench_env([cfg.world.n_obstacles], num_envs, seconds, repeats, cfg)[0]
+        rows.append({"world": name, **row})
+    return rows
+
+
+def format_env_table(rows: list[dict[str, Any]], num_envs: int) -> str:
+    """The env table: a row per obstacle count (or world family), the three rates and the batched / sync ratio."""
+    family = bool(rows) and "world" in rows[0]
     lines = [
-        f"| obstacles | single env (steps/s) | sync vector x{num_envs} (steps/s) "
+        ("| world " if family else "") + f"| obstacles | single env (steps/s) | sync vector x{num_envs} (steps/s) "
         f"| batched x{num_envs} (steps/s) | batched / sync |",
-        "|---:|---:|---:|---:|---:|",
+        ("|---" if family else "") + "|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['obstacles']} | {r['single']:,.0f} | {r['sync']:,.0f} | {r['batched']:,.0f} "
+            (f"| {r['world']} " if family else "")
+            + f"| {r['obstacles']} | {r['single']:,.0f} | {r['sync']:,.0f} | {r['batched']:,.0f} "
             f"| {r['batched'] / r['sync']:.1f}x |"
         )
     return "\n".join(lines)
@@ -109,6 +129,16 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``uavexp-bench env``: checks the arguments, measures and prints the env table."""
     if args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1 or min(args.obstacles) < 0:
         parser.error("--num-envs and --repeats must be >= 1, --seconds > 0, --obstacles >= 0")
-    rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats, env_config(args))
+    if args.worlds:
+        from uavexp.sim.presets import names
+
+        unknown = [w for w in args.worlds if w not in names("world")]
+        if unknown:
+            parser.error(f"--worlds {' '.join(unknown)}: valid worlds are {', '.join(names('world'))}")
+        rows: list[dict[str, Any]] = bench_worlds(
+            args.worlds, args.num_envs, args.seconds, args.repeats, env_config(args)
+        )
+    else:
+        rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats, env_config(args))
     print(f"# uavexp-bench env ({machine()}; {env_label(args)}; random actions; best of {args.repeats})")
     print(format_env_table(rows, args.num_envs))
