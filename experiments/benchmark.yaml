@@ -5,7 +5,7 @@
 # family itself, from a fresh test range (6,000,000+) that no decision has seen.
 #   uavexp-train -m +experiment=benchmark hydra/launcher=joblib hydra.launcher.n_jobs=2 train.torch_threads=1
 #   uavexp-train -m +experiment=benchmark algo=a2c ...        (one method: override the sweep's algo list)
-#   uavexp-eval +experiment=benchmark policy=oracle world=grid_city      (the baselines, per family)
+#   uavexp-eval -m +experiment=benchmark_baselines                        (the heuristic and the oracle)
 #   uavexp-report experiment=benchmark out=experiments/results/benchmark
 eval:
   obstacles: ["${world.n_obstacles}"]

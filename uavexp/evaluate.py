@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import inspect
 import math
 import sys
 from collections.abc import Iterable, Sequence
@@ -58,6 +59,38 @@ class _WorldPolicy(Policy, Protocol):
 
 def _needs_world(policy: Policy) -> TypeGuard[_WorldPolicy]:
     return getattr(policy, "needs_world", False)
+
+
+class Acting:
+    """A policy's ``predict`` over a batch of worlds, step after step: it carries a recurrent policy's state
+    (RecurrentPPO's LSTM) with the episode starts, and gives a masked policy (MaskablePPO) the action masks
+    of :meth:`BatchSim.action_masks`. Other policies get the same call and ignore both.
+
+    :param policy: anything with SB3's ``predict``.
+    :param b: the batch size (worlds).
+    """
+
+    def __init__(self, policy: Policy, b: int) -> None:
+        self.policy = policy
+        self.state: Any = None
+        self.starts = np.ones(b, dtype=bool)
+        try:
+            self.masked = "action_masks" in inspect.signature(policy.predict).parameters
+        except (TypeError, ValueError):
+            self.masked = False
+
+    def started(self, slots: Any) -> None:
+        """Worlds ``slots`` began an episode: a recurrent policy starts them from a fresh state."""
+        self.starts[np.asarray(slots, dtype=np.int64)] = True
+
+    def __call__(self, obs: np.ndarray, sim: BatchSim, deterministic: bool) -> np.ndarray:
+        """The actions (B,) for the observations of ``sim``'s worlds."""
+        kwargs: dict[str, Any] = {"action_masks": sim.action_masks()} if self.masked else {}
+        actions, self.state = self.policy.predict(
+            obs, state=self.state, episode_start=self.starts, deterministic=deterministic, **kwargs
+        )
+        self.starts = np.zeros_like(self.starts)
+        return np.asarray(actions)
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -122,12 +155,14 @@ def run_episodes(
                     plan = plan_episode(sim, i)
                     shortest[i] = plan.moves * sim.world.stride_m if plan.feasible else np.nan
             obs[take] = obs_rows
+            acting.started(take)
             if _needs_world(policy):  # a planner that knows the map (the oracle)
                 policy.start(sim, take)
         slot_seed[slots[len(take) :]] = -1
         return obs
 
     obs = np.zeros((b, sim.obs_dim), dtype=np.float32)
+    acting = Acting(policy, b)
     obs = fill(np.arange(b))
     actor = None
     threads: Any = contextlib.nullcontext()
@@ -146,8 +181,7 @@ def run_episodes(
                 actions = np.full(b, HOVER, dtype=np.int64)
                 actions[active] = actor(obs[active])
             else:
-                actions, _ = policy.predict(obs, deterministic=deterministic)
-                actions = np.where(active, np.asarray(actions).reshape(b), HOVER)
+                actions = np.where(active, acting(obs, sim, deterministic).reshape(b), HOVER)
             res = sim.step(actions)
             obs = res.obs
             done = np.flatnonzero((res.terminated | res.truncated) & active)

@@ -22,6 +22,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from uavexp.envs.render import draw_top_view
+from uavexp.evaluate import Acting
 from uavexp.sim.config import SimConfig
 from uavexp.sim.core import HOVER, OUTCOMES, BatchSim
 
@@ -135,6 +136,7 @@ def _fly(
     obs = sim.reset_worlds(rows, rngs=[seeding.np_random(int(s))[0] for s in seeds])
     if getattr(policy, "needs_world", False):
         policy.start(sim, rows)
+    acting = Acting(policy, b)
     path, battery, task = [sim.pos.copy()], [sim.battery_j.copy()], [sim.task_target.copy()]
     active = np.ones(b, dtype=bool)
     ends: dict[int, tuple[BatchSim, int, str]] = {}
@@ -143,9 +145,7 @@ def _fly(
             actions = np.full(b, HOVER, dtype=np.int64)
             actions[active] = actor(obs[active])
         else:
-            actions = np.where(
-                active, np.asarray(policy.predict(obs, deterministic=deterministic)[0]).reshape(b), HOVER
-            )
+            actions = np.where(active, acting(obs, sim, deterministic).reshape(b), HOVER)
         res = sim.step(actions)
         obs = res.obs
         path.append(sim.pos.copy())

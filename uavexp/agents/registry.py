@@ -10,7 +10,7 @@ importing torch).
 
 Example:
     >>> names()
-    ('ppo', 'a2c', 'dqn')
+    ('ppo', 'a2c', 'dqn', 'recurrent_ppo', 'maskable_ppo')
     >>> spec("dqn").class_name, spec("dqn").policies
     ('DQN', ('MlpPolicy',))
     >>> "n_steps" in constructor_arguments("ppo") and "buffer_size" in constructor_arguments("dqn")
@@ -81,6 +81,14 @@ ALGOS: dict[str, AlgoSpec] = {
         AlgoSpec("ppo", "stable_baselines3.ppo.ppo", "PPO"),
         AlgoSpec("a2c", "stable_baselines3.a2c.a2c", "A2C"),
         AlgoSpec("dqn", "stable_baselines3.dqn.dqn", "DQN"),
+        AlgoSpec(
+            "recurrent_ppo",
+            "sb3_contrib.ppo_recurrent.ppo_recurrent",
+            "RecurrentPPO",
+            ("MlpLstmPolicy",),
+            "sb3-contrib",
+        ),
+        AlgoSpec("maskable_ppo", "sb3_contrib.ppo_mask.ppo_mask", "MaskablePPO", ("MlpPolicy",), "sb3-contrib"),
     )
 }
 

@@ -113,9 +113,20 @@ class UAVNavVecEnv(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self, attr_name, value)
 
+    def action_masks(self) -> np.ndarray:
+        """(num_envs, 7) the actions allowed for MaskablePPO: those whose move touches no box (the lookahead's
+        box-touch bits), hover always (:meth:`uavexp.sim.core.BatchSim.action_masks`)."""
+        return self.sim.action_masks()
+
+    #: Methods whose result has one row per world: ``env_method`` gives each index its row.
+    _PER_WORLD = frozenset({"action_masks"})
+
     def env_method(
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
     ) -> list[Any]:
+        if method_name in self._PER_WORLD:
+            rows = getattr(self, method_name)(*method_args, **method_kwargs)
+            return [rows[i] for i in self._indices(indices)]
         return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:

@@ -345,6 +345,22 @@ class BatchSim:
         """World ``i``'s energy of each action (A,) in joules: the windless table, or its wind's."""
         return (self._drains[i] if self._windy else self._drain).copy()
 
+    def blocked_actions(self) -> np.ndarray:
+        """(B, A) whether each action's segment from where each UAV is would touch a box now: the lookahead's
+        box-touch bits where the observation computed them for these positions and boxes, else the same test.
+        MaskablePPO's mask is its negation (:meth:`uavexp.envs.sb3.UAVNavVecEnv.action_masks`)."""
+        if self._touch_boxes is self.boxes and (self._touch_pos == self.pos).all():
+            return self._touch.copy()
+        ends = self.pos[None] + self._moves[:, None, :]  # (A, B, 3)
+        ends = np.minimum(np.maximum(ends, self.low), self.high)
+        return cast(np.ndarray, segment_hits_boxes(self.pos, ends, self.boxes).any(axis=0)).T.copy()
+
+    def action_masks(self) -> np.ndarray:
+        """(B, A) the actions that touch no box (hover always allowed, so that every world has one)."""
+        mask = ~self.blocked_actions()
+        mask[:, HOVER] = True
+        return mask
+
     def move_hits(
         self, actions: np.ndarray, boxes: np.ndarray, worlds: Sequence[int] | np.ndarray | None = None
     ) -> np.ndarray:

@@ -1,0 +1,80 @@
+"""The benchmark report: methods x world families, its intervals, missing cells, the zero-shot table, and
+uavexp-report on a real store whose runs span two families."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from runner_helpers import run_cli, uri_of
+
+from uavexp import benchmark
+
+
+def _runs(world: str, method: str, rates: list[float], source: str = "") -> list[dict]:
+    return [
+        {
+            "run_id": f"{world}-{method}-{k}",
+            "kind": "train",
+            "world": world,
+            "method": method,
+            "source": source,
+            **{r: 0.0 for r in ("collision", "stuck")},
+            "completion": c,
+            "low_battery": 1.0 - c,
+            **{f"{r}_lo": 0.0 for r in benchmark.RATES},
+            **{f"{r}_hi": 1.0 for r in benchmark.RATES},
+        }
+        for k, c in enumerate(rates)
+    ]
+
+
+def test_cells_are_the_mean_with_a_t_interval_across_seeds_or_one_runs_own_interval():
+    frame = pd.DataFrame(_runs("windy", "A2C", [0.80, 0.90, 0.85]) + _runs("urban5", "oracle", [0.97]))
+    frame.loc[3, ["completion_lo", "completion_hi"]] = [0.95, 0.98]
+    table = benchmark.matrix(frame)
+    assert table["world"].tolist() == ["urban5", "windy"]  # the benchmark's row order
+    a2c = table.iloc[1]
+    assert a2c["seeds"] == 3 and a2c["completion"] == pytest.approx(0.85)
+    # t(0.975, 2) = 4.303; sd 0.05; half-width 4.303 * 0.05 / sqrt(3)
+    assert a2c["completion_hi"] - a2c["completion"] == pytest.approx(4.302653 * 0.05 / 3**0.5, rel=1e-5)
+    oracle = table.iloc[0]
+    assert (oracle["completion_lo"], oracle["completion_hi"]) == (0.95, 0.98)
+
+
+def test_the_table_marks_the_cells_not_run_yet_and_orders_the_columns():
+    frame = pd.DataFrame(_runs("windy", "oracle", [0.9]) + _runs("windy", "PPO (recipe)", [0.8, 0.82]))
+    text = benchmark.matrix_markdown(benchmark.matrix(frame))
+    header, _, *rows = text.strip().splitlines()
+    assert header == "| world | PPO (recipe) | oracle |"
+    assert len(rows) == len(benchmark.WORLDS)
+    assert rows[0].startswith("| urban5 | not run yet | not run yet |")
+    assert any(r.startswith("| windy | 81.0 [") and r.endswith("90.0 [0.0, 100.0] (1) |") for r in rows)
+    fig = benchmark.heatmap_figure(benchmark.matrix(frame))
+    assert len(fig.axes[0].texts) == 2  # one world x two methods
+
+
+def test_zero_shot_runs_are_labelled_by_the_run_they_evaluated():
+    trained = _runs("urban5", "PPO (recipe)", [0.9])
+    zero = _runs("grid_city", "PPO (recipe)", [0.5], source=trained[0]["run_id"])
+    own, shot = benchmark.split_zero_shot(pd.DataFrame(trained + zero))
+    assert own["world"].tolist() == ["urban5"]
+    assert shot["method"].tolist() == ["PPO (recipe), trained on urban5"] and shot["world"].tolist() == ["grid_city"]
+
+
+@pytest.mark.slow
+def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
+    uri = uri_of(tmp_path)
+    args = ["-m", "+experiment=benchmark_baselines", "policy=heuristic", "world=urban5,windy", "eval.episodes=8"]
+    proc = run_cli("uavexp-eval", [*args, "render.episodes=0", "eval.trajectories=0", f"tracking.uri={uri}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "report"
+    proc = run_cli("uavexp-report", ["experiment=benchmark", f"tracking.uri={uri}", f"out={out}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = (out / "report.md").read_text().splitlines()
+    first = lines.index("| world | heuristic |")  # the first table: one column, a row per family
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[first + 2 : first + 9]}
+    assert list(rows) == list(benchmark.WORLDS)
+    assert "(1) |" in rows["urban5"] and "(1) |" in rows["windy"] and "not run yet" in rows["grid_city"]
+    runs = pd.read_csv(out / "runs.csv")
+    assert sorted(runs["world"]) == ["urban5", "windy"] and set(runs["obstacles"]) == {5}
+    assert (out / "heatmap.png").stat().st_size > 1000

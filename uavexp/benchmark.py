@@ -1,0 +1,201 @@
+"""The benchmark report: methods x world families, from the runs of one MLflow experiment.
+
+``uavexp-report`` writes it (:mod:`uavexp.report`) for an experiment whose training runs cover more than one
+world family, such as ``+experiment=benchmark``. Each run is placed by its config choices: its ``world``
+(the row) and its method (the column): the ``algo`` of a training run, or the ``policy`` of an evaluation
+run (``policy=heuristic``, ``policy=oracle``). An evaluation of a trained run's model (``uavexp-eval
+run=ID world=NAME``) goes into the second table, the training run's method and world evaluated zero-shot
+on another family. Every run is evaluated on its family's own obstacle count (``eval.obstacles``).
+
+A cell is the completion rate: with several training seeds their mean and 95% Student-t interval across
+seeds; with one run (the deterministic baselines) its Wilson 95% interval over episodes. A cell still
+without runs says so.
+
+Example:
+    >>> runs = pd.DataFrame({
+    ...     "kind": ["train"] * 3, "world": ["urban5"] * 3, "method": ["PPO (recipe)"] * 3, "source": [""] * 3,
+    ...     "completion": [0.93, 0.94, 0.95], "completion_lo": [0.91, 0.92, 0.93], "completion_hi": [0.95] * 3,
+    ... })
+    >>> cell = matrix(runs).iloc[0]
+    >>> cell["world"], cell["method"], cell["seeds"], round(cell["completion"], 3)
+    ('urban5', 'PPO (recipe)', 3, 0.94)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+#: The rows, in this order; other families follow, sorted.
+WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "multi_cs")
+#: ``algo`` choice or ``policy`` -> the column's name, in the columns' order.
+METHODS = {
+    "ppo_tuned": "PPO (recipe)",
+    "ppo": "PPO (SB3 defaults)",
+    "a2c": "A2C",
+    "dqn": "DQN",
+    "recurrent_ppo": "RecurrentPPO",
+    "maskable_ppo": "MaskablePPO",
+    "heuristic": "heuristic",
+    "oracle": "oracle",
+}
+RATES = ("completion", "collision", "low_battery", "stuck")
+#: What each column's policy reads, for the reports' "information" line.
+INFORMATION = {
+    "heuristic": "the observation only (sensors, goal offsets, task flag)",
+    "oracle": "the whole map and the boxes' motion (plans on the move lattice)",
+}
+
+
+def _t95(df: int) -> float:
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, df))
+
+
+def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
+    """One row per finished run (MLflow ``Run`` records): kind, world, method, source run, seed and the rates
+    at its one obstacle count (a run evaluated on several counts gives its first)."""
+    rows = []
+    for run in runs:
+        tags, metrics = run.tags, run.metrics
+        kind = tags.get("uavexp.kind", "")
+        overrides = tags.get("uavexp.overrides", "").split()
+        policy = next((o.split("=", 1)[1] for o in overrides if o.startswith("policy=")), None)
+        source = next((o.split("=", 1)[1] for o in overrides if o.startswith("run=")), "")
+        key = policy or tags.get("uavexp.choice.algo", "")
+        counts = sorted(
+            {int(k.split("/")[1].split("_")[1]) for k in metrics if k.startswith("eval/obstacles_")}, key=int
+        )
+        if not counts:
+            continue
+        prefix = f"eval/obstacles_{counts[0]}"
+        row: dict[str, Any] = {
+            "run_id": run.run_id,
+            "run_name": run.name,
+            "kind": kind,
+            "world": tags.get("uavexp.choice.world", ""),
+            "method": METHODS.get(key, key),
+            "source": source,
+            "seed": int(run.params.get("seed", 0)),
+            "obstacles": counts[0],
+            "train_wall_time_s": metrics.get("train/wall_time_s"),
+            "machine": tags.get("uavexp.machine", ""),
+            "commit": tags.get("mlflow.source.git.commit", "")[:8],
+            "overrides": tags.get("uavexp.overrides", ""),
+        }
+        for rate in RATES:
+            for suffix in ("", "_lo", "_hi"):
+                row[f"{rate}{suffix}"] = metrics.get(f"{prefix}/{rate}_rate{suffix}")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def split_zero_shot(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The runs on their own family (trained there, or a baseline) and the zero-shot evaluations of trained
+    runs' models, each labelled "METHOD, trained on WORLD" by the training run it evaluated.
+
+    >>> frame = pd.DataFrame({"run_id": ["a", "b"], "method": ["PPO (recipe)", "PPO (recipe)"],
+    ...                       "world": ["urban5", "windy"], "source": ["", "a"]})
+    >>> own, zero = split_zero_shot(frame)
+    >>> own["world"].tolist(), zero["method"].tolist()
+    (['urban5'], ['PPO (recipe), trained on urban5'])
+    """
+    if frame.empty:
+        return frame, frame
+    trained = {r.run_id: f"{r.method}, trained on {r.world}" for r in frame.itertuples()}
+    zero = frame[frame["source"] != ""]
+    zero = zero.assign(method=[trained.get(s, f"run {s[:8]}") for s in zero["source"]])
+    return frame[frame["source"] == ""], zero
+
+
+def _order(values: Sequence[str], first: Sequence[str]) -> list[str]:
+    present = list(dict.fromkeys(values))
+    return [v for v in first if v in present] + sorted(v for v in present if v not in first)
+
+
+def matrix(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per (world, method): seeds, and each rate's mean and 95% interval (see the module's doc)."""
+    rows = []
+    for (world, method), g in runs.groupby(["world", "method"], sort=False):
+        row: dict[str, Any] = {"world": world, "method": method, "seeds": len(g)}
+        for rate in RATES:
+            values = g[rate].astype(float).tolist()
+            mean = sum(values) / len(values)
+            if len(values) == 1:
+                lo, hi = float(g[f"{rate}_lo"].iloc[0]), float(g[f"{rate}_hi"].iloc[0])
+            else:
+                sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
+                half = _t95(len(values) - 1) * sd / math.sqrt(len(values))
+                lo, hi = max(0.0, mean - half), min(1.0, mean + half)
+            row.update({rate: mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    if table.empty:
+        return table
+    worlds = _order(table["world"], WORLDS)
+    methods = _order(table["method"], list(METHODS.values()))
+    table["_w"] = table["world"].map(worlds.index)
+    table["_m"] = table["method"].map(methods.index)
+    return table.sort_values(["_w", "_m"]).drop(columns=["_w", "_m"]).reset_index(drop=True)
+
+
+def _cell(r: pd.Series, rate: str = "completion") -> str:
+    return f"{100 * r[rate]:.1f} [{100 * r[f'{rate}_lo']:.1f}, {100 * r[f'{rate}_hi']:.1f}]"
+
+
+def matrix_markdown(table: pd.DataFrame, worlds: Sequence[str] = WORLDS, methods: Sequence[str] | None = None) -> str:
+    """Completion % per world (rows) and method (columns); a missing cell reads "not run yet"."""
+    methods = list(methods) if methods is not None else _order(table["method"], list(METHODS.values()))
+    worlds = _order([*worlds, *table["world"]], worlds)
+    cells = {(r["world"], r["method"]): r for _, r in table.iterrows()}
+    lines = ["| world | " + " | ".join(methods) + " |", "|---|" + "---:|" * len(methods)]
+    for w in worlds:
+        row = [w]
+        for m in methods:
+            r = cells.get((w, m))
+            row.append("not run yet" if r is None else f"{_cell(r)} ({int(r['seeds'])})")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def breakdown_markdown(table: pd.DataFrame) -> str:
+    """Every cell's failure breakdown: completion, collision, low battery and stuck, each with its interval."""
+    lines = [
+        "| world | method | seeds | completion % | collision % | low battery % | stuck % |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for _, r in table.iterrows():
+        rates = " | ".join(_cell(r, rate) for rate in RATES)
+        lines.append(f"| {r['world']} | {r['method']} | {int(r['seeds'])} | {rates} |")
+    return "\n".join(lines) + "\n"
+
+
+def heatmap_figure(table: pd.DataFrame, title: str = "completion %") -> Figure:
+    """Completion % as a heatmap, worlds down and methods across; missing cells blank."""
+    import numpy as np
+
+    worlds = _order(table["world"], WORLDS)
+    methods = _order(table["method"], list(METHODS.values()))
+    grid = np.full((len(worlds), len(methods)), np.nan)
+    for _, r in table.iterrows():
+        grid[worlds.index(r["world"]), methods.index(r["method"])] = 100 * r["completion"]
+    fig = Figure(figsize=(1.6 + 1.3 * len(methods), 1.0 + 0.5 * len(worlds)), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    image = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", vmin=max(0.0, np.nanmin(grid) - 5), vmax=100)
+    for i in range(len(worlds)):
+        for j in range(len(methods)):
+            text = "–" if np.isnan(grid[i, j]) else f"{grid[i, j]:.1f}"
+            ax.text(j, i, text, ha="center", va="center", color="w" if grid[i, j] < 90 else "k", fontsize=8)
+    ax.set_xticks(range(len(methods)), methods, rotation=30, ha="right", fontsize=8)
+    ax.set_yticks(range(len(worlds)), worlds, fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.colorbar(image, ax=ax, fraction=0.04)
+    fig.tight_layout()
+    return fig
