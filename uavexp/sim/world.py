@@ -289,29 +289,16 @@ def _point(name: str, value: Any, world: WorldConfig) -> np.ndarray:
 
 
 def _obstacles(value: Any, world: WorldConfig) -> np.ndarray:
-    if (
-        isinstance(value, (str, bytes, Mapping))
-        or not isinstance(value, (Sequence, np.ndarray))
-        or (isinstance(value, np.ndarray) and value.ndim == 0)
-    ):
-        raise ValueError(f"scenario.obstacles={value!r}: expected a list of [x_min, y_min, length_x, width_y, height]")
-    rows = []
-    for i, row in enumerate(value):
+    rows = _rows("obstacles", value, 5, "[x_min, y_min, length_x, width_y, height]")
+    for i, r in enumerate(rows):
         name = f"scenario.obstacles[{i}]"
-        try:
-            r = _numbers(row)
-        except (TypeError, ValueError, OverflowError):
-            raise ValueError(f"{name}={row!r}: expected [x_min, y_min, length_x, width_y, height]") from None
-        if r.shape != (5,) or not np.all(np.isfinite(r)):
-            raise ValueError(f"{name}={row!r}: expected five finite numbers [x_min, y_min, length_x, width_y, height]")
         if np.any(r[2:] <= 0):
             raise ValueError(f"{name}={r.tolist()}: length, width and height must be > 0")
         if r[0] < 0 or r[1] < 0 or r[0] + r[2] > world.size_m or r[1] + r[3] > world.size_m:
             raise ValueError(
                 f"{name}={r.tolist()}: footprint must lie inside [0, {world.size_m}] x [0, {world.size_m}]"
             )
-        rows.append(r)
-    return np.array(rows).reshape(-1, 5)
+    return rows
 
 
 def _rows(name: str, value: Any, width: int, what: str) -> np.ndarray:
