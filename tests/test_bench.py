@@ -25,6 +25,18 @@ def test_env_benchmark_of_the_recipes_env_says_so(capsys):
     assert [line.split("|")[1].strip() for line in out.splitlines() if re.match(r"\| \d+ \|", line)] == ["2"]
 
 
+def test_env_benchmark_of_world_families_prints_a_row_per_family_in_cpu_time(capsys):
+    argv = ["env", "--worlds", "grid_city", "windy", "--cpu-time", "--num-envs", "4", "--seconds", "0.05"]
+    assert main([*argv, "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "CPU time" in out.splitlines()[0]
+    rows = [line.split("|")[1:3] for line in out.splitlines() if re.match(r"\| [a-z_]+ \| \d+ \|", line)]
+    assert [(w.strip(), n.strip()) for w, n in rows] == [("grid_city", "40"), ("windy", "5")]
+    with pytest.raises(SystemExit) as e:
+        main(["env", "--worlds", "hurricane"])
+    assert e.value.code == 2
+
+
 def test_eval_benchmark_compares_one_at_a_time_with_batched(capsys):
     assert main(["eval", "--episodes", "3"]) == 0
     out = capsys.readouterr().out

@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     env = sub.add_parser("env", help="env steps/s: single, Gymnasium sync vector, batched vector env")
     env.add_argument("--obstacles", type=int, nargs="+", default=[0, 5, 10])
     env.add_argument("--num-envs", type=int, default=64)
+    env.add_argument("--cpu-time", action="store_true", help="time with the process's CPU time, not wall time")
     env.add_argument("--worlds", nargs="+", default=None, help="a row per world family (conf/world), not --obstacles")
     train = sub.add_parser("train", help="PPO env steps/s: SB3 on a DummyVecEnv vs uavexp on the batched env")
     train.add_argument("--steps", type=int, default=32_768, help="timed env steps per variant (after a warm-up)")

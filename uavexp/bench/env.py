@@ -6,6 +6,7 @@ vector env (``vector_entry_point``) of the same size, each the best of ``--repea
 
     uavexp-bench env --obstacles 0 5 10 --num-envs 64 --seconds 1 --repeats 3 [--recipe]
     uavexp-bench env --worlds urban5 grid_city dense30 dynamic windy multi_cs   # a row per world family
+    uavexp-bench env --cpu-time      # CPU time, not wall time: for a machine busy with other work
 """
 
 from __future__ import annotations
@@ -23,15 +24,20 @@ from uavexp.bench.recipe import env_config, env_label
 from uavexp.bench.tables import machine
 from uavexp.envs import ENV_ID
 
+#: The clock of every timing: wall time, or with ``--cpu-time`` the process's CPU time (on a machine shared
+#: with other work, CPU time leaves out the waits for a core; numpy here runs on one thread).
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
+_clock = CLOCKS["wall"]
+
 
 def _rate(step: Callable[[int], None], n_calls: int, env_steps_per_call: int, repeats: int) -> float:
     """Best of ``repeats`` timings of ``n_calls`` calls, in env steps per second."""
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = _clock()
         for k in range(n_calls):
             step(k)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, _clock() - t0)
     return n_calls * env_steps_per_call / best
 
 
@@ -127,6 +133,8 @@ def format_env_table(rows: list[dict[str, Any]], num_envs: int) -> str:
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``uavexp-bench env``: checks the arguments, measures and prints the env table."""
+    global _clock
+    _clock = CLOCKS["cpu" if args.cpu_time else "wall"]
     if args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1 or min(args.obstacles) < 0:
         parser.error("--num-envs and --repeats must be >= 1, --seconds > 0, --obstacles >= 0")
     if args.worlds:
@@ -140,5 +148,6 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         )
     else:
         rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats, env_config(args))
-    print(f"# uavexp-bench env ({machine()}; {env_label(args)}; random actions; best of {args.repeats})")
+    clock = "CPU time" if args.cpu_time else "wall time"
+    print(f"# uavexp-bench env ({machine()}; {env_label(args)}; random actions; best of {args.repeats}, {clock})")
     print(format_env_table(rows, args.num_envs))

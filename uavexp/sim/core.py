@@ -255,9 +255,13 @@ class BatchSim:
             self.pos[i] = scenario.start
             self.target[i] = scenario.target
             stations = scenario.charging_stations
-            self._fit_stations(len(stations))
-            self.stations[i] = stations[0]
-            self.stations[i, : len(stations)] = stations
+            k = len(stations)
+            if k > 1:
+                self._fit_stations(k)
+                self.stations[i, :k] = stations
+                self.stations[i, k:] = stations[0]  # a world with fewer repeats its first
+            else:
+                self.stations[i] = stations[0]
             self.cs[i] = stations[0]
             wind = scenario.wind
             if wind is not None or self._windy:
@@ -267,7 +271,9 @@ class BatchSim:
             cap = self.energy.capacity_j
             if scenario.battery is None:
                 # b_min solves d_b(b_min) = d_CS (Sec. III-C), to the nearest station; at most a full battery.
-                d_cs = min(float(np.linalg.norm(scenario.start - c)) for c in stations)
+                d_cs = float(np.linalg.norm(scenario.start - stations[0]))
+                if k > 1:
+                    d_cs = min(float(np.linalg.norm(scenario.start - c)) for c in stations)
                 b_min = min(float(self.energy.energy_for_distance_j(d_cs)), cap)
                 self.battery_j[i] = rng.uniform(b_min, cap)
             else:

@@ -55,7 +55,9 @@ class Scenario:
 
     def __post_init__(self) -> None:
         # One station may be given as its point [x, y, z].
-        object.__setattr__(self, "charging_stations", np.atleast_2d(np.asarray(self.charging_stations, dtype=float)))
+        stations = self.charging_stations
+        if not (isinstance(stations, np.ndarray) and stations.ndim == 2):
+            object.__setattr__(self, "charging_stations", np.atleast_2d(np.asarray(stations, dtype=float)))
 
     @property
     def boxes(self) -> np.ndarray:
