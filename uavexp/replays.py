@@ -166,6 +166,9 @@ def write_3d(f: Flight, path: Path, dpi: int = 80) -> Path:
         (sim.target[0], "green", "o", "target"),
         (f.path[-1], "black", "^", f"end: {f.outcome}"),
     )
+    for other in sim.scenario(0).charging_stations:  # the others of several (multi_cs)
+        if not np.array_equal(other, sim.cs[0]):
+            ax.plot([other[0]], [other[1]], [other[2]], color="purple", marker="o", ms=4, alpha=0.4, linestyle="none")
     for point, color, marker, name in points:
         ax.plot(*([v] for v in point), color=color, marker=marker, ms=5.5, linestyle="none", label=name)
     ax.set_xlim(0, w.size_m)

@@ -30,6 +30,9 @@ def draw_top_view(ax: Axes, sim: BatchSim, i: int, path: np.ndarray | None = Non
     target, cs = cast(tuple[float, float], sim.target[i, :2]), cast(tuple[float, float], sim.cs[i, :2])
     ax.add_patch(Circle(target, r, color="green", label=f"target (z={sim.target[i, 2]:.0f})"))
     ax.add_patch(Circle(cs, r, color="purple", label=f"charging station (z={sim.cs[i, 2]:.0f})"))
+    for other in scenario.charging_stations:  # the others of several (multi_cs), paler
+        if not np.array_equal(other, sim.cs[i]):
+            ax.add_patch(Circle(cast(tuple[float, float], other[:2]), r, color="purple", alpha=0.4))
     if path is not None and len(path):
         ax.plot(path[:, 0], path[:, 1], color="black", lw=1.2, label="path")
         ax.add_patch(Circle(cast(tuple[float, float], path[0, :2]), r * 0.8, color="red", label="start"))
