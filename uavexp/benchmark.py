@@ -188,7 +188,9 @@ def heatmap_figure(table: pd.DataFrame, title: str = "completion %") -> Figure:
     fig = Figure(figsize=(1.6 + 1.3 * len(methods), 1.0 + 0.5 * len(worlds)), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    image = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", vmin=max(0.0, np.nanmin(grid) - 5), vmax=100)
+    image = ax.imshow(
+        np.ma.masked_invalid(grid), cmap="viridis", vmin=max(0.0, np.nanmin(grid) - 5), vmax=100, aspect="auto"
+    )
     for i in range(len(worlds)):
         for j in range(len(methods)):
             text = "–" if np.isnan(grid[i, j]) else f"{grid[i, j]:.1f}"
