@@ -16,6 +16,8 @@ from pathlib import Path
 
 from mlflow.tracking import MlflowClient
 
+from uavexp import tracking
+
 BIN = Path(sys.executable).parent
 #: A tiny but complete job: a few thousand steps, a small evaluation, one trajectory figure.
 QUICK = ["train=quick", "eval=quick", "eval.episodes=12", "eval.trajectories=2", "train.n_envs=4"]
@@ -53,7 +55,10 @@ def uri_of(tmp: Path) -> str:
 
 
 def runs_of(uri: str, experiment: str = "uavexp") -> list:
-    client = MlflowClient(uri)
+    # The project's connect: on a new SQLite file it creates MLflow's tables under the same file lock as the
+    # jobs, so a test polling a store that a command is creating does not race it (a half-made schema fails
+    # the command: "MLflow cannot open this store").
+    client = tracking.connect(uri)
     exp = client.get_experiment_by_name(experiment)
     return [] if exp is None else client.search_runs([exp.experiment_id])
 

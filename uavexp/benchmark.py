@@ -17,7 +17,7 @@ Example:
     ...     "completion": [0.93, 0.94, 0.95], "completion_lo": [0.91, 0.92, 0.93], "completion_hi": [0.95] * 3,
     ... })
     >>> cell = matrix(runs).iloc[0]
-    >>> cell["world"], cell["method"], cell["seeds"], round(cell["completion"], 3)
+    >>> cell["world"], cell["method"], int(cell["seeds"]), round(float(cell["completion"]), 3)
     ('urban5', 'PPO (recipe)', 3, 0.94)
 """
 
@@ -124,7 +124,7 @@ def matrix(runs: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (world, method), g in runs.groupby(["world", "method"], sort=False):
         row: dict[str, Any] = {"world": world, "method": method, "seeds": len(g)}
-        for rate in RATES:
+        for rate in (r for r in RATES if r in g):
             values = g[rate].astype(float).tolist()
             mean = sum(values) / len(values)
             if len(values) == 1:

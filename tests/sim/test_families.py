@@ -24,7 +24,7 @@ from conftest import (
 )
 
 from uavexp.sim.config import WorldConfig
-from uavexp.sim.core import move_boxes
+from uavexp.sim.geometry import move_boxes
 from uavexp.sim.presets import load
 from uavexp.sim.world import parse_scenario, sample_scenario
 

@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from uavexp.sim.core import HOVER, BatchSim, move_boxes
-from uavexp.sim.geometry import points_in_boxes
+from uavexp.sim.core import HOVER, BatchSim
+from uavexp.sim.geometry import move_boxes, points_in_boxes
 from uavexp.sim.planner import DIRECTIONS, UNREACHED, Grid
 
 

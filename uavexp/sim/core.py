@@ -29,7 +29,6 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -38,9 +37,10 @@ import numpy as np
 
 from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
-from uavexp.sim.geometry import PAD_HEIGHT, segment_hits_boxes
+from uavexp.sim.geometry import PAD_HEIGHT, move_boxes, segment_hits_boxes
 from uavexp.sim.observation import ObservationModel, observation_layout
 from uavexp.sim.planner import GoalDistances
+from uavexp.sim.queries import SimQueries
 from uavexp.sim.reward import RewardFunction, StepEvents
 from uavexp.sim.selector import TaskSelector
 from uavexp.sim.world import Scenario, sample_scenario
@@ -100,30 +100,7 @@ def _norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
-def move_boxes(boxes: np.ndarray, velocities: np.ndarray, dt: float, size: float) -> tuple[np.ndarray, np.ndarray]:
-    """The boxes (5, N, B) after ``dt`` at horizontal velocities (2, N, B), reflecting off the map's sides.
-
-    A box whose footprint would cross a side is mirrored back by its overshoot and that velocity component
-    flips, axis by axis. Returns new arrays (the inputs are not changed).
-
-    Example:
-        >>> boxes = np.array([10.0, 0.0, 30.0, 20.0, 50.0]).reshape(5, 1, 1)  # x 10-30 m
-        >>> moved, vel = move_boxes(boxes, np.array([-15.0, 0.0]).reshape(2, 1, 1), 1.0, 1000.0)
-        >>> moved[[0, 2], 0, 0].tolist(), vel[:, 0, 0].tolist()  # 5 m past x = 0, mirrored to x = 5
-        ([5.0, 25.0], [15.0, 0.0])
-    """
-    out = boxes.copy()
-    vel = velocities.copy()
-    for axis in (0, 1):
-        lo, hi = out[axis] + vel[axis] * dt, out[axis + 2] + vel[axis] * dt
-        below, above = lo < 0.0, hi > size
-        shift = np.where(below, -2.0 * lo, 0.0) + np.where(above, -2.0 * (hi - size), 0.0)
-        out[axis], out[axis + 2] = lo + shift, hi + shift
-        vel[axis] = np.where(below | above, -vel[axis], vel[axis])
-    return out, vel
-
-
-class BatchSim:
+class BatchSim(SimQueries):
     """State and dynamics of ``num_worlds`` independent worlds."""
 
     def __init__(self, config: SimConfig, num_worlds: int) -> None:
@@ -249,20 +226,16 @@ class BatchSim:
             vel = scenario.obstacle_velocities
             if vel is not None or self._moving:
                 self.box_vel[:, :, i] = 0.0
-                if vel is not None:
-                    self.box_vel[:, : len(vel), i] = vel.T
-                    self._moving = self._moving or bool(np.any(vel != 0))
+                self.box_vel[:, : 0 if vel is None else len(vel), i] = 0.0 if vel is None else vel.T
+                self._moving = self._moving or (vel is not None and bool(np.any(vel != 0)))
             self.pos[i] = scenario.start
             self.target[i] = scenario.target
             stations = scenario.charging_stations
             k = len(stations)
+            self._fit_stations(k)
+            self.stations[i] = self.cs[i] = stations[0]  # a world with fewer repeats its first
             if k > 1:
-                self._fit_stations(k)
                 self.stations[i, :k] = stations
-                self.stations[i, k:] = stations[0]  # a world with fewer repeats its first
-            else:
-                self.stations[i] = stations[0]
-            self.cs[i] = stations[0]
             wind = scenario.wind
             if wind is not None or self._windy:
                 self.wind[i] = 0.0 if wind is None else wind
@@ -340,47 +313,6 @@ class BatchSim:
             self.obstacle_counts = self.obstacle_counts[idx]
         self.num_worlds = len(idx)
         self._rows = np.arange(self.num_worlds)
-
-    # ------------------------------------------------------------- queries
-    @property
-    def moving(self) -> bool:
-        """Whether any box of any world has moved or may move (a world was reset with box velocities)."""
-        return self._moving
-
-    def action_energies_j(self, i: int) -> np.ndarray:
-        """World ``i``'s energy of each action (A,) in joules: the windless table, or its wind's."""
-        return (self._drains[i] if self._windy else self._drain).copy()
-
-    def blocked_actions(self) -> np.ndarray:
-        """(B, A) whether each action's segment from where each UAV is would touch a box now: the lookahead's
-        box-touch bits where the observation computed them for these positions and boxes, else the same test.
-        MaskablePPO's mask is its negation (:meth:`uavexp.envs.sb3.UAVNavVecEnv.action_masks`)."""
-        if self._touch_boxes is self.boxes and (self._touch_pos == self.pos).all():
-            return self._touch.copy()
-        ends = self.pos[None] + self._moves[:, None, :]  # (A, B, 3)
-        ends = np.minimum(np.maximum(ends, self.low), self.high)
-        return cast(np.ndarray, segment_hits_boxes(self.pos, ends, self.boxes).any(axis=0)).T.copy()
-
-    def action_masks(self) -> np.ndarray:
-        """(B, A) the actions that touch no box (hover always allowed, so that every world has one)."""
-        mask = ~self.blocked_actions()
-        mask[:, HOVER] = True
-        return mask
-
-    def move_hits(
-        self, actions: np.ndarray, boxes: np.ndarray, worlds: Sequence[int] | np.ndarray | None = None
-    ) -> np.ndarray:
-        """Whether each action of worlds ``worlds`` (default: all, in order) would touch one of ``boxes``
-        (5, N, B): the step's collision test from where each UAV is now, for boxes given by the caller."""
-        sel = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds, dtype=np.int64)
-        return cast(
-            np.ndarray, segment_hits_boxes(self.pos[sel], self.move_ends(actions, sel), boxes[:, :, sel]).any(axis=0)
-        )
-
-    def move_ends(self, actions: np.ndarray, worlds: Sequence[int] | np.ndarray) -> np.ndarray:
-        """Where each action of worlds ``worlds`` would take its UAV from where it is now (clipped to the airspace)."""
-        old = self.pos[np.asarray(worlds, dtype=np.int64)]
-        return np.minimum(np.maximum(old + self._moves[np.asarray(actions, dtype=np.int64)], self.low), self.high)
 
     # ------------------------------------------------------------ observation
     def _sense(self, sel: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -559,10 +491,3 @@ class BatchSim:
             wind=self.wind[i].copy(),
             obstacle_velocities=self.box_vel[:, :, i].T[real].copy(),
         )
-
-    def initial_scenario(self, i: int) -> Scenario:
-        """World ``i``'s episode as it began, its drawn battery included: resetting to it replays the episode."""
-        scenario = self.initial[i]
-        if scenario is None:
-            raise ValueError(f"world {i} has not been reset")
-        return dataclasses.replace(scenario, battery=float(self.initial_battery[i]))

@@ -1,4 +1,4 @@
-"""Batched geometry: segment-versus-box collision, horizontal ray sensors, points in boxes.
+"""Batched geometry: segment-versus-box collision, horizontal ray sensors, points in boxes, moving boxes.
 
 Boxes stand on the ground. A batch of boxes is stored column-wise, an array of
 shape (5, N, B): ``x_min, y_min, x_max, y_max, height``, each a contiguous
@@ -179,3 +179,26 @@ def sensors_and_touches(
         np.minimum.reduce(bwd, axis=0, out=out[half:])
     # Row-major (B, R), so that sums over a world's rays add in the same order whatever B is.
     return np.ascontiguousarray(np.minimum(out, r_max, out=out).T), touches
+
+
+def move_boxes(boxes: np.ndarray, velocities: np.ndarray, dt: float, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """The boxes (5, N, B) after ``dt`` at horizontal velocities (2, N, B), reflecting off the map's sides.
+
+    A box whose footprint would cross a side is mirrored back by its overshoot and that velocity component
+    flips, axis by axis. Returns new arrays (the inputs are not changed).
+
+    Example:
+        >>> boxes = np.array([10.0, 0.0, 30.0, 20.0, 50.0]).reshape(5, 1, 1)  # x 10-30 m
+        >>> moved, vel = move_boxes(boxes, np.array([-15.0, 0.0]).reshape(2, 1, 1), 1.0, 1000.0)
+        >>> moved[[0, 2], 0, 0].tolist(), vel[:, 0, 0].tolist()  # 5 m past x = 0, mirrored to x = 5
+        ([5.0, 25.0], [15.0, 0.0])
+    """
+    out = boxes.copy()
+    vel = velocities.copy()
+    for axis in (0, 1):
+        lo, hi = out[axis] + vel[axis] * dt, out[axis + 2] + vel[axis] * dt
+        below, above = lo < 0.0, hi > size
+        shift = np.where(below, -2.0 * lo, 0.0) + np.where(above, -2.0 * (hi - size), 0.0)
+        out[axis], out[axis + 2] = lo + shift, hi + shift
+        vel[axis] = np.where(below | above, -vel[axis], vel[axis])
+    return out, vel

@@ -1,0 +1,98 @@
+"""What planners and masked policies ask of the simulation's state, without stepping it.
+
+:class:`SimQueries` is a part of :class:`uavexp.sim.core.BatchSim`: how a world's episode began (its
+scenario), the energy of each of its actions, whether its boxes move, which moves would touch a box from
+where each UAV is (the action masks of MaskablePPO), and where a move would end. The oracle
+(:mod:`uavexp.agents.oracle`) asks them to plan and to replan around moving boxes.
+
+Example:
+    >>> import dataclasses
+
+import numpy as np
+    >>> from uavexp.sim.config import make_config
+    >>> from uavexp.sim.core import BatchSim
+    >>> sim = BatchSim(make_config(n_obstacles=0), 2)
+    >>> _ = sim.reset_worlds([0, 1], rngs=[np.random.default_rng(i) for i in range(2)])
+    >>> sim.action_masks().all(), sim.moving
+    (np.True_, False)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import cast
+
+import numpy as np
+
+from uavexp.sim.geometry import segment_hits_boxes
+from uavexp.sim.world import Scenario
+
+#: The hover action (``uavexp.sim.core.HOVER``): always allowed by the masks.
+_HOVER = 6
+
+
+class SimQueries:
+    """Queries on the state of B worlds (the attributes are :class:`~uavexp.sim.core.BatchSim`'s)."""
+
+    num_worlds: int
+    pos: np.ndarray
+    boxes: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    _moves: np.ndarray
+    _drain: np.ndarray
+    _drains: np.ndarray
+    _windy: bool
+    _moving: bool
+    _touch: np.ndarray
+    _touch_pos: np.ndarray
+    _touch_boxes: np.ndarray | None
+    initial: list[Scenario | None]
+    initial_battery: np.ndarray
+
+    @property
+    def moving(self) -> bool:
+        """Whether any box of any world has moved or may move (a world was reset with box velocities)."""
+        return self._moving
+
+    def action_energies_j(self, i: int) -> np.ndarray:
+        """World ``i``'s energy of each action (A,) in joules: the windless table, or its wind's."""
+        return (self._drains[i] if self._windy else self._drain).copy()
+
+    def blocked_actions(self) -> np.ndarray:
+        """(B, A) whether each action's segment from where each UAV is would touch a box now: the lookahead's
+        box-touch bits where the observation computed them for these positions and boxes, else the same test.
+        MaskablePPO's mask is its negation (:meth:`uavexp.envs.sb3.UAVNavVecEnv.action_masks`)."""
+        if self._touch_boxes is self.boxes and (self._touch_pos == self.pos).all():
+            return self._touch.copy()
+        ends = self.pos[None] + self._moves[:, None, :]  # (A, B, 3)
+        ends = np.minimum(np.maximum(ends, self.low), self.high)
+        return cast(np.ndarray, segment_hits_boxes(self.pos, ends, self.boxes).any(axis=0)).T.copy()
+
+    def action_masks(self) -> np.ndarray:
+        """(B, A) the actions that touch no box (hover always allowed, so that every world has one)."""
+        mask = ~self.blocked_actions()
+        mask[:, _HOVER] = True
+        return mask
+
+    def move_hits(
+        self, actions: np.ndarray, boxes: np.ndarray, worlds: Sequence[int] | np.ndarray | None = None
+    ) -> np.ndarray:
+        """Whether each action of worlds ``worlds`` (default: all, in order) would touch one of ``boxes``
+        (5, N, B): the step's collision test from where each UAV is now, for boxes given by the caller."""
+        sel = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds, dtype=np.int64)
+        ends = self.move_ends(actions, sel)
+        return cast(np.ndarray, segment_hits_boxes(self.pos[sel], ends, boxes[:, :, sel]).any(axis=0))
+
+    def move_ends(self, actions: np.ndarray, worlds: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Where each action of worlds ``worlds`` would take its UAV from where it is now (clipped to the airspace)."""
+        old = self.pos[np.asarray(worlds, dtype=np.int64)]
+        return np.minimum(np.maximum(old + self._moves[np.asarray(actions, dtype=np.int64)], self.low), self.high)
+
+    def initial_scenario(self, i: int) -> Scenario:
+        """World ``i``'s episode as it began, its drawn battery included: resetting to it replays the episode."""
+        scenario = self.initial[i]
+        if scenario is None:
+            raise ValueError(f"world {i} has not been reset")
+        return dataclasses.replace(scenario, battery=float(self.initial_battery[i]))
