@@ -87,6 +87,26 @@ def test_eval_of_a_run_a_model_and_a_baseline(trained, tmp_path):
     assert kinds.count("eval") == 4
 
 
+def test_eval_of_a_run_in_a_world_named_on_the_command_line_tests_it_there(trained, tmp_path):
+    """``run=ID world=NAME``: the run's model and env, except the world the command names (zero-shot)."""
+    _, uri, run_id = trained
+    args = [f"run={run_id}", "world=windy", "world.n_obstacles=3", "eval.obstacles=[3]", "eval.episodes=4"]
+    proc = run_cli("uavexp-eval", [*args, "render.episodes=0", "eval.trajectories=0", f"tracking.uri={uri}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run = next(
+        r
+        for r in runs_of(uri)
+        if r.data.tags.get("uavexp.evaluated_run") == run_id
+        and "world=windy" in r.data.tags.get("uavexp.overrides", "")
+    )
+    params = run.data.params
+    assert params["world.wind_speed_max_mps"] == "8.0" and params["world.n_obstacles"] == "3"
+    trained_params = MlflowClient(uri).get_run(run_id).data.params
+    assert params["world.observation"] == trained_params["world.observation"]  # the composed world: the recipe's
+    for key in ("reward.terms.success", "selector.metric", "algo.name"):
+        assert params[key] == trained_params[key], key
+
+
 def test_eval_of_a_run_matches_its_training_evaluation(trained, tmp_path):
     """Same model, same episode seeds: byte-identical episode records."""
     _, uri, run_id = trained

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -262,10 +263,12 @@ class ExperimentConfig:
         """
         return SimConfig(**{name: getattr(self, name) for name in SIM_GROUPS})
 
-    def in_env_of(self, trained: ExperimentConfig) -> ExperimentConfig:
+    def in_env_of(self, trained: ExperimentConfig, keep: Collection[str] = ()) -> ExperimentConfig:
         """This experiment's protocol (seed, ``eval``, ``tracking``, ...) in the env and algorithm that a model
-        was trained with (``trained``: its run's config): how a stored model is evaluated."""
-        return dataclasses.replace(self, **{name: getattr(trained, name) for name in (*SIM_GROUPS, "algo")})
+        was trained with (``trained``: its run's config): how a stored model is evaluated. The sim groups in
+        ``keep`` stay this experiment's: a model tested zero-shot in another world (``run=ID world=NAME``)."""
+        taken = [name for name in (*SIM_GROUPS, "algo") if name == "algo" or name not in keep]
+        return dataclasses.replace(self, **{name: getattr(trained, name) for name in taken})
 
 
 BASELINES = ("random", "heuristic", "oracle")

@@ -291,6 +291,15 @@ def _eval_policy(cfg: ExperimentConfig, model_path: str | None, algo: str) -> tu
     return shipped.model, cfg.in_env_of(shipped.config), "shipped"
 
 
+def _sim_groups_named(dcfg: DictConfig) -> set[str]:
+    """The sim groups (``world``, ``energy``, ``reward``, ``selector``) that this job's command line sets, as a
+    group (``world=grid_city``) or a key (``world.n_obstacles=10``): with ``run=``, they replace the run's."""
+    from uavexp.sim.config import SIM_GROUPS
+
+    named = {str(o).lstrip("+~").split("=", 1)[0].split(".", 1)[0] for o in HydraConfig.get().overrides.task}
+    return named & set(SIM_GROUPS)
+
+
 def run_eval_job(dcfg: DictConfig) -> JobResult:
     """The job of ``uavexp-eval`` (in a Hydra job context): evaluate a model, a run or a baseline in an MLflow run.
 
@@ -317,7 +326,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
         except ValueError:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = _stored_config(client, cfg.run, "run")
-        cfg, algo = cfg.in_env_of(stored), stored.algo.name
+        cfg, algo = cfg.in_env_of(stored, keep=_sim_groups_named(dcfg)), stored.algo.name
 
     asked = cfg
 
