@@ -58,7 +58,8 @@ def test_zero_shot_runs_are_labelled_by_the_run_they_evaluated():
     zero = _runs("grid_city", "PPO (recipe)", [0.5], source=trained[0]["run_id"])
     own, shot = benchmark.split_zero_shot(pd.DataFrame(trained + zero))
     assert own["world"].tolist() == ["urban5"]
-    assert shot["method"].tolist() == ["PPO (recipe), trained on urban5"] and shot["world"].tolist() == ["grid_city"]
+    assert shot["method"].tolist() == ["PPO (recipe), trained on urban5"] * 2
+    assert shot["world"].tolist() == ["urban5", "grid_city"]  # its own family's result, then the zero-shot one
 
 
 @pytest.mark.slow

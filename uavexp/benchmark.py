@@ -97,20 +97,23 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
 
 
 def split_zero_shot(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The runs on their own family (trained there, or a baseline) and the zero-shot evaluations of trained
-    runs' models, each labelled "METHOD, trained on WORLD" by the training run it evaluated.
+    """The runs on their own family (trained there, or a baseline), and the zero-shot evaluations of trained
+    runs' models with those runs' own results, each labelled "METHOD, trained on WORLD" by the training run.
 
     >>> frame = pd.DataFrame({"run_id": ["a", "b"], "method": ["PPO (recipe)", "PPO (recipe)"],
     ...                       "world": ["urban5", "windy"], "source": ["", "a"]})
     >>> own, zero = split_zero_shot(frame)
-    >>> own["world"].tolist(), zero["method"].tolist()
-    (['urban5'], ['PPO (recipe), trained on urban5'])
+    >>> own["world"].tolist(), zero["world"].tolist(), zero["method"].unique().tolist()
+    (['urban5'], ['urban5', 'windy'], ['PPO (recipe), trained on urban5'])
     """
     if frame.empty:
         return frame, frame
     trained = {r.run_id: f"{r.method}, trained on {r.world}" for r in frame.itertuples()}
     zero = frame[frame["source"] != ""]
     zero = zero.assign(method=[trained.get(s, f"run {s[:8]}") for s in zero["source"]])
+    # The evaluated runs on their own family: the table's row of the family they were trained on.
+    home = frame[frame["run_id"].isin(set(zero["source"]))]
+    zero = pd.concat([home.assign(method=[trained[i] for i in home["run_id"]]), zero], ignore_index=True)
     return frame[frame["source"] == ""], zero
 
 
