@@ -346,14 +346,20 @@ def write_report(
 
 
 def spans_worlds(experiment: str, uri: str | None) -> bool:
-    """Whether the finished training and evaluation runs of ``experiment`` cover more than one world family: a
-    benchmark (:mod:`uavexp.benchmark`). False when there is no such experiment (the usual error follows)."""
+    """Whether the finished training runs and baseline evaluations (``policy=...``) of ``experiment`` cover more
+    than one world family: a benchmark (:mod:`uavexp.benchmark`). A trained model tested in another world
+    (``run=ID world=NAME``) does not make one. False when there is no such experiment (the usual error follows)."""
     try:
         runs = tracking.search_runs(tracking.connect(uri), experiment, "attributes.status = 'FINISHED'")
     except ValueError:
         return False
-    kinds = ("train", "eval")
-    return len({r.tags.get("uavexp.choice.world") for r in runs if r.tags.get("uavexp.kind") in kinds}) > 1
+    worlds = {
+        r.tags.get("uavexp.choice.world")
+        for r in runs
+        if r.tags.get("uavexp.kind") == "train"
+        or (r.tags.get("uavexp.kind") == "eval" and "policy=" in r.tags.get("uavexp.overrides", ""))
+    }
+    return len(worlds) > 1
 
 
 def write_benchmark_report(experiment: str, out: Path, uri: str | None) -> str:
