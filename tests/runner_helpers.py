@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 import socket
@@ -54,11 +55,16 @@ def uri_of(tmp: Path) -> str:
     return f"sqlite:///{tmp / 'mlflow.db'}"
 
 
+@functools.lru_cache(maxsize=64)
+def _client(uri: str) -> MlflowClient:
+    # The project's connect, once per store: on a new SQLite file it creates MLflow's tables under the same
+    # file lock as the jobs, so a test polling a store that a command is creating does not race it (a
+    # half-made schema fails the command: "MLflow cannot open this store"); the polls reuse the client.
+    return tracking.connect(uri)
+
+
 def runs_of(uri: str, experiment: str = "uavexp") -> list:
-    # The project's connect: on a new SQLite file it creates MLflow's tables under the same file lock as the
-    # jobs, so a test polling a store that a command is creating does not race it (a half-made schema fails
-    # the command: "MLflow cannot open this store").
-    client = tracking.connect(uri)
+    client = _client(uri)
     exp = client.get_experiment_by_name(experiment)
     return [] if exp is None else client.search_runs([exp.experiment_id])
 
