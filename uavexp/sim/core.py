@@ -226,8 +226,9 @@ class BatchSim(SimQueries):
             vel = scenario.obstacle_velocities
             if vel is not None or self._moving:
                 self.box_vel[:, :, i] = 0.0
-                self.box_vel[:, : 0 if vel is None else len(vel), i] = 0.0 if vel is None else vel.T
-                self._moving = self._moving or (vel is not None and bool(np.any(vel != 0)))
+                if vel is not None:
+                    self.box_vel[:, : len(vel), i] = vel.T
+                    self._moving = self._moving or bool(np.any(vel != 0))
             self.pos[i] = scenario.start
             self.target[i] = scenario.target
             stations = scenario.charging_stations
