@@ -273,13 +273,19 @@ def _numbers(value: Any) -> np.ndarray:
     return raw.astype(float)
 
 
-def _point(name: str, value: Any, world: WorldConfig) -> np.ndarray:
+def _vector3(name: str, value: Any, what: str, unit: str) -> np.ndarray:
+    """Three finite numbers, e.g. ``what="[x, y, z]"`` in ``unit``; ValueError naming ``scenario.<name>``."""
     try:
-        p = _numbers(value)
+        v = _numbers(value)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"scenario.{name}={value!r}: expected [x, y, z] in metres") from None
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"scenario.{name}={value!r}: expected [x, y, z], three finite numbers in metres")
+        raise ValueError(f"scenario.{name}={value!r}: expected {what} in {unit}") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"scenario.{name}={value!r}: expected {what}, three finite numbers in {unit}")
+    return v
+
+
+def _point(name: str, value: Any, world: WorldConfig) -> np.ndarray:
+    p = _vector3(name, value, "[x, y, z]", "metres")
     lo = np.array([0.0, 0.0, world.h_min_m])
     hi = np.array([world.size_m, world.size_m, world.h_max_m])
     if np.any(p < lo) or np.any(p > hi):
@@ -321,16 +327,6 @@ def _rows(name: str, value: Any, width: int, what: str) -> np.ndarray:
             raise ValueError(f"scenario.{name}[{i}]={row!r}: expected {what}, {width} finite numbers")
         rows.append(r)
     return np.array(rows).reshape(-1, width)
-
-
-def _wind(value: Any) -> np.ndarray:
-    try:
-        w = _numbers(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"scenario.wind={value!r}: expected [wx, wy, wz] in m/s") from None
-    if w.shape != (3,) or not np.all(np.isfinite(w)):
-        raise ValueError(f"scenario.wind={value!r}: expected [wx, wy, wz], three finite numbers in m/s")
-    return w
 
 
 def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
@@ -379,7 +375,7 @@ def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
                 f"scenario.obstacle_velocities: {len(velocities)} rows for {len(obstacles)} obstacles; "
                 "expected one [vx, vy] per obstacle"
             )
-    wind = None if spec.get("wind") is None else _wind(spec["wind"])
+    wind = None if spec.get("wind") is None else _vector3("wind", spec["wind"], "[wx, wy, wz]", "m/s")
     battery = spec["battery"]
     if isinstance(battery, bool) or not isinstance(battery, (int, float, np.integer, np.floating)):
         raise ValueError(f"scenario.battery={battery!r}: expected a fraction of capacity in [0, 1]")
