@@ -26,7 +26,7 @@ from uavexp.sim import presets
 #: footprint may cover; above it non-overlapping placement can jam.
 MAX_GROUND_FILL = 0.3
 
-OBSERVATIONS = ("default", "paper", "extended", "lookahead")
+OBSERVATIONS = ("default", "paper", "extended", "lookahead", "guided")
 #: How the boxes are laid out: the paper's generator, or a Manhattan grid of building blocks.
 LAYOUTS = ("random", "grid")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
@@ -90,6 +90,9 @@ class WorldConfig:
     #: "extended": default plus the current goal's offset at near-field scale (clipped at ``near_field_m``);
     #: "lookahead": extended plus, per move action, the distance it would end outside the goal sphere
     #: (in strides, clipped to [-1, 1]; <= 0: that move arrives) and whether it would touch a box (0 or 1).
+    #: "guided": lookahead plus, per move action, −1 / 0 / +1 as it shortens / keeps / lengthens the shortest
+    #: lattice path to the current goal (it reads the map, as the planner does; the boxes as they were at the
+    #: episode's start, the fewest moves, not the least energy under wind).
     observation: str = "default"
     near_field_m: float = 100.0
     #: "random": ``n_obstacles`` non-overlapping boxes anywhere (the paper's generator); "grid": a Manhattan

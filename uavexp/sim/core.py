@@ -38,7 +38,7 @@ import numpy as np
 from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import PAD_HEIGHT, move_boxes, segment_hits_boxes
-from uavexp.sim.observation import ObservationModel, observation_layout
+from uavexp.sim.observation import N_MOVES, ObservationModel, observation_layout
 from uavexp.sim.planner import GoalDistances
 from uavexp.sim.queries import SimQueries
 from uavexp.sim.reward import RewardFunction, StepEvents
@@ -160,12 +160,11 @@ class BatchSim(SimQueries):
         #: Distance to the current task's goal, for the progress term.
         self._d_goal = np.zeros(b)
         terms = self.reward_fn.weights
-        #: Shortest-path distances for the distance and progress terms, when the reward asks for them.
-        self._geodesic = (
-            GoalDistances(b, w)
-            if config.reward.goal_distance == "geodesic" and ("progress" in terms or "distance" in terms)
-            else None
-        )
+        geodesic = config.reward.goal_distance == "geodesic" and ("progress" in terms or "distance" in terms)
+        #: Shortest lattice paths to each world's goals, for the guided observation and the geodesic reward.
+        self._paths = GoalDistances(b, w) if geodesic or self.observer.guided else None
+        #: The same, where the distance and progress terms measure along them.
+        self._geodesic = self._paths if geodesic else None
         #: The lookahead observation's box-touch bits of every action (hover too) at the positions in
         #: ``_touch_pos``, for ``_touch_boxes``: the next step's collision test is the bit of its action.
         self._touch = np.zeros((b, N_ACTIONS), dtype=bool)
@@ -267,9 +266,10 @@ class BatchSim(SimQueries):
         self.task_target[idx] = task = self.selector.start(
             self.pos[idx], self.target[idx], self.cs[idx], self.boxes[:, :, idx], self.battery_j[idx]
         )
-        if self._geodesic is not None:
+        if self._paths is not None:
             for i in idx:
-                self._geodesic.reset(int(i), self.pos[i], self.boxes[:, :, i : i + 1], self.target[i], self.cs[i])
+                self._paths.reset(int(i), self.pos[i], self.boxes[:, :, i : i + 1], self.target[i], self.cs[i])
+        if self._geodesic is not None:
             self._d_goal[idx] = self._geodesic(self.pos[idx], task, idx)
         else:
             goal = np.where(task[:, None], self.target[idx], self.cs[idx])
@@ -300,8 +300,6 @@ class BatchSim(SimQueries):
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
         if not len(idx):
             raise ValueError("invalid idx: keep at least one world")
-        if self._geodesic is not None:
-            raise ValueError("keep_worlds: not with reward.goal_distance=geodesic (its fields are per world)")
         for name in self._WORLD_ARRAYS:
             setattr(self, name, getattr(self, name)[idx])
         touch_valid = self._touch_boxes is self.boxes
@@ -312,6 +310,8 @@ class BatchSim(SimQueries):
         self.initial = [self.initial[int(i)] for i in idx]
         if self.obstacle_counts is not None:
             self.obstacle_counts = self.obstacle_counts[idx]
+        if self._paths is not None:
+            self._paths.keep(idx)
         self.num_worlds = len(idx)
         self._rows = np.arange(self.num_worlds)
 
@@ -325,8 +325,13 @@ class BatchSim(SimQueries):
     ) -> np.ndarray:
         """The observations of worlds ``sel`` from their :meth:`_sense`; keeps the lookahead's touch bits."""
         pos = self.pos[sel]
+        task = self.task_target[sel]
+        path_next = None
+        if self.observer.guided:
+            assert self._paths is not None and ends is not None  # built with the guided observation
+            path_next = self._paths.path_next(ends[:, :N_MOVES], pos, task, self._rows[sel])
         obs = self.observer.observe(
-            pos, self.target[sel], self.cs[sel], self.battery_j[sel], self.task_target[sel], sensors_m, touch, ends
+            pos, self.target[sel], self.cs[sel], self.battery_j[sel], task, sensors_m, touch, ends, path_next
         )
         if touch is not None:  # the lookahead observation
             self._touch[sel] = touch
@@ -420,6 +425,9 @@ class BatchSim(SimQueries):
             if turned.size:
                 pick = self.selector.choose_station(new[turned], self.stations[turned], self.boxes[:, :, turned])
                 self.cs[turned] = self.stations[turned, pick]
+                if self._paths is not None:
+                    for t in turned:
+                        self._paths.retarget_station(int(t), self.cs[t])
                 d_cs = d_cs.copy()
                 d_cs[turned] = _norm(self.cs[turned] - new[turned])
 

@@ -5,7 +5,10 @@ scaled by the field of view, the target's and the charging station's offsets
 scaled by the map size, then (all but ``paper``) the battery, the task flag and
 the altitude; ``extended`` adds the current goal's offset at near-field scale,
 and ``lookahead`` per move action how far outside the goal sphere it would end
-(in strides) and whether its segment would touch a box. The lookahead's touch
+(in strides) and whether its segment would touch a box; ``guided`` adds per move
+whether it follows the shortest lattice path to the current goal (from the
+map: the planner's distance field, :meth:`uavexp.sim.planner.GoalDistances.path_next`).
+The lookahead's touch
 bits of every action (hover too) are returned to the caller: they are the next
 step's collision test (:meth:`uavexp.sim.core.BatchSim.step`).
 
@@ -47,16 +50,18 @@ N_MOVES = 6
 def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
     """Named blocks of the observation vector, in order: (name, length).
 
-    :param observation: the world's ``observation`` ("default", "paper", "extended" or "lookahead").
+    :param observation: the world's ``observation`` ("default", "paper", "extended", "lookahead" or "guided").
     :param n_rays: the number of range sensors.
     """
     layout = [("sensors", n_rays), ("target_rel", 3), ("cs_rel", 3)]
-    if observation in ("default", "extended", "lookahead"):
+    if observation != "paper":
         layout += [("battery", 1), ("task", 1), ("altitude", 1)]
-    if observation in ("extended", "lookahead"):
+    if observation in ("extended", "lookahead", "guided"):
         layout += [("goal_near", 3)]
-    if observation == "lookahead":
+    if observation in ("lookahead", "guided"):
         layout += [("goal_next", 6), ("blocked_next", 6)]
+    if observation == "guided":
+        layout += [("path_next", 6)]
     return layout
 
 
@@ -76,6 +81,7 @@ def observation_bounds(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
         "goal_near": ([-1.0] * 3, [1.0] * 3),
         "goal_next": ([-1.0] * 6, [1.0] * 6),
         "blocked_next": ([0.0] * 6, [1.0] * 6),
+        "path_next": ([-1.0] * 6, [1.0] * 6),
     }
     layout = observation_layout(world.observation, world.n_rays)
     low = np.concatenate([parts[name][0] for name, _ in layout])
@@ -106,7 +112,9 @@ class ObservationModel:
         self.high = high
         self.layout = observation_layout(world.observation, world.n_rays)
         self.dim = sum(n for _, n in self.layout)
-        self.lookahead = world.observation == "lookahead"
+        self.lookahead = world.observation in ("lookahead", "guided")
+        #: Whether the observation ends with the shortest path's per-move block (``observe``'s ``path_next``).
+        self.guided = world.observation == "guided"
         self.directions = ray_directions(world.n_rays)
         self._ray_inv = ray_inverse(self.directions)
 
@@ -141,12 +149,15 @@ class ObservationModel:
         sensors_m: np.ndarray,
         touch: np.ndarray | None,
         ends: np.ndarray | None,
+        path_next: np.ndarray | None = None,
     ) -> np.ndarray:
         """The observation vectors (B', dim) float32 of B' worlds.
 
         :param pos: (B', 3) positions; ``target``, ``cs``: (B', 3) the target and the charging station.
         :param battery_j: (B',) battery; ``task_target``: (B',) the selector's task (True: the target).
         :param sensors_m: (B', R) range readings; ``touch``, ``ends``: the lookahead's, from :meth:`sense`.
+        :param path_next: (B', 6) the guided observation's block
+            (:meth:`~uavexp.sim.planner.GoalDistances.path_next` of ``ends``' moves); needed by it only.
         """
         w = self.world
         obs = np.empty((pos.shape[0], self.dim), dtype=np.float32)
@@ -158,7 +169,7 @@ class ObservationModel:
             obs[:, r + 6] = battery_j * (1.0 / self.capacity_j)
             obs[:, r + 7] = task_target
             obs[:, r + 8] = pos[:, 2] * (1.0 / w.h_max_m)
-        if w.observation in ("extended", "lookahead"):
+        if w.observation in ("extended", "lookahead", "guided"):
             # The current goal's offset resolved at metre scale near it: the last strides need it.
             goal = np.where(task_target[:, None], target, cs)
             # np.clip's value, without its Python wrapper's cost.
@@ -172,4 +183,8 @@ class ObservationModel:
             np.minimum(np.maximum(gap * (1.0 / w.stride_m), -1.0), 1.0, out=obs[:, r + 12 : r + 18], casting="unsafe")
             # Per move action, whether its segment would touch a box (a bump sensor one stride out, up and down too).
             obs[:, r + 18 : r + 24] = touch[:, :N_MOVES]
+        if self.guided:
+            if path_next is None:
+                raise ValueError("the guided observation needs path_next (the shortest path's per-move block)")
+            obs[:, r + 24 : r + 30] = path_next
         return obs

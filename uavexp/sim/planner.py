@@ -394,9 +394,23 @@ class GoalDistances:
         self.fields[which, i, len(dist) :] = UNREACHED
         self.ready[which, i] = True
 
-    def __call__(self, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray | None = None) -> np.ndarray:
-        """Distances (K,) from ``pos`` (K, 3) of ``worlds`` (default: all) to the target where ``to_target``,
-        else to the charging station."""
+    def retarget_station(self, i: int, cs: np.ndarray) -> None:
+        """World ``i``'s charge goal is now ``cs`` (another of several stations): its field is redrawn when asked."""
+        self.goals[1, i] = cs
+        self.ready[1, i] = False
+
+    def keep(self, idx: np.ndarray) -> None:
+        """Keep only worlds ``idx``, renumbered 0, 1, ... in that order (:meth:`BatchSim.keep_worlds`)."""
+        for name in ("origin", "lo_idx", "shape", "strides"):
+            setattr(self, name, getattr(self, name)[idx])
+        self.fields = self.fields[:, idx]
+        self.ready = self.ready[:, idx]
+        self.goals = self.goals[:, idx]
+        self._grids = [self._grids[int(i)] for i in idx]
+
+    def moves(self, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray | None = None) -> np.ndarray:
+        """Fewest lattice moves (K,) int from the nearest node of ``pos`` (K, 3) of ``worlds`` (default: all)
+        to the target where ``to_target``, else to the charging station; :data:`UNREACHED` where no path is."""
         which = np.where(to_target, 0, 1)
         worlds = np.arange(len(pos)) if worlds is None else np.asarray(worlds)
         for k in np.flatnonzero(~self.ready[which, worlds]):
@@ -404,6 +418,26 @@ class GoalDistances:
         idx = np.rint((pos - self.origin[worlds]) / self.world.stride_m).astype(np.int64) - self.lo_idx[worlds]
         idx = np.clip(idx, 0, self.shape[worlds] - 1) + 1
         flat = (idx * self.strides[worlds]).sum(axis=1)
-        moves = self.fields[which, worlds, flat]
+        return self.fields[which, worlds, flat]
+
+    def __call__(self, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray | None = None) -> np.ndarray:
+        """Distances (K,) from ``pos`` (K, 3) of ``worlds`` (default: all) to the target where ``to_target``,
+        else to the charging station."""
+        worlds = np.arange(len(pos)) if worlds is None else np.asarray(worlds)
+        moves = self.moves(pos, to_target, worlds)
+        which = np.where(to_target, 0, 1)
         straight = np.linalg.norm(self.goals[which, worlds] - pos, axis=1)
         return np.where(moves >= 0, moves * self.world.stride_m, np.sqrt(3.0) * straight)
+
+    def path_next(self, ends: np.ndarray, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray) -> np.ndarray:
+        """Per move, how many moves it takes off the shortest path to the current goal (B', M) in [-1, 1].
+
+        ``ends`` (B', M, 3) are where each of M moves of worlds ``worlds`` would end from ``pos`` (B', 3):
+        −1 where the move is one step along a shortest path, 0 sideways, +1 away from the goal or into a node
+        no path leaves (a box, a walled-in pocket); 0 for every move where the UAV's own node has no path.
+        """
+        b, m = ends.shape[:2]
+        here = self.moves(pos, to_target, worlds)
+        there = self.moves(ends.reshape(b * m, 3), np.repeat(to_target, m), np.repeat(worlds, m)).reshape(b, m)
+        delta = np.where(there == UNREACHED, 1, np.clip(there - here[:, None], -1, 1))
+        return np.where(here[:, None] == UNREACHED, 0, delta).astype(np.float32)
