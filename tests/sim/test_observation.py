@@ -134,6 +134,83 @@ def test_lookahead_says_which_moves_would_collide():
     assert blocked.tolist() == [0, 0, 1, 0, 0, 0]  # only forward (+x) runs into the box 5 m ahead
 
 
+# ------------------------------------------------------------------- guided
+
+# A wall 20 m thick and 150 m tall across the map between the start and the target (tests/sim/test_planner.py).
+WALL = {"start": [180, 100, 50], "target": [300, 100, 50], "charging_station": [100, 900, 50],
+        "obstacles": [[190, 0, 20, 1000, 150]], "battery": 1.0}  # fmt: skip
+
+
+def _guided(n: int, scenario: dict, **kwargs) -> tuple[BatchSim, np.ndarray]:
+    cfg = make_config(n_obstacles=len(scenario.get("obstacles", [])), observation="guided", metric="planner", **kwargs)
+    sim = BatchSim(cfg, n)
+    obs = sim.reset_worlds(range(n), rngs=[np.random.default_rng(0)] * n,
+                           scenarios=[parse_scenario(scenario, cfg.world)] * n)  # fmt: skip
+    return sim, obs
+
+
+def test_guided_is_the_lookahead_plus_the_shortest_paths_block():
+    assert observation_layout("guided", 16) == [*observation_layout("lookahead", 16), ("path_next", 6)]
+    low, high = observation_bounds(WorldConfig(observation="guided"))
+    assert (low[-6:] == -1).all() and (high[-6:] == 1).all()
+
+
+def test_guided_says_the_way_over_the_wall():
+    # In front of the wall the shortest path climbs: 10 strides up to its roof, 11 across, 10 down onto the node
+    # 10 m short of the target (31 moves). Up is one move shorter (30), forward runs into the wall, down, back
+    # and sideways are one longer (32).
+    sim, obs = _guided(1, WALL)
+    assert obs[0, -6:].tolist() == [-1, 1, 1, 1, 1, 1]  # up, down, +x, -x, +y, -y
+    assert sim._paths is not None and sim._paths(sim.pos, np.array([True]))[0] == 310.0
+    # On the wall's roof only +x shortens the path: down runs into the wall.
+    for action in [0] * 10 + [2] * 2:
+        obs = sim.step(np.array([action])).obs
+    np.testing.assert_array_equal(sim.pos[0], [200, 100, 150])
+    assert obs[0, -6:].tolist() == [1, 1, -1, 1, 1, 1]
+    # Past its far side (x = 210, still its closed footprint), down shortens the path as much as +x does.
+    obs = sim.step(np.array([2])).obs
+    assert obs[0, -6:].tolist() == [1, 1, -1, 1, 1, 1]
+    obs = sim.step(np.array([2])).obs
+    assert obs[0, -6:].tolist() == [1, -1, -1, 1, 1, 1]
+
+
+def test_following_the_guided_block_flies_a_shortest_path():
+    cfg = make_config(world="urban10", observation="guided", metric="planner")
+    n = 12
+    sim = BatchSim(cfg, n)
+    scenarios = [sample_scenario(np.random.default_rng(s), cfg.world) for s in range(n)]
+    scenarios = [Scenario(s.obstacles, s.start, s.target, s.charging_stations, battery=1.0) for s in scenarios]
+    obs = sim.reset_worlds(range(n), rngs=[np.random.default_rng(0)] * n, scenarios=scenarios)
+    assert sim._paths is not None
+    planned = sim._paths.moves(sim.pos, np.ones(n, dtype=bool))
+    outcome, steps = np.zeros(n, dtype=np.int8), np.zeros(n, dtype=int)
+    for t in range(1, int(planned.max()) + 2):
+        res = sim.step(obs[:, -6:].argmin(axis=1))  # a move that shortens the path: the first −1
+        obs = res.obs
+        new = (outcome == 0) & (res.outcome != 0)
+        outcome[new], steps[new] = res.outcome[new], t
+    assert (planned > 0).all()
+    assert (outcome == 1).all()  # every world completed, none collided
+    np.testing.assert_array_equal(steps, planned)  # in exactly the planned number of moves
+
+
+def test_the_guided_block_points_at_the_charge_goal():
+    # 150 m of range and the target 400 m away: charge first, at the station 60 m west along the same line.
+    sim, obs = _guided(1, {**SEL, "charging_station": [440, 500, 50], "battery": 0.05})
+    assert not sim.task_target[0]
+    assert obs[0, -6:].tolist() == [1, 1, 1, -1, 1, 1]  # -x, toward the station
+
+
+def test_the_guided_block_survives_shrinking_the_batch():
+    cfg = make_config(world="urban10", observation="guided", metric="planner")
+    sim = BatchSim(cfg, 6)
+    sim.reset_worlds(range(6), rngs=[np.random.default_rng(s) for s in range(6)])
+    sim.step(np.zeros(6, dtype=np.int64))
+    before = sim.observe()
+    sim.keep_worlds([4, 1])
+    np.testing.assert_array_equal(sim.observe(), before[[4, 1]])
+
+
 # -------------------------------------------------------- the model on arrays
 
 

@@ -328,8 +328,10 @@ class BatchSim(SimQueries):
         task = self.task_target[sel]
         path_next = None
         if self.observer.guided:
-            assert self._paths is not None and ends is not None  # built with the guided observation
+            assert self._paths is not None and ends is not None and touch is not None  # the guided observation
             path_next = self._paths.path_next(ends[:, :N_MOVES], pos, task, self._rows[sel])
+            # A move whose segment touches a box is off the path, whatever the nodes (a box thinner than a stride).
+            path_next[touch[:, :N_MOVES]] = 1.0
         obs = self.observer.observe(
             pos, self.target[sel], self.cs[sel], self.battery_j[sel], task, sensors_m, touch, ends, path_next
         )
