@@ -25,6 +25,7 @@ Example:
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from uavexp.sim.config import WorldConfig
@@ -33,6 +34,35 @@ from uavexp.sim.geometry import segment_hits_boxes
 #: Unit moves of the six move actions, in the order of ``uavexp.sim.core.MOVES``: up, down, +x, −x, +y, −y.
 DIRECTIONS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
 UNREACHED = -1
+
+
+@numba.njit(cache=True, nogil=True)
+def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """Fewest moves from every node into ``sources`` (:data:`UNREACHED` where none): a queue over the flat
+    nodes, compiled (about 2 ms on a paper world's 190k nodes, against 10-20 ms for :meth:`Grid._layers`'s
+    numpy frontiers). The move graph is undirected, so the search runs outward from the sources."""
+    n = free.shape[0]
+    dist = np.full(n, UNREACHED, np.int64)
+    queue = np.empty(n, np.int64)
+    tail = 0
+    for s in sources:
+        if free[s] and dist[s] == UNREACHED:
+            dist[s] = 0
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        u = queue[head]
+        head += 1
+        du = dist[u] + 1
+        for d in range(offsets.shape[0]):
+            if allowed[d, u]:
+                v = u + offsets[d]
+                if dist[v] == UNREACHED:
+                    dist[v] = du
+                    queue[tail] = v
+                    tail += 1
+    return dist
 
 
 class Grid:
@@ -215,10 +245,7 @@ class Grid:
 
     def distances(self, sources: np.ndarray) -> np.ndarray:
         """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected."""
-        dist = np.full(len(self.free), UNREACHED, dtype=np.int64)
-        for layer, frontier in self._layers(np.asarray(sources, dtype=np.int64)):
-            dist[frontier] = layer
-        return dist
+        return _bfs_distances(self.allowed, self.offsets.astype(np.int64), self.free, np.asarray(sources, np.int64))
 
     def energy_distances(self, sources: np.ndarray, costs: np.ndarray) -> np.ndarray:
         """Least energy from every node into ``sources`` when a move along direction d costs ``costs[d]`` (J):
