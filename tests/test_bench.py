@@ -25,6 +25,17 @@ def test_env_benchmark_of_the_recipes_env_says_so(capsys):
     assert [line.split("|")[1].strip() for line in out.splitlines() if re.match(r"\| \d+ \|", line)] == ["2"]
 
 
+def test_env_benchmark_of_the_recipes_env_with_an_override_names_it(capsys):
+    argv = ["env", "--recipe", "world.observation=guided", "--obstacles", "2", "--num-envs", "4", "--seconds", "0.05"]
+    assert main([*argv, "--repeats", "1"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "env (world.observation=guided): guided observation, planner selector" in first
+    for bad in (["env", "world.observation=guided"], ["env", "--recipe", "world.observation=nope"]):
+        with pytest.raises(SystemExit) as e:
+            main(bad)
+        assert e.value.code == 2
+
+
 def test_env_benchmark_of_world_families_prints_a_row_per_family_in_cpu_time(capsys):
     argv = ["env", "--worlds", "grid_city", "windy", "--cpu-time", "--num-envs", "4", "--seconds", "0.05"]
     assert main([*argv, "--repeats", "1"]) == 0

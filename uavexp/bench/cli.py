@@ -7,6 +7,7 @@ Example:
     uavexp-bench env                 # single env, sync vector env of 64, batched env of 64; 0/5/10 obstacles
     uavexp-bench env --num-envs 256 --obstacles 0 10 50
     uavexp-bench env --recipe --num-envs 16   # the default recipe's env (lookahead observation, planner selector)
+    uavexp-bench env --recipe world.observation=guided   # the recipe's env with an override (the shipped default's)
     uavexp-bench train               # PPO env steps/s: SB3 on DummyVecEnv of single envs vs uavexp, batched env
     uavexp-bench train train.n_envs=32 algo.kwargs.n_steps=128   # a changed recipe (any uavexp-train override)
     uavexp-bench eval                # evaluation episodes/s: one at a time vs batched
@@ -75,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seconds", type=float, default=1.0, help="approximate length of each timing")
         p.add_argument("--repeats", type=int, default=3, help="best of this many timings")
         p.add_argument("--recipe", action="store_true", help="the default recipe's env (conf/), not the env's defaults")
+    env.add_argument("overrides", nargs="*", help="with --recipe: recipe overrides (key=value), e.g. world.observation=guided")
     for p in (prof, tt):
         p.add_argument("--torch-threads", type=int, default=None, help="default: as uavexp-train (the recipe's)")
     for p in (train, prof, tt):

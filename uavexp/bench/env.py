@@ -4,7 +4,7 @@ Measures a single Gymnasium env, Gymnasium's sync vector env of ``--num-envs`` s
 vector env (``vector_entry_point``) of the same size, each the best of ``--repeats`` timings of roughly
 ``--seconds``::
 
-    uavexp-bench env --obstacles 0 5 10 --num-envs 64 --seconds 1 --repeats 3 [--recipe]
+    uavexp-bench env --obstacles 0 5 10 --num-envs 64 --seconds 1 --repeats 3 [--recipe [overrides]]
     uavexp-bench env --worlds urban5 grid_city dense30 dynamic windy multi_cs   # a row per world family
     uavexp-bench env --cpu-time      # CPU time, not wall time: for a machine busy with other work
 """
@@ -20,7 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from uavexp.bench.recipe import env_config, env_label
+from uavexp.bench.recipe import env_config, env_label, recipe_or_exit
 from uavexp.bench.tables import machine
 from uavexp.envs import ENV_ID
 
@@ -137,6 +137,10 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     _clock = CLOCKS["cpu" if args.cpu_time else "wall"]
     if args.num_envs < 1 or args.seconds <= 0 or args.repeats < 1 or min(args.obstacles) < 0:
         parser.error("--num-envs and --repeats must be >= 1, --seconds > 0, --obstacles >= 0")
+    if args.overrides:
+        if not args.recipe:
+            parser.error(f"{' '.join(args.overrides)}: recipe overrides need --recipe")
+        recipe_or_exit(parser, args.overrides)  # a bad override: one line, exit 2
     if args.worlds:
         from uavexp.sim.presets import names
 

@@ -46,16 +46,18 @@ def pick_threads(cfg: Any, torch_threads: int | None) -> int:
 
 
 def env_config(args: argparse.Namespace) -> Any:
-    """The default recipe's SimConfig with ``--recipe``, else None (the env's defaults)."""
+    """The default recipe's SimConfig with ``--recipe`` (and its overrides, if any), else None (the env's
+    defaults)."""
     if not args.recipe:
         return None
-
-    return recipe().sim()
+    return recipe(getattr(args, "overrides", ())).sim()
 
 
 def env_label(args: argparse.Namespace) -> str:
     """The env of ``--recipe`` (or its absence) as a report's first line names it."""
     if not args.recipe:
         return "the env's defaults"
-    cfg = recipe()
-    return f"the default recipe's env: {cfg.world.observation} observation, {cfg.selector.metric} selector"
+    overrides = getattr(args, "overrides", ())
+    cfg = recipe(overrides)
+    changed = f" ({' '.join(overrides)})" if overrides else ""
+    return f"the default recipe's env{changed}: {cfg.world.observation} observation, {cfg.selector.metric} selector"
