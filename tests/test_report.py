@@ -70,3 +70,22 @@ def test_the_curve_figure_has_a_panel_per_metric_and_a_band_across_seeds():
     assert [line.get_label() for line in first.lines] == ["a", "b"]
     assert list(first.lines[0].get_ydata()) == pytest.approx([0.3, 0.6])  # the mean across seeds
     assert len(first.collections) == 1  # one band: the group with two seeds
+
+
+@pytest.mark.slow
+def test_evaluations_on_a_fresh_range_add_the_held_out_table(sweep, tmp_path):
+    from uavexp import api
+
+    _, uri = sweep
+    (trained, *_) = [r for r in runs_of(uri, "reward_ablation") if r.data.tags.get("uavexp.kind") == "train"]
+    common = {"eval.seed": 7_000_000, "eval.episodes": 4, "eval.obstacles": [5], "render.episodes": 0,
+              "eval.trajectories": 0, "tracking.uri": uri, "tracking.experiment": "reward_ablation"}  # fmt: skip
+    api.evaluate(run=trained.info.run_id, **common, out_dir=tmp_path / "e1")
+    api.evaluate(policy="heuristic", **common, out_dir=tmp_path / "e2")
+    proc = run_cli("uavexp-report", ["experiment=reward_ablation", f"tracking.uri={uri}", f"out={tmp_path}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    text = (tmp_path / "report.md").read_text()
+    assert "## Held-out test: worlds 7,000,000–7,000,003 per obstacle count" in text
+    table = (tmp_path / "heldout.csv").read_text()
+    reward = trained.data.tags["uavexp.choice.reward"]
+    assert f"reward={reward}" in table and "policy=heuristic" in table

@@ -23,6 +23,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import math
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 
@@ -30,6 +31,40 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+
+def t95(df: int) -> float:
+    """Two-sided 95% Student-t quantile with ``df`` degrees of freedom."""
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, df))
+
+
+def across_seeds(values: Sequence[float]) -> tuple[float, float, float]:
+    """Mean and 95% t-interval of per-seed values (clipped to [0, 1]); NaN bounds for a single value.
+
+    >>> [round(v, 3) for v in across_seeds([0.9, 0.92, 0.94])]
+    [0.92, 0.87, 0.97]
+    """
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, float("nan"), float("nan")
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    half = t95(n - 1) * sd / math.sqrt(n)
+    return mean, max(0.0, mean - half), min(1.0, mean + half)
+
+
+#: Overrides (of ``uavexp.overrides``, a run's command line) that do not change what is measured: left out
+#: of a run's group.
+_NOT_SWEPT = ("seed=", "tracking.", "hydra", "train.progress_bar=", "train.torch_threads=", "resume=")
+
+
+def group_of(overrides: str) -> str:
+    """A run's group: its command-line overrides except the seed and bookkeeping, e.g. ``reward=paper``."""
+    kept = sorted(o for o in str(overrides or "").split() if not o.lstrip("+~").startswith(_NOT_SWEPT))
+    return " ".join(kept) or "defaults"
+
 
 #: Bootstrap resamples of every interval (rliable's default is 50,000; 2,000 keep a report within seconds).
 REPS = 2000

@@ -23,13 +23,14 @@ Example:
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from uavexp.aggregate import across_seeds
 
 #: The rows, in this order; other families follow, sorted.
 WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "multi_cs")
@@ -50,12 +51,6 @@ INFORMATION = {
     "heuristic": "the observation only (sensors, goal offsets, task flag)",
     "oracle": "the whole map and the boxes' motion (plans on the move lattice)",
 }
-
-
-def _t95(df: int) -> float:
-    from scipy.stats import t
-
-    return float(t.ppf(0.975, df))
 
 
 def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
@@ -129,13 +124,9 @@ def matrix(runs: pd.DataFrame) -> pd.DataFrame:
         row: dict[str, Any] = {"world": world, "method": method, "seeds": len(g)}
         for rate in (r for r in RATES if r in g):
             values = g[rate].astype(float).tolist()
-            mean = sum(values) / len(values)
-            if len(values) == 1:
+            mean, lo, hi = across_seeds(values)
+            if len(values) == 1:  # one run: its own Wilson interval
                 lo, hi = float(g[f"{rate}_lo"].iloc[0]), float(g[f"{rate}_hi"].iloc[0])
-            else:
-                sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
-                half = _t95(len(values) - 1) * sd / math.sqrt(len(values))
-                lo, hi = max(0.0, mean - half), min(1.0, mean + half)
             row.update({rate: mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
         rows.append(row)
     table = pd.DataFrame(rows)

@@ -28,27 +28,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from uavexp import tracking
+from uavexp.aggregate import across_seeds, group_of
 from uavexp.evaluate import PAPER_TABLE2, RATE_NAMES
+from uavexp.heldout import collect, heldout_markdown, heldout_table
 
 _KEYS = ("experiment", "tracking.uri", "out", "figures")
-
-
-def t95(df: int) -> float:
-    """Two-sided 95% Student-t quantile with ``df`` degrees of freedom."""
-    from scipy.stats import t
-
-    return float(t.ppf(0.975, df))
-
-
-def across_seeds(values: Sequence[float]) -> tuple[float, float, float]:
-    """Mean and 95% t-interval of per-seed values (clipped to [0, 1])."""
-    n = len(values)
-    mean = sum(values) / n
-    if n < 2:
-        return mean, float("nan"), float("nan")
-    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
-    half = t95(n - 1) * sd / math.sqrt(n)
-    return mean, max(0.0, mean - half), min(1.0, mean + half)
 
 
 def load_runs(uri: str | None, experiment: str, parent: str | None = None) -> pd.DataFrame:
@@ -80,16 +64,6 @@ def load_runs(uri: str | None, experiment: str, parent: str | None = None) -> pd
 def obstacle_counts(runs: pd.DataFrame) -> list[int]:
     counts = {int(c.split("/")[1].split("_")[1]) for c in runs.columns if c.startswith("eval/obstacles_")}
     return sorted(counts)
-
-
-#: Overrides that do not change what is measured: left out of a run's group.
-_NOT_SWEPT = ("seed=", "tracking.", "hydra", "train.progress_bar=", "train.torch_threads=", "resume=")
-
-
-def group_of(overrides: str) -> str:
-    """A run's group: its command-line overrides except the seed and bookkeeping, e.g. ``reward=paper``."""
-    kept = sorted(o for o in str(overrides or "").split() if not o.lstrip("+~").startswith(_NOT_SWEPT))
-    return " ".join(kept) or "defaults"
 
 
 def shared_overrides(runs: pd.DataFrame) -> tuple[pd.DataFrame, str]:
@@ -324,7 +298,9 @@ def write_report(
     uri: str | None = None,
 ) -> str:
     """Write ``report.md``, ``report.csv``, ``runs.csv``, ``completion.png``, the aggregate statistics and the
-    learning curves of ``runs`` into ``out``; the markdown. With ``figures``, each group's figures are copied
+    learning curves of ``runs`` into ``out``, and where the experiment has evaluations of trained runs or of
+    baselines, their held-out test table (:mod:`uavexp.heldout`: ``heldout.csv``, ``heldout_runs.csv``); the
+    markdown. With ``figures``, each group's figures are copied
     beside it from the runs' store ``uri``."""
     runs, shared = shared_overrides(runs)
     table = build_table(runs)
@@ -335,6 +311,11 @@ def write_report(
     markdown += aggregate_section(runs, out)
     markdown += "\n## Completion and failure breakdown\n\n" + table_markdown(table, shared)
     markdown += "\n" + curves_section(runs, out, client)
+    heldout = heldout_table(frame) if not (frame := collect(experiment, uri)).empty else None
+    if heldout is not None:
+        markdown += "\n" + heldout_markdown(heldout)
+        heldout.to_csv(out / "heldout.csv", index=False)
+        frame.to_csv(out / "heldout_runs.csv", index=False)
     markdown += "\n" + runs_markdown(runs)
     if figures:
         markdown += "\n" + copy_figures(runs, out, uri)

@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seconds", type=float, default=1.0, help="approximate length of each timing")
         p.add_argument("--repeats", type=int, default=3, help="best of this many timings")
         p.add_argument("--recipe", action="store_true", help="the default recipe's env (conf/), not the env's defaults")
-    env.add_argument("overrides", nargs="*", help="with --recipe: recipe overrides (key=value), e.g. world.observation=guided")
+    env.add_argument("overrides", nargs="*", help="with --recipe: its overrides, e.g. world.observation=guided")
     for p in (prof, tt):
         p.add_argument("--torch-threads", type=int, default=None, help="default: as uavexp-train (the recipe's)")
     for p in (train, prof, tt):
