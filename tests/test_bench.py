@@ -240,7 +240,7 @@ def test_protocol_evaluates_the_shipped_policy_as_it_was_measured(capsys):
     for part in ("load the shipped policy", "evaluate (in this process)", "load + evaluate"):
         assert re.search(rf"\| {re.escape(part)} \| \d+\.\d\d \|", out)
     assert "uavexp-eval" not in out  # the command is timed only with --command
-    # 3 x 1000 episodes: the completion recorded when the policy was shipped.
-    recorded = json.loads(paths()[2].read_text())["completion"]
-    expected = ", ".join(f"{n} obstacles {recorded[str(n)]:.1%}" for n in (0, 5, 10))
-    assert f"completion: {expected}" in out
+    # 3 x 1000 episodes from seed 1000000: the completion measured on them when the policy was shipped (its
+    # training run's own, recorded in default.json, is on the tuning worlds from 2000000).
+    assert json.loads(paths()[2].read_text())["eval_seed"] == 2_000_000
+    assert "completion: 0 obstacles 96.6%, 5 obstacles 96.6%, 10 obstacles 96.6%" in out

@@ -21,7 +21,10 @@ def policy(request):
 def test_both_policies_are_listed():
     assert uavexp.policies.available() == ["default", "paper_inputs"]
     assert load_policy("paper_inputs").env_kwargs["selector"]["metric"] == "reach"
-    assert load_policy().config.selector.metric == "planner"  # the default reads the map: its charge decision
+    # The default reads the map twice: its charge decision (the planner) and its moves (the guided block).
+    assert load_policy().config.selector.metric == "planner"
+    assert load_policy().config.world.observation == "guided"
+    assert load_policy("paper_inputs").config.world.observation == "lookahead"  # what it senses, no map
 
 
 def test_the_default_env_needs_no_kwargs_and_a_changed_one_gets_only_its_changes():
@@ -99,15 +102,16 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(def
     df = api.evaluate(**{"eval.episodes": 3, "tracking.uri": uri, "world.observation": "default"}, out_dir=tmp_path)
     # The command's world.observation is replaced by the one the policy was trained with.
     run = MlflowClient(uri).get_run(df.attrs["run_id"])
-    assert run.info.run_name == "eval-shipped-s0" and run.data.params["world.observation"] == "lookahead"
+    assert run.info.run_name == "eval-shipped-s0" and run.data.params["world.observation"] == "guided"
     direct = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 3, 1_000_000)
     assert df.drop(columns=[c for c in df.columns if c not in direct.columns]).equals(direct)
 
 
 #: sha256 of the shipped policy's records on the paper's protocol (3 x 1000 episodes from seed 1000000), as
-#: ``evaluate`` wrote them with the code before the layers above sim/ were redesigned (commit b1fdf5b). A change
-#: of any episode's outcome, step count, path, energy or charges changes it.
-SHIPPED_RECORDS_SHA256 = "1a9de82d0418a68d8693117b6f36ab71c14e2cc2c44d135918d77b142fe37dfd"
+#: ``evaluate`` wrote them when the guided policy was shipped (2026-12-18; the policy before it, the recipe's
+#: seed 0 with the lookahead observation, had kept its records byte-identical through the redesign of the
+#: layers above sim/). A change of any episode's outcome, step count, path, energy or charges changes it.
+SHIPPED_RECORDS_SHA256 = "91940cb107046b0b94b0cd79ad985caa54c94617a1733f90bea03c2e6fad6982"
 
 
 def test_the_shipped_policy_s_evaluation_records_are_byte_identical_to_the_recorded_ones(default_policy):

@@ -2,7 +2,7 @@
 
 Copies the run's ``model/model.zip`` and ``config.yaml`` into ``uavexp/policies``
 and writes ``NAME.json`` with the run id, the command, its commit and its
-evaluation (completion per obstacle count).
+evaluation (completion per obstacle count, and the world seed it started from).
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ def main(argv: list[str]) -> int:
             "command": f"uavexp-train {run.tags.get('uavexp.overrides', '')}".strip(),
             "commit": run.tags.get("mlflow.source.git.commit", ""),
             "completion": completion,
+            # Where ``completion`` was measured: the first world seed of each obstacle count's episodes.
+            "eval_seed": int(run.params.get("eval.seed", 1_000_000)),
             "train_wall_time_s": metrics.get("train/wall_time_s"),
         }
         path = ship(model, config, info, name)

@@ -14,8 +14,19 @@ world:
   n_rays: 16
   r_fov_m: 100.0
   max_steps: null
-  observation: lookahead
+  observation: guided
   near_field_m: 30.0
+  layout: random
+  block_size_m: 100.0
+  street_min_m: 30.0
+  street_max_m: 60.0
+  tall_share: 0.0
+  moving_share: 0.0
+  obstacle_speed_min_mps: 1.0
+  obstacle_speed_max_mps: 5.0
+  wind_speed_min_mps: 0.0
+  wind_speed_max_mps: 0.0
+  n_charging_stations: 1
 energy:
   battery_preset: paper
   capacity_mah: 4000.0
@@ -49,8 +60,8 @@ algo:
   name: ppo
   policy: MlpPolicy
   kwargs:
-    n_steps: 256
-    batch_size: 256
+    n_steps: 64
+    batch_size: 512
     n_epochs: 10
     learning_rate: 0.0003
     gamma: 0.99
@@ -63,29 +74,41 @@ algo:
       - 128
 train:
   timesteps: 600000
-  n_envs: 16
+  n_envs: 64
   obstacles: null
   eval_freq: 50000
   eval_episodes: 200
   checkpoint_freq: 50000
-  torch_threads: null
-  progress_bar: false
+  torch_threads: 1
+  progress_bar: true
+  log_every: 50000
 eval:
   obstacles:
   - 0
   - 5
   - 10
   episodes: 1000
-  seed: 1000000
+  seed: 2000000
   deterministic: true
   batch_size: 500
   trajectories: 4
-  spl: true
+  spl: false
 tracking:
-  uri: null
-  experiment: recipe
+  uri: sqlite:////work/main/outputs/gap/mlflow.db
+  experiment: map_aware
   run_name: null
   log_model: true
+  parent_run: null
+  description: Runs of uavexp-train and uavexp-eval with the project's defaults unless
+    their overrides say otherwise.
+  outage_limit_s: 300.0
+render:
+  episodes: 0
+resources:
+  cpus_per_job: 1
+  torch_threads: null
+  mem_gb: 4
+  timeout_min: 120
 model: null
 run: null
 policy: null
