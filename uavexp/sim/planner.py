@@ -65,6 +65,33 @@ def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, s
     return dist
 
 
+@numba.njit(cache=True, nogil=True)
+def _bfs_distances_free(offsets: np.ndarray, free: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """:func:`_bfs_distances` where every move between free neighbours is allowed (no box thinner than a
+    stride): the test reads the one-byte ``free`` array only, about twice as fast."""
+    n = free.shape[0]
+    dist = np.full(n, UNREACHED, np.int64)
+    queue = np.empty(n, np.int64)
+    tail = 0
+    for s in sources:
+        if free[s] and dist[s] == UNREACHED:
+            dist[s] = 0
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        u = queue[head]
+        head += 1
+        du = dist[u] + 1
+        for d in range(offsets.shape[0]):
+            v = u + offsets[d]
+            if free[v] and dist[v] == UNREACHED:
+                dist[v] = du
+                queue[tail] = v
+                tail += 1
+    return dist
+
+
 class Grid:
     """The move lattice of one world around ``origin``; ``cols`` are its boxes, (5, N, 1) columns."""
 
@@ -106,6 +133,8 @@ class Grid:
             o = int(o) % n
             np.logical_and(self.free[: n - o], self.free[o:], out=self.allowed[d, : n - o])
             np.logical_and(self.free[n - o :], self.free[:o], out=self.allowed[d, n - o :])
+        #: Whether a box thinner than a stride forbids moves between free nodes (:meth:`_block_thin`).
+        self.has_thin = bool(thin)
         if thin:
             self._block_thin(np.array(thin, dtype=float).T[:, :, None])
 
@@ -245,7 +274,10 @@ class Grid:
 
     def distances(self, sources: np.ndarray) -> np.ndarray:
         """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected."""
-        return _bfs_distances(self.allowed, self.offsets.astype(np.int64), self.free, np.asarray(sources, np.int64))
+        offsets, sources = self.offsets.astype(np.int64), np.asarray(sources, np.int64)
+        if self.has_thin:
+            return _bfs_distances(self.allowed, offsets, self.free, sources)
+        return _bfs_distances_free(offsets, self.free, sources)
 
     def energy_distances(self, sources: np.ndarray, costs: np.ndarray) -> np.ndarray:
         """Least energy from every node into ``sources`` when a move along direction d costs ``costs[d]`` (J):
