@@ -55,6 +55,21 @@ def across_seeds(values: Sequence[float]) -> tuple[float, float, float]:
     return mean, max(0.0, mean - half), min(1.0, mean + half)
 
 
+def interval_of(runs: pd.DataFrame, column: str) -> tuple[float, float, float]:
+    """Mean of ``column`` across the rows of ``runs`` (one per training seed) and its 95% interval: the
+    t-interval across seeds (:func:`across_seeds`), or for one row its own ``column_lo`` / ``column_hi``
+    (the run's Wilson interval).
+
+    >>> interval_of(pd.DataFrame({"c": [0.9], "c_lo": [0.88], "c_hi": [0.92]}), "c")
+    (0.9, 0.88, 0.92)
+    """
+    values = runs[column].astype(float).tolist()
+    mean, lo, hi = across_seeds(values)
+    if len(values) == 1:
+        lo, hi = float(runs[f"{column}_lo"].iloc[0]), float(runs[f"{column}_hi"].iloc[0])
+    return mean, lo, hi
+
+
 #: Overrides (of ``uavexp.overrides``, a run's command line) that do not change what is measured: left out
 #: of a run's group.
 _NOT_SWEPT = ("seed=", "tracking.", "hydra", "train.progress_bar=", "train.torch_threads=", "resume=")

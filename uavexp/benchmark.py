@@ -30,7 +30,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from uavexp.aggregate import across_seeds
+from uavexp.aggregate import interval_of
 
 #: The rows, in this order; other families follow, sorted.
 WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "multi_cs")
@@ -123,10 +123,7 @@ def matrix(runs: pd.DataFrame) -> pd.DataFrame:
     for (world, method), g in runs.groupby(["world", "method"], sort=False):
         row: dict[str, Any] = {"world": world, "method": method, "seeds": len(g)}
         for rate in (r for r in RATES if r in g):
-            values = g[rate].astype(float).tolist()
-            mean, lo, hi = across_seeds(values)
-            if len(values) == 1:  # one run: its own Wilson interval
-                lo, hi = float(g[f"{rate}_lo"].iloc[0]), float(g[f"{rate}_hi"].iloc[0])
+            mean, lo, hi = interval_of(g, rate)
             row.update({rate: mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
         rows.append(row)
     table = pd.DataFrame(rows)

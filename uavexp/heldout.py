@@ -27,7 +27,7 @@ from typing import Any
 import pandas as pd
 
 from uavexp import tracking
-from uavexp.aggregate import across_seeds, group_of
+from uavexp.aggregate import group_of, interval_of
 
 RATES = ("completion", "collision", "low_battery", "stuck")
 #: An evaluation's overrides that say which model and where, not how: left out of its method's name.
@@ -88,10 +88,7 @@ def heldout_table(frame: pd.DataFrame) -> pd.DataFrame:
         row: dict[str, Any] = {"eval_seed": eval_seed, "method": method, "obstacles": n, "seeds": g["seed"].nunique()}
         row["episodes"] = int(g["episodes"].iloc[0])
         for rate in (r for r in RATES if r in g):
-            values = g[rate].astype(float).tolist()
-            mean, lo, hi = across_seeds(values)
-            if len(values) == 1:  # one run: its own Wilson interval
-                lo, hi = float(g[f"{rate}_lo"].iloc[0]), float(g[f"{rate}_hi"].iloc[0])
+            mean, lo, hi = interval_of(g, rate)
             row.update({rate: mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
         rows.append(row)
     return pd.DataFrame(rows)

@@ -28,7 +28,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from uavexp import tracking
-from uavexp.aggregate import across_seeds, group_of
+from uavexp.aggregate import across_seeds, group_of, interval_of
 from uavexp.evaluate import PAPER_TABLE2, RATE_NAMES
 from uavexp.heldout import collect, heldout_markdown, heldout_table
 
@@ -99,13 +99,7 @@ def build_table(runs: pd.DataFrame) -> pd.DataFrame:
             sub = g.dropna(subset=[f"{prefix}/completion_rate"])
             row = {"group": group, "obstacles": n, "seeds": len(sub)}
             for rate in RATE_NAMES:
-                values = sub[f"{prefix}/{rate}_rate"].tolist()
-                mean, lo, hi = across_seeds(values)
-                if len(values) == 1:  # one run: its own Wilson interval
-                    lo, hi = (
-                        float(sub[f"{prefix}/{rate}_rate_lo"].iloc[0]),
-                        float(sub[f"{prefix}/{rate}_rate_hi"].iloc[0]),
-                    )
+                mean, lo, hi = interval_of(sub, f"{prefix}/{rate}_rate")
                 row.update({f"{rate}": mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
             spl_key = f"{prefix}/spl"
             if spl_key in sub and sub[spl_key].notna().all():

@@ -34,16 +34,19 @@ from uavexp.sim.geometry import segment_hits_boxes
 #: Unit moves of the six move actions, in the order of ``uavexp.sim.core.MOVES``: up, down, +x, −x, +y, −y.
 DIRECTIONS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
 UNREACHED = -1
+#: The move directions, a constant of the compiled search.
+N_DIRECTIONS = len(DIRECTIONS)
 
 
 @numba.njit(cache=True, nogil=True)
 def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """Fewest moves from every node into ``sources`` (:data:`UNREACHED` where none): a queue over the flat
-    nodes, compiled (about 2 ms on a paper world's 190k nodes, against 10-20 ms for :meth:`Grid._layers`'s
-    numpy frontiers). The move graph is undirected, so the search runs outward from the sources."""
+    """Fewest moves (int32) from every node into ``sources`` (:data:`UNREACHED` where none): a queue over the
+    flat nodes, compiled (about 1 ms on a paper world's 190k nodes, against 10-20 ms for :meth:`Grid._layers`'s
+    numpy frontiers; int32 and the constant direction count halve it against int64 and a loop bound read from
+    the array). The move graph is undirected, so the search runs outward from the sources."""
     n = free.shape[0]
-    dist = np.full(n, UNREACHED, np.int64)
-    queue = np.empty(n, np.int64)
+    dist = np.full(n, UNREACHED, np.int32)
+    queue = np.empty(n, np.int32)
     tail = 0
     for s in sources:
         if free[s] and dist[s] == UNREACHED:
@@ -55,37 +58,9 @@ def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, s
         u = queue[head]
         head += 1
         du = dist[u] + 1
-        for d in range(offsets.shape[0]):
-            if allowed[d, u]:
-                v = u + offsets[d]
-                if dist[v] == UNREACHED:
-                    dist[v] = du
-                    queue[tail] = v
-                    tail += 1
-    return dist
-
-
-@numba.njit(cache=True, nogil=True)
-def _bfs_distances_free(offsets: np.ndarray, free: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """:func:`_bfs_distances` where every move between free neighbours is allowed (no box thinner than a
-    stride): the test reads the one-byte ``free`` array only, about twice as fast."""
-    n = free.shape[0]
-    dist = np.full(n, UNREACHED, np.int64)
-    queue = np.empty(n, np.int64)
-    tail = 0
-    for s in sources:
-        if free[s] and dist[s] == UNREACHED:
-            dist[s] = 0
-            queue[tail] = s
-            tail += 1
-    head = 0
-    while head < tail:
-        u = queue[head]
-        head += 1
-        du = dist[u] + 1
-        for d in range(offsets.shape[0]):
+        for d in range(N_DIRECTIONS):
             v = u + offsets[d]
-            if free[v] and dist[v] == UNREACHED:
+            if allowed[d, u] and dist[v] == UNREACHED:
                 dist[v] = du
                 queue[tail] = v
                 tail += 1
@@ -133,8 +108,6 @@ class Grid:
             o = int(o) % n
             np.logical_and(self.free[: n - o], self.free[o:], out=self.allowed[d, : n - o])
             np.logical_and(self.free[n - o :], self.free[:o], out=self.allowed[d, n - o :])
-        #: Whether a box thinner than a stride forbids moves between free nodes (:meth:`_block_thin`).
-        self.has_thin = bool(thin)
         if thin:
             self._block_thin(np.array(thin, dtype=float).T[:, :, None])
 
@@ -274,10 +247,7 @@ class Grid:
 
     def distances(self, sources: np.ndarray) -> np.ndarray:
         """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected."""
-        offsets, sources = self.offsets.astype(np.int64), np.asarray(sources, np.int64)
-        if self.has_thin:
-            return _bfs_distances(self.allowed, offsets, self.free, sources)
-        return _bfs_distances_free(offsets, self.free, sources)
+        return _bfs_distances(self.allowed, self.offsets.astype(np.int64), self.free, np.asarray(sources, np.int64))
 
     def energy_distances(self, sources: np.ndarray, costs: np.ndarray) -> np.ndarray:
         """Least energy from every node into ``sources`` when a move along direction d costs ``costs[d]`` (J):
