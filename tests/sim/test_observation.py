@@ -240,11 +240,10 @@ def test_the_model_on_the_sim_arrays_gives_the_sims_observation(observation):
     model = ObservationModel(cfg.world, sim.energy.capacity_j, MOVES * cfg.world.stride_m, sim.low, sim.high)
     sensors, touch, ends = model.sense(sim.pos, sim.boxes)
     assert (touch is None) == (ends is None) == (observation not in ("lookahead", "guided"))
-    path_next = None
-    if observation == "guided":
-        assert ends is not None and sim._paths is not None
-        path_next = sim._paths.path_next(ends[:, :6], sim.pos, sim.task_target, np.arange(n))
-    obs = model.observe(sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target, sensors, touch, ends, path_next)
+    assert (sim._paths is not None) == (observation == "guided")  # the guided block reads the paths
+    obs = model.observe(
+        sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target, sensors, touch, ends, sim._paths, np.arange(n)
+    )
     np.testing.assert_array_equal(obs, sim.observe())
 
 

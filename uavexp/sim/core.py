@@ -38,7 +38,7 @@ import numpy as np
 from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import PAD_HEIGHT, move_boxes, segment_hits_boxes
-from uavexp.sim.observation import N_MOVES, ObservationModel, observation_layout
+from uavexp.sim.observation import ObservationModel, observation_layout
 from uavexp.sim.planner import GoalDistances
 from uavexp.sim.queries import SimQueries
 from uavexp.sim.reward import RewardFunction, StepEvents
@@ -161,9 +161,9 @@ class BatchSim(SimQueries):
         self._d_goal = np.zeros(b)
         terms = self.reward_fn.weights
         geodesic = config.reward.goal_distance == "geodesic" and ("progress" in terms or "distance" in terms)
-        #: Shortest lattice paths to each world's goals, for the guided observation and the geodesic reward.
+        #: Shortest lattice paths to each world's goals (the guided observation, the geodesic reward), and the
+        #: same where the reward's distance and progress terms measure along them.
         self._paths = GoalDistances(b, w) if geodesic or self.observer.guided else None
-        #: The same, where the distance and progress terms measure along them.
         self._geodesic = self._paths if geodesic else None
         #: The lookahead observation's box-touch bits of every action (hover too) at the positions in
         #: ``_touch_pos``, for ``_touch_boxes``: the next step's collision test is the bit of its action.
@@ -326,15 +326,10 @@ class BatchSim(SimQueries):
         """The observations of worlds ``sel`` from their :meth:`_sense`; keeps the lookahead's touch bits."""
         pos = self.pos[sel]
         task = self.task_target[sel]
-        path_next = None
-        if self.observer.guided:
-            assert self._paths is not None and ends is not None and touch is not None  # the guided observation
-            path_next = self._paths.path_next(ends[:, :N_MOVES], pos, task, self._rows[sel])
-            # A move whose segment touches a box is off the path, whatever the nodes (a box thinner than a stride).
-            path_next[touch[:, :N_MOVES]] = 1.0
         obs = self.observer.observe(
-            pos, self.target[sel], self.cs[sel], self.battery_j[sel], task, sensors_m, touch, ends, path_next
-        )
+            pos, self.target[sel], self.cs[sel], self.battery_j[sel], task, sensors_m, touch, ends, self._paths,
+            self._rows[sel],
+        )  # fmt: skip
         if touch is not None:  # the lookahead observation
             self._touch[sel] = touch
             self._touch_pos[sel] = pos
@@ -428,8 +423,7 @@ class BatchSim(SimQueries):
                 pick = self.selector.choose_station(new[turned], self.stations[turned], self.boxes[:, :, turned])
                 self.cs[turned] = self.stations[turned, pick]
                 if self._paths is not None:
-                    for t in turned:
-                        self._paths.retarget_station(int(t), self.cs[t])
+                    self._paths.retarget_stations(turned, self.cs[turned])
                 d_cs = d_cs.copy()
                 d_cs[turned] = _norm(self.cs[turned] - new[turned])
 

@@ -42,6 +42,7 @@ import numpy as np
 
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import ray_directions, ray_inverse, sensors_and_touches
+from uavexp.sim.planner import GoalDistances
 
 #: The move actions the lookahead reports on: the first rows of the action table; hover's row follows them.
 N_MOVES = 6
@@ -149,15 +150,17 @@ class ObservationModel:
         sensors_m: np.ndarray,
         touch: np.ndarray | None,
         ends: np.ndarray | None,
-        path_next: np.ndarray | None = None,
+        paths: GoalDistances | None = None,
+        worlds: np.ndarray | None = None,
     ) -> np.ndarray:
         """The observation vectors (B', dim) float32 of B' worlds.
 
         :param pos: (B', 3) positions; ``target``, ``cs``: (B', 3) the target and the charging station.
         :param battery_j: (B',) battery; ``task_target``: (B',) the selector's task (True: the target).
         :param sensors_m: (B', R) range readings; ``touch``, ``ends``: the lookahead's, from :meth:`sense`.
-        :param path_next: (B', 6) the guided observation's block
-            (:meth:`~uavexp.sim.planner.GoalDistances.path_next` of ``ends``' moves); needed by it only.
+        :param paths: the worlds' shortest lattice paths and ``worlds`` (B',) the rows of these worlds in
+            it: the guided observation's block (:meth:`~uavexp.sim.planner.GoalDistances.path_next` of the
+            moves to ``ends``); needed by it only.
         """
         w = self.world
         obs = np.empty((pos.shape[0], self.dim), dtype=np.float32)
@@ -184,7 +187,8 @@ class ObservationModel:
             # Per move action, whether its segment would touch a box (a bump sensor one stride out, up and down too).
             obs[:, r + 18 : r + 24] = touch[:, :N_MOVES]
         if self.guided:
-            if path_next is None:
-                raise ValueError("the guided observation needs path_next (the shortest path's per-move block)")
-            obs[:, r + 24 : r + 30] = path_next
+            if paths is None or worlds is None:
+                raise ValueError("the guided observation needs paths and worlds (the shortest lattice paths)")
+            assert touch is not None and ends is not None  # from sense()
+            obs[:, r + 24 : r + 30] = paths.path_next(ends[:, :N_MOVES], pos, task_target, worlds, touch[:, :N_MOVES])
         return obs

@@ -423,10 +423,11 @@ class GoalDistances:
         self.fields[which, i, len(dist) :] = UNREACHED
         self.ready[which, i] = True
 
-    def retarget_station(self, i: int, cs: np.ndarray) -> None:
-        """World ``i``'s charge goal is now ``cs`` (another of several stations): its field is redrawn when asked."""
-        self.goals[1, i] = cs
-        self.ready[1, i] = False
+    def retarget_stations(self, idx: np.ndarray, cs: np.ndarray) -> None:
+        """Worlds ``idx``' charge goals are now ``cs`` (K, 3), others of several stations: their fields are
+        drawn again when asked for."""
+        self.goals[1, idx] = cs
+        self.ready[1, idx] = False
 
     def keep(self, idx: np.ndarray) -> None:
         """Keep only worlds ``idx``, renumbered 0, 1, ... in that order (:meth:`BatchSim.keep_worlds`)."""
@@ -458,15 +459,19 @@ class GoalDistances:
         straight = np.linalg.norm(self.goals[which, worlds] - pos, axis=1)
         return np.where(moves >= 0, moves * self.world.stride_m, np.sqrt(3.0) * straight)
 
-    def path_next(self, ends: np.ndarray, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray) -> np.ndarray:
+    def path_next(
+        self, ends: np.ndarray, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray, touch: np.ndarray
+    ) -> np.ndarray:
         """Per move, how many moves it takes off the shortest path to the current goal (B', M) in [-1, 1].
 
         ``ends`` (B', M, 3) are where each of M moves of worlds ``worlds`` would end from ``pos`` (B', 3):
         −1 where the move is one step along a shortest path, 0 sideways, +1 away from the goal or into a node
         no path leaves (a box, a walled-in pocket); 0 for every move where the UAV's own node has no path.
+        A move whose segment touches a box (``touch``, (B', M), the simulator's test) is +1 whatever its
+        nodes say: a box thinner than a stride lies between two free nodes.
         """
         b, m = ends.shape[:2]
         here = self.moves(pos, to_target, worlds)
         there = self.moves(ends.reshape(b * m, 3), np.repeat(to_target, m), np.repeat(worlds, m)).reshape(b, m)
         delta = np.where(there == UNREACHED, 1, np.clip(there - here[:, None], -1, 1))
-        return np.where(here[:, None] == UNREACHED, 0, delta).astype(np.float32)
+        return np.where(touch, 1, np.where(here[:, None] == UNREACHED, 0, delta)).astype(np.float32)
