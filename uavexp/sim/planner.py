@@ -25,7 +25,8 @@ Example:
 
 from __future__ import annotations
 
-import numba
+from collections.abc import Callable
+
 import numpy as np
 
 from uavexp.sim.config import WorldConfig
@@ -38,7 +39,6 @@ UNREACHED = -1
 N_DIRECTIONS = len(DIRECTIONS)
 
 
-@numba.njit(cache=True, nogil=True)
 def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, sources: np.ndarray) -> np.ndarray:
     """Fewest moves (int32) from every node into ``sources`` (:data:`UNREACHED` where none): a queue over the
     flat nodes, compiled (about 1 ms on a paper world's 190k nodes, against 10-20 ms for :meth:`Grid._layers`'s
@@ -65,6 +65,21 @@ def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, s
                 queue[tail] = v
                 tail += 1
     return dist
+
+
+_compiled_bfs: Callable[..., np.ndarray] | None = None
+
+
+def _bfs() -> Callable[..., np.ndarray]:
+    """:func:`_bfs_distances` compiled with numba, on first use: a process that never searches a whole
+    lattice (most of them: the planner's charge decision searches with bounds) never imports numba, which
+    takes a third of a second."""
+    global _compiled_bfs
+    if _compiled_bfs is None:
+        import numba
+
+        _compiled_bfs = numba.njit(cache=True, nogil=True)(_bfs_distances)
+    return _compiled_bfs
 
 
 class Grid:
@@ -247,7 +262,7 @@ class Grid:
 
     def distances(self, sources: np.ndarray) -> np.ndarray:
         """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected."""
-        return _bfs_distances(self.allowed, self.offsets.astype(np.int64), self.free, np.asarray(sources, np.int64))
+        return _bfs()(self.allowed, self.offsets.astype(np.int64), self.free, np.asarray(sources, np.int64))
 
     def energy_distances(self, sources: np.ndarray, costs: np.ndarray) -> np.ndarray:
         """Least energy from every node into ``sources`` when a move along direction d costs ``costs[d]`` (J):
