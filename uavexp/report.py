@@ -290,10 +290,11 @@ def write_report(
     source: str | None = None,
     figures: bool = True,
     uri: str | None = None,
+    heldout: bool = True,
 ) -> str:
     """Write ``report.md``, ``report.csv``, ``runs.csv``, ``completion.png``, the aggregate statistics and the
-    learning curves of ``runs`` into ``out``, and where the experiment has evaluations of trained runs or of
-    baselines, their held-out test table (:mod:`uavexp.heldout`: ``heldout.csv``, ``heldout_runs.csv``); the
+    learning curves of ``runs`` into ``out``, and with ``heldout``, where the experiment has evaluations of
+    trained runs or of baselines, their held-out test table (:mod:`uavexp.heldout`: ``heldout.csv``, ``heldout_runs.csv``); the
     markdown. With ``figures``, each group's figures are copied
     beside it from the runs' store ``uri``."""
     runs, shared = shared_overrides(runs)
@@ -305,10 +306,11 @@ def write_report(
     markdown += aggregate_section(runs, out)
     markdown += "\n## Completion and failure breakdown\n\n" + table_markdown(table, shared)
     markdown += "\n" + curves_section(runs, out, client)
-    heldout = heldout_table(frame) if not (frame := collect(experiment, uri)).empty else None
-    if heldout is not None:
-        markdown += "\n" + heldout_markdown(heldout)
-        heldout.to_csv(out / "heldout.csv", index=False)
+    frame = collect(experiment, uri) if heldout else None
+    if frame is not None and not frame.empty:
+        test = heldout_table(frame)
+        markdown += "\n" + heldout_markdown(test)
+        test.to_csv(out / "heldout.csv", index=False)
         frame.to_csv(out / "heldout_runs.csv", index=False)
     markdown += "\n" + runs_markdown(runs)
     if figures:

@@ -86,6 +86,19 @@ def test_shortest_paths_match_a_graph_reference(seed):
         assert grid.search([goal], limit=int(ours[start]) - 1) == [UNREACHED]
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_the_compiled_search_gives_the_numpy_frontiers_distances(seed):
+    from uavexp.sim.planner import _bfs
+
+    rng = np.random.default_rng(200 + seed)
+    cols = random_boxes(rng, 4, thin=seed % 2 == 1)
+    grid = Grid(np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)]), cols, WORLD)
+    goal = grid.goal_nodes(np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)]), 10.0)
+    compiled = _bfs()(grid.allowed, grid.offsets.astype(np.int64), grid.free, goal.astype(np.int64))
+    np.testing.assert_array_equal(compiled, grid.frontier_distances(goal))
+    np.testing.assert_array_equal(grid.distances(goal), compiled)  # whichever distances() runs
+
+
 def test_lower_bound_never_exceeds_the_shortest_path():
     rng = np.random.default_rng(7)
     for _ in range(20):

@@ -83,8 +83,8 @@ class SweepCallback(Callback):
         )
         with tempfile.TemporaryDirectory() as tmp:
             markdown = report.write_report(
-                runs, Path(tmp), cfg.tracking.experiment, source, figures=False, uri=cfg.tracking.uri
-            )
+                runs, Path(tmp), cfg.tracking.experiment, source, figures=False, uri=cfg.tracking.uri, heldout=False
+            )  # the sweep's own jobs: not the experiment's other evaluations
             for path in sorted(Path(tmp).iterdir()):
                 self.parent.log_artifact(path, "report")
         self.parent.set_tag(tracking.NOTE_TAG, _fit_note(markdown))

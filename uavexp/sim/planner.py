@@ -68,12 +68,15 @@ def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, s
 
 
 _compiled_bfs: Callable[..., np.ndarray] | None = None
+#: Whole-lattice searches a process runs with numpy frontiers (about 10 ms each) before it compiles the
+#: search (numba's import and the compiled function's load cost 0.7-1.4 s once, then about 1 ms each): a
+#: short job (an evaluation of a few episodes, a test's process) never pays for the compiler.
+COMPILE_AFTER = 64
+_searches = 0
 
 
 def _bfs() -> Callable[..., np.ndarray]:
-    """:func:`_bfs_distances` compiled with numba, on first use: a process that never searches a whole
-    lattice (most of them: the planner's charge decision searches with bounds) never imports numba, which
-    takes a third of a second."""
+    """:func:`_bfs_distances` compiled with numba (cached on disk beside this module), on first use."""
     global _compiled_bfs
     if _compiled_bfs is None:
         import numba
@@ -262,7 +265,19 @@ class Grid:
 
     def distances(self, sources: np.ndarray) -> np.ndarray:
         """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected."""
-        return _bfs()(self.allowed, self.offsets.astype(np.int64), self.free, np.asarray(sources, np.int64))
+        global _searches
+        _searches += 1
+        sources = np.asarray(sources, dtype=np.int64)
+        if _compiled_bfs is None and _searches <= COMPILE_AFTER:
+            return self.frontier_distances(sources)
+        return _bfs()(self.allowed, self.offsets.astype(np.int64), self.free, sources)
+
+    def frontier_distances(self, sources: np.ndarray) -> np.ndarray:
+        """:meth:`distances` by numpy frontiers (:meth:`_layers`), the search before it is compiled."""
+        dist = np.full(len(self.free), UNREACHED, dtype=np.int32)
+        for layer, frontier in self._layers(np.asarray(sources, dtype=np.int64)):
+            dist[frontier] = layer
+        return dist
 
     def energy_distances(self, sources: np.ndarray, costs: np.ndarray) -> np.ndarray:
         """Least energy from every node into ``sources`` when a move along direction d costs ``costs[d]`` (J):
