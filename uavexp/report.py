@@ -294,8 +294,8 @@ def write_report(
 ) -> str:
     """Write ``report.md``, ``report.csv``, ``runs.csv``, ``completion.png``, the aggregate statistics and the
     learning curves of ``runs`` into ``out``, and with ``heldout``, where the experiment has evaluations of
-    trained runs or of baselines, their held-out test table (:mod:`uavexp.heldout`: ``heldout.csv``, ``heldout_runs.csv``); the
-    markdown. With ``figures``, each group's figures are copied
+    trained runs or of baselines, their held-out test table (:mod:`uavexp.heldout`: ``heldout.csv``,
+    ``heldout_runs.csv``); the markdown. With ``figures``, each group's figures are copied
     beside it from the runs' store ``uri``."""
     runs, shared = shared_overrides(runs)
     table = build_table(runs)
