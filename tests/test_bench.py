@@ -235,12 +235,16 @@ def test_protocol_evaluates_the_shipped_policy_as_it_was_measured(capsys):
 
     from uavexp.policies import paths
 
-    assert main(["protocol"]) == 0
+    assert main(["protocol", "eval.episodes=200"]) == 0
     out = capsys.readouterr().out
     for part in ("load the shipped policy", "evaluate (in this process)", "load + evaluate"):
         assert re.search(rf"\| {re.escape(part)} \| \d+\.\d\d \|", out)
     assert "uavexp-eval" not in out  # the command is timed only with --command
-    # 3 x 1000 episodes from seed 1000000: the completion measured on them when the policy was shipped (its
+    # 3 x 200 episodes from seed 1000000: the completion measured on them when the policy was shipped (its
     # training run's own, recorded in default.json, is on the tuning worlds from 2000000).
     assert json.loads(paths()[2].read_text())["eval_seed"] == 2_000_000
-    assert "completion: 0 obstacles 96.6%, 5 obstacles 96.6%, 10 obstacles 96.6%" in out
+    assert "the shipped policy, 600 episodes" in out
+    assert "completion: 0 obstacles 97.0%, 5 obstacles 95.0%, 10 obstacles 96.0%" in out
+    with pytest.raises(SystemExit) as e:
+        main(["protocol", "eval.episodes=nope"])
+    assert e.value.code == 2

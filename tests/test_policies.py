@@ -107,11 +107,12 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(def
     assert df.drop(columns=[c for c in df.columns if c not in direct.columns]).equals(direct)
 
 
-#: sha256 of the shipped policy's records on the paper's protocol (3 x 1000 episodes from seed 1000000), as
+#: sha256 of the shipped policy's records on the paper's protocol, its first 300 episodes per obstacle count
+#: (3 x 300 from seed 1000000; the whole 3 x 1000 take 14 s with the guided policy's searches), as
 #: ``evaluate`` wrote them when the guided policy was shipped (2026-12-18; the policy before it, the recipe's
 #: seed 0 with the lookahead observation, had kept its records byte-identical through the redesign of the
 #: layers above sim/). A change of any episode's outcome, step count, path, energy or charges changes it.
-SHIPPED_RECORDS_SHA256 = "91940cb107046b0b94b0cd79ad985caa54c94617a1733f90bea03c2e6fad6982"
+SHIPPED_RECORDS_SHA256 = "2932126c9d473dd51f2c1073984d93a34c510d887aff9966457424a1cb0f3242"
 
 
 def test_the_shipped_policy_s_evaluation_records_are_byte_identical_to_the_recorded_ones(default_policy):
@@ -119,7 +120,7 @@ def test_the_shipped_policy_s_evaluation_records_are_byte_identical_to_the_recor
 
     from uavexp.evaluate import evaluate
 
-    records = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 1000, 1_000_000)
+    records = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 300, 1_000_000)
     text = records.to_csv(index=False)
-    assert len(records) == 3000
+    assert len(records) == 900
     assert hashlib.sha256(text.encode()).hexdigest() == SHIPPED_RECORDS_SHA256

@@ -57,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--command", action="store_true", help="also time the uavexp-eval command against the imports (new processes)"
     )
     protocol.add_argument("--repeats", type=int, default=5, help="turns of the --command timings (medians)")
+    protocol.add_argument("overrides", nargs="*", help="the protocol's overrides, e.g. eval.episodes=200")
     scale = sub.add_parser("scale", help="batched env steps/s against batch size and against obstacle count")
     scale.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 4, 16, 64, 256, 1024])
     scale.add_argument("--n-obstacles", type=int, default=5, help="obstacles of the batch-size table")

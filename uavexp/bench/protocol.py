@@ -6,7 +6,7 @@ processes taking turns ``--repeats`` times (the medians, and the ratio of each t
 torch, SB3 and MLflow, ``uavexp-eval`` with its defaults (replays included) and ``uavexp-eval
 render.episodes=0``::
 
-    uavexp-bench protocol [--command] [--repeats 5]
+    uavexp-bench protocol [--command] [--repeats 5] [eval.episodes=200 ...]
 """
 
 from __future__ import annotations
@@ -15,22 +15,24 @@ import argparse
 import statistics
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uavexp.bench.recipe import recipe
+from uavexp.bench.recipe import recipe, recipe_or_exit
 from uavexp.bench.tables import machine, markdown_table
 
 
-def bench_protocol(command: bool, repeats: int = 5) -> dict[str, Any]:
+def bench_protocol(command: bool, repeats: int = 5, overrides: Sequence[str] = ()) -> dict[str, Any]:
     """The shipped policy on the evaluation protocol of ``uavexp-eval`` (3 x 1000 episodes at 0, 5 and 10
     obstacles): seconds to load it and to evaluate it in this process, its completion per obstacle count, and
-    with ``command`` the wall times of :func:`time_commands`."""
+    with ``command`` the wall times of :func:`time_commands`. ``overrides`` change the protocol as
+    ``uavexp-eval``'s would (e.g. ``eval.episodes=200``); the commands are timed with the defaults."""
     from uavexp.agents.learned import torch_threads
     from uavexp.evaluate import evaluate, summarize
     from uavexp.policies import load_policy
 
-    cfg = recipe()
+    cfg = recipe(overrides)
     e = cfg.eval
     t0 = time.perf_counter()
     shipped = load_policy()
@@ -84,7 +86,8 @@ def time_commands(repeats: int) -> dict[str, list[float]]:
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``uavexp-bench protocol``: measures and prints the wall time of each part and the completion."""
-    r = bench_protocol(args.command, args.repeats)
+    recipe_or_exit(parser, args.overrides)  # a bad override: one line, exit 2
+    r = bench_protocol(args.command, args.repeats, args.overrides)
     print(f"# uavexp-bench protocol ({machine()}; the shipped policy, {r['episodes']:,} episodes, 1 torch thread)")
     cells = [
         ["load the shipped policy", f"{r['load_s']:.2f}"],
