@@ -260,7 +260,7 @@ class RewardConfig:
     #: pays (1 − γ)·d_goal per step for hovering, so the default 1 pays for progress only.
     progress_gamma: float = 1.0
     #: How d_goal is measured in the distance and progress terms: "euclidean" (eq. 10) or "geodesic", the
-    #: shortest lattice path around and over the boxes (:class:`uavexp.sim.planner.GoalDistances`), whose
+    #: shortest lattice path around and over the boxes (:class:`uavexp.sim.paths.GoalDistances`), whose
     #: progress term has no local optimum in front of a wall.
     goal_distance: str = "euclidean"
 

@@ -39,7 +39,7 @@ from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import PAD_HEIGHT, move_boxes, segment_hits_boxes
 from uavexp.sim.observation import ObservationModel, observation_layout
-from uavexp.sim.planner import GoalDistances
+from uavexp.sim.paths import GoalDistances
 from uavexp.sim.queries import SimQueries
 from uavexp.sim.reward import RewardFunction, StepEvents
 from uavexp.sim.selector import TaskSelector

@@ -7,7 +7,7 @@ the altitude; ``extended`` adds the current goal's offset at near-field scale,
 and ``lookahead`` per move action how far outside the goal sphere it would end
 (in strides) and whether its segment would touch a box; ``guided`` adds per move
 whether it follows the shortest lattice path to the current goal (from the
-map: the planner's distance field, :meth:`uavexp.sim.planner.GoalDistances.path_next`).
+map: the planner's distance field, :meth:`uavexp.sim.paths.GoalDistances.path_next`).
 The lookahead's touch
 bits of every action (hover too) are returned to the caller: they are the next
 step's collision test (:meth:`uavexp.sim.core.BatchSim.step`).
@@ -42,7 +42,7 @@ import numpy as np
 
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import ray_directions, ray_inverse, sensors_and_touches
-from uavexp.sim.planner import GoalDistances
+from uavexp.sim.paths import GoalDistances
 
 #: The move actions the lookahead reports on: the first rows of the action table; hover's row follows them.
 N_MOVES = 6
@@ -159,7 +159,7 @@ class ObservationModel:
         :param battery_j: (B',) battery; ``task_target``: (B',) the selector's task (True: the target).
         :param sensors_m: (B', R) range readings; ``touch``, ``ends``: the lookahead's, from :meth:`sense`.
         :param paths: the worlds' shortest lattice paths and ``worlds`` (B',) the rows of these worlds in
-            it: the guided observation's block (:meth:`~uavexp.sim.planner.GoalDistances.path_next` of the
+            it: the guided observation's block (:meth:`~uavexp.sim.paths.GoalDistances.path_next` of the
             moves to ``ends``); needed by it only.
         """
         w = self.world
