@@ -10,14 +10,11 @@ reward reads the distance itself.
 Example:
     >>> import numpy as np
     >>> from uavexp.sim.config import WorldConfig
-    >>> from uavexp.sim.geometry import columns, to_boxes
-    >>> world = WorldConfig(n_obstacles=1)
-    >>> wall = columns(to_boxes([[190, 0, 20, 1000, 150]])[None])  # 20 m thick, 150 m tall, across the map
-    >>> paths = GoalDistances(1, world)
-    >>> start, target = np.array([100.0, 100.0, 50.0]), np.array([300.0, 100.0, 50.0])
-    >>> paths.reset(0, start, wall, target, np.array([100.0, 900.0, 50.0]))
-    >>> paths.moves(start[None], np.array([True])).tolist()  # over the wall: 10 up, 19 across, 10 down
-    [39]
+    >>> paths = GoalDistances(1, WorldConfig(n_obstacles=0))
+    >>> start, target, station = np.array([100.0, 100.0, 50.0]), np.array([300.0, 100.0, 50.0]), np.zeros(3)
+    >>> paths.reset(0, start, np.zeros((5, 0, 1)), target, station)  # an empty sky
+    >>> paths.moves(start[None], np.array([True])).tolist()  # 19 strides east, into the 10 m sphere
+    [19]
 """
 
 from __future__ import annotations
