@@ -114,7 +114,7 @@ class ObservationModel:
         self.layout = observation_layout(world.observation, world.n_rays)
         self.dim = sum(n for _, n in self.layout)
         self.lookahead = world.observation in ("lookahead", "guided")
-        #: Whether the observation ends with the shortest path's per-move block (``observe``'s ``path_next``).
+        #: Whether the observation ends with the shortest path's per-move block (``observe`` reads ``paths``).
         self.guided = world.observation == "guided"
         self.directions = ray_directions(world.n_rays)
         self._ray_inv = ray_inverse(self.directions)

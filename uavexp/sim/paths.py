@@ -120,7 +120,9 @@ class GoalDistances:
         nodes say: a box thinner than a stride lies between two free nodes.
         """
         b, m = ends.shape[:2]
-        here = self.moves(pos, to_target, worlds)
-        there = self.moves(ends.reshape(b * m, 3), np.repeat(to_target, m), np.repeat(worlds, m)).reshape(b, m)
+        # One gather for the UAV's node and its moves' ends: (B', 1 + M).
+        points = np.concatenate([pos[:, None, :], ends], axis=1).reshape(b * (m + 1), 3)
+        found = self.moves(points, np.repeat(to_target, m + 1), np.repeat(worlds, m + 1)).reshape(b, m + 1)
+        here, there = found[:, 0], found[:, 1:]
         delta = np.where(there == UNREACHED, 1, np.clip(there - here[:, None], -1, 1))
         return np.where(touch, 1, np.where(here[:, None] == UNREACHED, 0, delta)).astype(np.float32)
