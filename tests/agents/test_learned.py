@@ -8,6 +8,7 @@ from runner_helpers import run_cli, uri_of
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import AlgoConfig
 from uavexp.envs.sb3 import UAVNavVecEnv
+from uavexp.sim.config import make_config
 
 
 @pytest.fixture(scope="module")
@@ -122,6 +123,54 @@ def test_the_fast_rollouts_update_buffer_and_optimizer_train_bit_for_bit_as_sb3(
     assert all(g["foreach"] for g in fast.policy.optimizer.param_groups)
     assert type(fast.rollout_buffer).__name__ == "FastRolloutBuffer"
     assert all(torch.equal(a, b) for a, b in zip(_policy_params(reference), _policy_params(fast)))
+
+
+def _recurrent(kwargs):
+    return AlgoConfig(name="recurrent_ppo", policy="MlpLstmPolicy", kwargs=kwargs)
+
+
+def test_the_recurrent_update_runs_whole_sequences_and_trains_as_sb3_contrib_to_rounding():
+    """The forward passes are the same bit for bit (the doctest of uavexp.agents.recurrent); the gradients of
+    the weights sum the time steps in another order, so the trained weights agree to float rounding."""
+    import torch
+    from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+    from uavexp.agents.recurrent import SequenceLstmPolicy
+    from uavexp.agents.registry import algo_class
+
+    calls = {"whole": 0}
+    lstm_forward = torch.nn.LSTM.forward
+
+    def counting(self, x, *args, **kwargs):  # counts the LSTM's calls on sequences longer than one step
+        calls["whole"] += x.dim() == 3 and x.shape[0] > 1
+        return lstm_forward(self, x, *args, **kwargs)
+
+    def trained(make):
+        model = make()
+        model.env.seed(0)
+        model.learn(4 * 64 * 3)
+        return model
+
+    kwargs = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "policy_kwargs": {"lstm_hidden_size": 16}}
+    cfg = make_config(n_obstacles=10, observation="lookahead")  # a random policy collides soon: episodes end
+
+    def sb3_contrib_model():
+        return algo_class("recurrent_ppo")("MlpLstmPolicy", UAVNavVecEnv(4, config=cfg), seed=3, **kwargs)
+
+    reference = trained(sb3_contrib_model)
+    torch.nn.LSTM.forward = counting
+    try:
+        fast = trained(lambda: make_model(_recurrent(kwargs), UAVNavVecEnv(4, config=cfg), 3))
+    finally:
+        torch.nn.LSTM.forward = lstm_forward
+    assert type(fast.policy) is SequenceLstmPolicy and type(reference.policy) is RecurrentActorCriticPolicy
+    assert fast.policy_class is RecurrentActorCriticPolicy  # what a saved model names
+    assert fast.rollout_buffer.episode_starts[1:].any()  # episodes began inside the rollouts
+    assert calls["whole"] > 0
+    initial = _policy_params(sb3_contrib_model())
+    for a, b in zip(_policy_params(reference), _policy_params(fast)):
+        torch.testing.assert_close(b, a, rtol=0, atol=1e-6)
+    assert max(float((a - b).abs().max()) for a, b in zip(initial, _policy_params(reference))) > 1e-3
 
 
 def test_evaluation_with_the_deterministic_actor_equals_evaluation_with_predict():

@@ -32,10 +32,12 @@ def make_model(cfg: AlgoSettings, env: VecEnv, seed: int, device: str = "cpu", f
 
 
 def speed_up(model: BaseAlgorithm) -> None:
-    """Faster training with bit-identical results: the rollout forward of :func:`fast_rollouts`, and the
+    """Faster training with the same results: the rollout forward of :func:`fast_rollouts` (bit for bit), a
+    recurrent policy's update of :func:`sequence_lstm` (to float rounding), and the
     optimizer's multi-tensor (``foreach``) step where the config left it unset (torch uses it on GPUs only
     by default; on the CPU its updates are the same, measured bit for bit in tests/agents/test_learned.py)."""
     fast_rollouts(model)
+    sequence_lstm(model)
     buffer = getattr(model, "rollout_buffer", None)
     if type(buffer) is RolloutBuffer:
         buffer.__class__ = FastRolloutBuffer
@@ -319,6 +321,24 @@ def fast_rollouts(model: BaseAlgorithm) -> bool:
     if type(model.policy) is not ActorCriticPolicy:
         return type(model.policy) is FastRolloutPolicy
     model.policy.__class__ = FastRolloutPolicy
+    return True
+
+
+def sequence_lstm(model: BaseAlgorithm) -> bool:
+    """Give a RecurrentPPO model's policy :class:`uavexp.agents.recurrent.SequenceLstmPolicy`'s update (the
+    same forward passes, 6x faster); False (nothing changed) unless the policy is exactly sb3-contrib's
+    ``RecurrentActorCriticPolicy`` (``MlpLstmPolicy``)."""
+    import sys
+
+    if "sb3_contrib" not in sys.modules:  # the model is not sb3-contrib's: nothing to import for it
+        return False
+    from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+    from uavexp.agents.recurrent import SequenceLstmPolicy
+
+    if type(model.policy) is not RecurrentActorCriticPolicy:
+        return type(model.policy) is SequenceLstmPolicy
+    model.policy.__class__ = SequenceLstmPolicy
     return True
 
 
