@@ -136,7 +136,18 @@ def test_the_oracle_replans_around_a_box_that_moves_into_its_path():
     assert info["outcome"] == "success" and policy.replans >= 1
 
 
-@pytest.mark.parametrize("family", FAMILIES)
+def test_in_gusts_the_oracle_plans_with_the_episodes_steady_wind():
+    gusty = {**WALL, "wind": [4.0, 0.0, 0.0], "wind_gusts": {"std_mps": 2.0, "time_s": 5.0, "seed": 1}}
+    steady = {**WALL, "wind": [4.0, 0.0, 0.0]}
+    np.testing.assert_array_equal(_sim(gusty).action_energies_j(0), _sim(steady).action_energies_j(0))
+    assert plan_episode(_sim(gusty), 0).actions == plan_episode(_sim(steady), 0).actions
+    flown = _fly(_sim(gusty), plan_episode(_sim(gusty), 0))
+    planned = _fly(_sim(steady), plan_episode(_sim(steady), 0))
+    assert flown["outcome"] == planned["outcome"] == "success"
+    assert flown["energy_used_j"] != planned["energy_used_j"]  # the gusts change what the plan costs, not the plan
+
+
+@pytest.mark.parametrize("family", (*FAMILIES, "gusty"))
 def test_the_oracle_and_the_heuristic_run_on_every_family(family):
     from uavexp.agents.heuristic import ClimbCruisePolicy
     from uavexp.evaluate import run_episodes
@@ -146,7 +157,8 @@ def test_the_oracle_and_the_heuristic_run_on_every_family(family):
     oracle = run_episodes(OraclePolicy(), cfg, n, range(1000, 1012), batch_size=12)
     heuristic = run_episodes(ClimbCruisePolicy(cfg), cfg, n, range(1000, 1012), batch_size=12)
     assert len(oracle) == len(heuristic) == 12
-    if family != "dynamic":  # a ceiling on static boxes: the heuristic never completes a world it cannot
+    if family not in ("dynamic", "gusty"):  # a ceiling on static boxes in a known wind: the heuristic
+        # never completes a world that the oracle cannot
         assert set(heuristic.episode_seed[heuristic.outcome == "success"]) <= set(
             oracle.episode_seed[oracle.outcome == "success"]
         )

@@ -47,6 +47,8 @@ BAD_VALUES = [
     ("obstacle_speed_max_mps", "world", [-1.0, 0.5, float("inf")]),
     ("wind_speed_min_mps", "world", [-1.0, 3.0, "calm"]),
     ("wind_speed_max_mps", "world", [-1.0, "gale", float("nan")]),
+    ("wind_gust_std_mps", "world", [-0.5, "gusty", float("inf")]),
+    ("wind_gust_time_s", "world", [0.0, -5.0, "long", float("nan")]),
     ("n_charging_stations", "world", [0, -1, 2.5, "3"]),
     ("battery_preset", "energy", ["nope", None, 1]),
     ("capacity_mah", "energy", [-4000.0, 0.0, "4000"]),

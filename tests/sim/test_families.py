@@ -26,6 +26,7 @@ from conftest import (
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import move_boxes
 from uavexp.sim.presets import load
+from uavexp.sim.wind import Gusts
 from uavexp.sim.world import parse_scenario, sample_scenario
 
 FAMILIES = ("grid_city", "dense30", "dynamic", "windy", "multi_cs")
@@ -84,6 +85,85 @@ def test_windy_worlds_draw_a_horizontal_wind_in_the_configured_range():
         angles.append(math.atan2(w[1], w[0]))
     assert min(speeds) >= 2.0 and max(speeds) <= 8.0 and max(speeds) - min(speeds) > 4.0
     assert np.histogram(angles, bins=4, range=(-math.pi, math.pi))[0].min() > 25  # every direction
+
+
+# ------------------------------------------------------------------ gusts
+
+GROUND_VELOCITY = {FORWARD: [10.0, 0, 0], BACKWARD: [-10.0, 0, 0], LEFT: [0, 10.0, 0], HOVER: [0, 0, 0]}
+
+
+def test_gusts_drain_each_step_at_the_airspeed_in_the_wind_plus_that_steps_gust():
+    env = make_env()
+    reset_to(env, wind=[-5.0, 0.0, 0.0], wind_gusts={"std_mps": 3.0, "time_s": 4.0, "seed": 5}, battery=1.0)
+    gusts = Gusts(3.0, 4.0, 5).sequence(steps=6, dt_s=1.0)
+    assert np.abs(gusts[:, :2]).min() > 0.05  # gusts that change the airspeed
+    used = 0.0
+    for t, action in enumerate([FORWARD, HOVER, LEFT, BACKWARD, FORWARD, HOVER]):
+        info = env.step(action)[4]
+        air = np.array(GROUND_VELOCITY[action]) - (np.array([-5.0, 0.0, 0.0]) + gusts[t])
+        used += ref_rotor_power(float(np.linalg.norm(air)))
+        assert info["energy_used_j"] == pytest.approx(used, rel=1e-12)
+        assert info["wind"] == [-5.0, 0.0, 0.0]  # the episode's wind; the gust is on top of it
+    reset_to(env, wind=[-5.0, 0.0, 0.0], wind_gusts={"std_mps": 0.0, "time_s": 4.0, "seed": 5}, battery=1.0)
+    assert env.step(FORWARD)[4]["energy_used_j"] == pytest.approx(ref_rotor_power(15.0), rel=1e-12)  # σ = 0: steady
+
+
+def test_gusts_are_stationary_with_the_configured_spread_and_correlation_time():
+    g = np.array([Gusts(2.0, 5.0, seed).sequence(steps=60, dt_s=1.0)[:, 0] for seed in range(2000)])  # (seed, t)
+    assert g[:, 0].std() == pytest.approx(2.0, rel=0.06) and g[:, 59].std() == pytest.approx(2.0, rel=0.06)
+    for lag in (1, 5):
+        assert np.corrcoef(g[:, 10], g[:, 10 + lag])[0, 1] == pytest.approx(math.exp(-lag / 5.0), abs=0.05)
+
+
+def test_a_gusty_world_draws_its_gusts_and_the_papers_worlds_and_windy_draw_none():
+    gusty = WorldConfig(**{**load("world", "windy"), "wind_gust_std_mps": 2.0, "wind_gust_time_s": 3.0})
+    drawn = [sample_scenario(np.random.default_rng(seed), gusty).wind_gusts for seed in range(3)]
+    assert all(d is not None and (d.std_mps, d.time_s) == (2.0, 3.0) for d in drawn)
+    assert len({d.seed for d in drawn if d is not None}) == 3
+    for family in ("urban5", "windy"):
+        world = WorldConfig(**load("world", family))
+        assert sample_scenario(np.random.default_rng(0), world).wind_gusts is None
+    steady = sample_scenario(np.random.default_rng(4), WorldConfig(**load("world", "windy")))
+    with_gusts = sample_scenario(np.random.default_rng(4), gusty)
+    np.testing.assert_array_equal(steady.obstacles, with_gusts.obstacles)  # gusts drawn last: the rest unchanged
+    np.testing.assert_array_equal(steady.wind, with_gusts.wind)
+
+
+def test_a_gusty_episode_replays_from_its_scenario():
+    env = gym.make(ENV_ID, world="gusty")
+    env.reset(seed=3)
+    spec = env.unwrapped.scenario
+    assert set(spec["wind_gusts"]) == {"std_mps", "time_s", "seed"} and spec["wind_gusts"]["std_mps"] > 0
+    actions = np.random.default_rng(0).integers(0, 7, 40)
+
+    def batteries():
+        out = []
+        for a in actions:
+            *_, te, tr, info = env.step(int(a))
+            out.append(info["battery"])
+            if te or tr:
+                break
+        return out
+
+    first = batteries()
+    env.reset(options={"scenario": spec})
+    assert batteries() == first
+
+
+@pytest.mark.parametrize(
+    ("gusts", "field"),
+    [
+        ({"std_mps": 1.0, "time_s": 5.0}, "scenario.wind_gusts"),
+        ("strong", "scenario.wind_gusts"),
+        ({"std_mps": -1.0, "time_s": 5.0, "seed": 0}, "scenario.wind_gusts.std_mps"),
+        ({"std_mps": 1.0, "time_s": 0.0, "seed": 0}, "scenario.wind_gusts.time_s"),
+        ({"std_mps": 1.0, "time_s": math.inf, "seed": 0}, "scenario.wind_gusts.time_s"),
+        ({"std_mps": 1.0, "time_s": 5.0, "seed": 1.5}, "scenario.wind_gusts.seed"),
+    ],
+)
+def test_bad_gusts_are_value_errors_naming_the_field(gusts, field):
+    with pytest.raises(ValueError, match=field):
+        reset_to(make_env(), wind_gusts=gusts)
 
 
 # ----------------------------------------------------------- moving boxes

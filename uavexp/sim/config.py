@@ -114,6 +114,10 @@ class WorldConfig:
     #: (0 and 0: no wind), direction uniform.
     wind_speed_min_mps: float = 0.0
     wind_speed_max_mps: float = 0.0
+    #: Gusts on the wind (:mod:`uavexp.sim.wind`): per horizontal axis exponentially correlated noise of
+    #: standard deviation ``wind_gust_std_mps`` (0: a steady wind) and correlation time ``wind_gust_time_s``.
+    wind_gust_std_mps: float = 0.0
+    wind_gust_time_s: float = 5.0
     #: Charging stations per world; arriving at any of them charges.
     n_charging_stations: int = 1
 
@@ -130,6 +134,7 @@ class WorldConfig:
             "dt_s",
             "r_fov_m",
             "near_field_m",
+            "wind_gust_time_s",
         ):
             _positive(f"world.{name}", getattr(self, name))
         _positive("world.h_min_m", self.h_min_m, zero=True)
@@ -141,7 +146,13 @@ class WorldConfig:
         _choice("world.layout", self.layout, LAYOUTS)
         for name in ("block_size_m", "street_min_m", "street_max_m"):
             _positive(f"world.{name}", getattr(self, name))
-        for name in ("obstacle_speed_min_mps", "obstacle_speed_max_mps", "wind_speed_min_mps", "wind_speed_max_mps"):
+        for name in (
+            "obstacle_speed_min_mps",
+            "obstacle_speed_max_mps",
+            "wind_speed_min_mps",
+            "wind_speed_max_mps",
+            "wind_gust_std_mps",
+        ):
             _positive(f"world.{name}", getattr(self, name), zero=True)
         for name in ("tall_share", "moving_share"):
             if not 0.0 <= _number(f"world.{name}", getattr(self, name)) <= 1.0:

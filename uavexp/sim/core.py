@@ -2,7 +2,7 @@
 
 One step, in order (docs/model.md, 'One step, in order'): moving boxes move
 (reflecting off the airspace's sides) → drain the action's energy (clamped at
-0; with wind, at the action's airspeed) → move, clipped to the airspace → collision of the move's
+0; with wind, at the action's airspeed in the step's gust) → move, clipped to the airspace → collision of the move's
 segment → success within the goal radius of the target → low battery (empty
 and not at a CS) → charging at any CS → task selector with its latch →
 step limit (truncation, outcome "stuck").
@@ -123,6 +123,8 @@ class BatchSim(SimQueries):
         self.wind = np.zeros((b, 3))
         self._drains = np.tile(self._drain, (b, 1))
         self._windy = False
+        #: Per world and step: the gusts on its wind (B, T, 3); T = 0 until a world has gusts.
+        self._gusts = np.zeros((b, 0, 3))
         #: The observation, its lookahead on the dynamics' move table and airspace.
         self.observer = ObservationModel(w, self.energy.capacity_j, self._moves, self.low, self.high)
         self.layout = self.observer.layout
@@ -241,6 +243,11 @@ class BatchSim(SimQueries):
                 self.wind[i] = 0.0 if wind is None else wind
                 self._drains[i] = self._drain if wind is None else self.energy.action_energy_j(wind[None], MOVES, UP)[0]
                 self._windy = self._windy or bool(wind is not None and np.any(wind != 0))
+            if scenario.wind_gusts is not None or self._gusts.shape[1]:
+                if not self._gusts.shape[1]:
+                    self._gusts = np.zeros((self.num_worlds, self.max_steps, 3))
+                gusts = scenario.wind_gusts
+                self._gusts[i] = 0.0 if gusts is None else gusts.sequence(self.max_steps, self.world.dt_s)
             cap = self.energy.capacity_j
             if scenario.battery is None:
                 # b_min solves d_b(b_min) = d_CS (Sec. III-C), to the nearest station; at most a full battery.
@@ -288,7 +295,7 @@ class BatchSim(SimQueries):
     _WORLD_ARRAYS = (
         "pos", "target", "cs", "stations", "battery_j", "energy_used_j", "distance_m", "steps", "charges",
         "task_target", "in_cs", "outcome", "_d_goal", "_touch", "_touch_pos", "wind", "_drains",
-        "initial_battery",
+        "initial_battery", "_gusts",
     )  # fmt: skip
 
     def keep_worlds(self, idx: Sequence[int] | np.ndarray) -> None:
@@ -374,7 +381,11 @@ class BatchSim(SimQueries):
             self.boxes, self.box_vel = move_boxes(self.boxes, self.box_vel, w.dt_s, w.size_m)
 
         # 1. energy of the action (any move, even one clipped at the boundary; hover), at its airspeed
-        drain = self._drains[self._rows, a] if self._windy else self._drain[a]
+        if self._gusts.shape[1]:  # the wind of this step: the episode's and its gust
+            wind = self.wind + self._gusts[self._rows, np.minimum(self.steps, self.max_steps - 1)]
+            drain = e.action_energy_j(wind, MOVES, UP)[self._rows, a]
+        else:
+            drain = self._drains[self._rows, a] if self._windy else self._drain[a]
         self.battery_j = np.maximum(self.battery_j - drain, 0.0)
         self.energy_used_j += drain
 
@@ -478,21 +489,3 @@ class BatchSim(SimQueries):
     def info(self, i: int | np.integer) -> dict:
         """The per-step ``info`` dict of world ``i`` (the public contract): :meth:`batch_info` as Python values."""
         return {key: _python(value) for key, value in self.batch_info(int(i)).items()}
-
-    def scenario(self, i: int) -> Scenario:
-        """The current world ``i`` as a :class:`Scenario` (battery, position and boxes as they are now)."""
-        real = self.boxes[4, :, i] > PAD_HEIGHT
-        boxes = self.boxes[:, :, i].T[real]
-        obstacles = boxes.copy()
-        obstacles[:, 2] = boxes[:, 2] - boxes[:, 0]
-        obstacles[:, 3] = boxes[:, 3] - boxes[:, 1]
-        k = 1 if self.initial[i] is None else len(self.initial[i].charging_stations)  # type: ignore[union-attr]
-        return Scenario(
-            obstacles=obstacles,
-            start=self.pos[i].copy(),
-            target=self.target[i].copy(),
-            charging_stations=self.stations[i, :k].copy(),
-            battery=float(self.battery_j[i] / self.energy.capacity_j),
-            wind=self.wind[i].copy(),
-            obstacle_velocities=self.box_vel[:, :, i].T[real].copy(),
-        )

@@ -1,14 +1,12 @@
 """What planners and masked policies ask of the simulation's state, without stepping it.
 
 :class:`SimQueries` is a part of :class:`uavexp.sim.core.BatchSim`: how a world's episode began (its
-scenario), the energy of each of its actions, whether its boxes move, which moves would touch a box from
-where each UAV is (the action masks of MaskablePPO), and where a move would end. The oracle
+scenario) and what it is now, the energy of each of its actions, whether its boxes move, which moves would
+touch a box from where each UAV is (the action masks of MaskablePPO), and where a move would end. The oracle
 (:mod:`uavexp.agents.oracle`) asks them to plan and to replan around moving boxes.
 
 Example:
-    >>> import dataclasses
-
-import numpy as np
+    >>> import numpy as np
     >>> from uavexp.sim.config import make_config
     >>> from uavexp.sim.core import BatchSim
     >>> sim = BatchSim(make_config(n_obstacles=0), 2)
@@ -25,7 +23,8 @@ from typing import cast
 
 import numpy as np
 
-from uavexp.sim.geometry import segment_hits_boxes
+from uavexp.sim.energy import EnergyModel
+from uavexp.sim.geometry import PAD_HEIGHT, segment_hits_boxes
 from uavexp.sim.world import Scenario
 
 #: The hover action (``uavexp.sim.core.HOVER``): always allowed by the masks.
@@ -37,7 +36,13 @@ class SimQueries:
 
     num_worlds: int
     pos: np.ndarray
+    target: np.ndarray
+    stations: np.ndarray
+    battery_j: np.ndarray
+    wind: np.ndarray
     boxes: np.ndarray
+    box_vel: np.ndarray
+    energy: EnergyModel
     low: np.ndarray
     high: np.ndarray
     _moves: np.ndarray
@@ -96,3 +101,24 @@ class SimQueries:
         if scenario is None:
             raise ValueError(f"world {i} has not been reset")
         return dataclasses.replace(scenario, battery=float(self.initial_battery[i]))
+
+    def scenario(self, i: int) -> Scenario:
+        """The current world ``i`` as a :class:`Scenario` (battery, position and boxes as they are now; the
+        gusts as drawn from the episode's first step)."""
+        real = self.boxes[4, :, i] > PAD_HEIGHT
+        boxes = self.boxes[:, :, i].T[real]
+        obstacles = boxes.copy()
+        obstacles[:, 2] = boxes[:, 2] - boxes[:, 0]
+        obstacles[:, 3] = boxes[:, 3] - boxes[:, 1]
+        initial = self.initial[i]
+        k = 1 if initial is None else len(initial.charging_stations)
+        return Scenario(
+            obstacles=obstacles,
+            start=self.pos[i].copy(),
+            target=self.target[i].copy(),
+            charging_stations=self.stations[i, :k].copy(),
+            battery=float(self.battery_j[i] / self.energy.capacity_j),
+            wind=self.wind[i].copy(),
+            obstacle_velocities=self.box_vel[:, :, i].T[real].copy(),
+            wind_gusts=None if initial is None else initial.wind_gusts,
+        )

@@ -25,11 +25,12 @@ import numpy as np
 
 from uavexp.sim.config import MAX_GROUND_FILL, WorldConfig
 from uavexp.sim.geometry import columns, points_in_boxes, to_boxes
+from uavexp.sim.wind import Gusts, parse_gusts, sample_gusts, sample_wind
 
 #: The keys every scenario has (``charging_station`` or, in its place, ``charging_stations``).
 SCENARIO_KEYS = ("start", "target", "charging_station", "obstacles", "battery")
-#: The keys a scenario may add: a wind, the boxes' velocities, several stations in place of one.
-OPTIONAL_SCENARIO_KEYS = ("charging_stations", "wind", "obstacle_velocities")
+#: The keys a scenario may add: a wind, the boxes' velocities, several stations in place of one, gusts.
+OPTIONAL_SCENARIO_KEYS = ("charging_stations", "wind", "obstacle_velocities", "wind_gusts")
 ALL_SCENARIO_KEYS = SCENARIO_KEYS + OPTIONAL_SCENARIO_KEYS
 _PLACEMENT_TRIES = 200
 
@@ -41,8 +42,9 @@ class Scenario:
     ``charging_stations`` is (K, 3), one row per station. ``battery`` is the
     initial charge as a fraction of capacity; None means "draw it uniformly
     from [b_min, b]" (Sec. IV). ``wind`` is the episode's wind [wx, wy, wz] in
-    m/s and ``obstacle_velocities`` (N, 2) the boxes' horizontal velocities in
-    m/s; None means none.
+    m/s, ``obstacle_velocities`` (N, 2) the boxes' horizontal velocities in
+    m/s and ``wind_gusts`` the gusts on the wind (:mod:`uavexp.sim.wind`); None
+    means none.
     """
 
     obstacles: np.ndarray
@@ -52,6 +54,7 @@ class Scenario:
     battery: float | None = None
     wind: np.ndarray | None = None
     obstacle_velocities: np.ndarray | None = None
+    wind_gusts: Gusts | None = None
 
     def __post_init__(self) -> None:
         # One station may be given as its point [x, y, z].
@@ -71,9 +74,10 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """The scenario as the plain dict :func:`parse_scenario` takes back (``reset(options={"scenario": ...})``).
 
-        One station is written as ``charging_station``, several as ``charging_stations``; ``wind`` and
-        ``obstacle_velocities`` only where there are any. ``battery`` None (drawn at reset) stays None, which
-        :func:`parse_scenario` refuses: record the drawn battery first (the env's ``scenario`` does).
+        One station is written as ``charging_station``, several as ``charging_stations``; ``wind``,
+        ``obstacle_velocities`` and ``wind_gusts`` only where there are any. ``battery`` None (drawn at reset)
+        stays None, which :func:`parse_scenario` refuses: record the drawn battery first (the env's
+        ``scenario`` does).
         """
         spec: dict[str, Any] = {
             "start": self.start.tolist(),
@@ -89,6 +93,8 @@ class Scenario:
             spec["wind"] = self.wind.tolist()
         if self.obstacle_velocities is not None and np.any(self.obstacle_velocities != 0):
             spec["obstacle_velocities"] = self.obstacle_velocities.tolist()
+        if self.wind_gusts is not None:
+            spec["wind_gusts"] = self.wind_gusts.to_dict()
         return spec
 
 
@@ -232,20 +238,10 @@ def sample_velocities(rng: np.random.Generator, world: WorldConfig, n: int) -> n
     return vel
 
 
-def sample_wind(rng: np.random.Generator, world: WorldConfig) -> np.ndarray | None:
-    """The episode's horizontal wind [wx, wy, 0]: speed uniform in the config's range, direction uniform.
-    None when the range is 0 to 0."""
-    if world.wind_speed_max_mps == 0.0:
-        return None
-    u = rng.random(2)
-    speed = world.wind_speed_min_mps + (world.wind_speed_max_mps - world.wind_speed_min_mps) * u[0]
-    angle = 2.0 * np.pi * u[1]
-    return np.array([speed * np.cos(angle), speed * np.sin(angle), 0.0])
-
-
 def sample_scenario(rng: np.random.Generator, world: WorldConfig, n_obstacles: int | None = None) -> Scenario:
     """Draw obstacles, then target, charging stations and start outside all of them, then the boxes'
-    velocities and the wind (each only where the world has them, so the paper's worlds draw what they drew).
+    velocities, the wind and its gusts (each only where the world has them, so the paper's worlds draw what
+    they drew).
 
     The start is more than one goal radius from the target, so no episode is
     won before it begins. The initial battery is left to the simulator (None).
@@ -260,6 +256,7 @@ def sample_scenario(rng: np.random.Generator, world: WorldConfig, n_obstacles: i
         charging_stations=points[1:-1],
         obstacle_velocities=sample_velocities(rng, world, len(obstacles)),
         wind=sample_wind(rng, world),
+        wind_gusts=sample_gusts(rng, world),
     )
 
 
@@ -337,7 +334,8 @@ def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
     ``battery`` (fraction of capacity in [0, 1]). Optional: ``charging_stations``
     ([[x, y, z], ...], at least one, in place of ``charging_station``: exactly one
     of the two), ``wind`` ([wx, wy, wz] m/s), ``obstacle_velocities`` ([[vx, vy],
-    ...] m/s, one row per obstacle).
+    ...] m/s, one row per obstacle), ``wind_gusts`` ({"std_mps", "time_s", "seed"},
+    :func:`uavexp.sim.wind.parse_gusts`).
     """
     if not isinstance(spec, Mapping):
         raise ValueError(f"scenario={spec!r}: expected a dict with keys {', '.join(SCENARIO_KEYS)}")
@@ -376,6 +374,7 @@ def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
                 "expected one [vx, vy] per obstacle"
             )
     wind = None if spec.get("wind") is None else _vector3("wind", spec["wind"], "[wx, wy, wz]", "m/s")
+    gusts = None if spec.get("wind_gusts") is None else parse_gusts(spec["wind_gusts"])
     battery = spec["battery"]
     if isinstance(battery, bool) or not isinstance(battery, (int, float, np.integer, np.floating)):
         raise ValueError(f"scenario.battery={battery!r}: expected a fraction of capacity in [0, 1]")
@@ -391,5 +390,6 @@ def parse_scenario(spec: Any, world: WorldConfig) -> Scenario:
         charging_stations=stations,
         wind=wind,
         obstacle_velocities=velocities,
+        wind_gusts=gusts,
         **points,
     )
