@@ -383,7 +383,7 @@ class BatchSim(SimQueries):
         # 1. energy of the action (any move, even one clipped at the boundary; hover), at its airspeed
         if self._gusts.shape[1]:  # the wind of this step: the episode's and its gust
             wind = self.wind + self._gusts[self._rows, np.minimum(self.steps, self.max_steps - 1)]
-            drain = e.action_energy_j(wind, MOVES, UP)[self._rows, a]
+            drain = e.step_energy_j(wind, MOVES[a], a == UP)
         else:
             drain = self._drains[self._rows, a] if self._windy else self._drain[a]
         self.battery_j = np.maximum(self.battery_j - drain, 0.0)

@@ -106,6 +106,21 @@ class EnergyModel:
             energy[:, up] += self.climb_extra_w * self.dt_s
         return energy
 
+    def step_energy_j(self, wind: np.ndarray, directions: np.ndarray, climbing: np.ndarray) -> np.ndarray:
+        """One action per world: (B, 3) winds, (B, 3) unit moves, (B,) whether each is the up action -> (B,)
+        joules; each entry is :meth:`action_energy_j`'s for that world's wind and action (a gusty step's).
+
+        Example:
+            >>> from uavexp.sim.config import EnergyConfig
+            >>> model = EnergyModel.from_config(EnergyConfig(), speed_mps=10.0)
+            >>> e = model.step_energy_j(np.array([[-5.0, 0, 0], [-5.0, 0, 0]]), np.eye(3)[[0, 2]], np.array([0, 0]))
+            >>> [round(float(x), 2) for x in e]  # into the wind (15 m/s of air); straight up in it (√125 m/s)
+            [138.55, 126.54]
+        """
+        air = self.speed_mps * directions - wind
+        energy = rotor_power(np.sqrt(np.einsum("bk,bk->b", air, air)), self.config) * self.dt_s
+        return energy + climbing * (self.climb_extra_w * self.dt_s)
+
     @property
     def move_energy_j(self) -> float:
         """Energy of one move: P(V̄)·Δt."""

@@ -48,15 +48,16 @@ class Gusts:
 
     def sequence(self, steps: int, dt_s: float) -> np.ndarray:
         """The gusts of steps 0 .. ``steps`` − 1, (steps, 3) m/s (the vertical column zero)."""
+        from scipy.signal import lfilter  # the recurrence as a linear filter (imported only for gusts)
+
         eps = np.random.default_rng(self.seed).standard_normal((steps, 2))
         a = math.exp(-dt_s / self.time_s)
         out = np.zeros((steps, 3))
-        g = self.std_mps * eps[0]
-        kick = self.std_mps * math.sqrt(1.0 - a * a)
-        for t in range(steps):
-            if t:
-                g = a * g + kick * eps[t]
-            out[t, :2] = g
+        # y_t = a·y_{t−1} + σ√(1 − a²)·ε_t for t ≥ 1, started at y_0 = σ·ε_0 (the filter's initial state).
+        kicks = np.vstack([np.zeros((1, 2)), eps[1:]])
+        out[:, :2], _ = lfilter(
+            [self.std_mps * math.sqrt(1.0 - a * a)], [1.0, -a], kicks, axis=0, zi=self.std_mps * eps[:1]
+        )
         return out
 
     def to_dict(self) -> dict[str, Any]:
