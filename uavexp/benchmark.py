@@ -33,7 +33,7 @@ from matplotlib.figure import Figure
 from uavexp.aggregate import interval_of
 
 #: The rows, in this order; other families follow, sorted.
-WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "multi_cs")
+WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "gusty", "multi_cs")
 #: ``algo`` choice or ``policy`` -> the column's name, in the columns' order.
 METHODS = {
     "ppo_tuned": "PPO (recipe)",
