@@ -11,7 +11,8 @@ when the battery lasts, else to the charging station (of several, the one with
 the cheapest detour) first and on with a full battery. On static boxes an
 episode the oracle cannot complete is infeasible for any policy that moves on
 this lattice; on moving boxes it replans on their known motion
-(:class:`OraclePolicy`), which is no such bound.
+(:class:`OraclePolicy`), which is no such bound, and in gusts it plans with the
+episode's steady wind (the gusts are not known in advance), no bound either.
 
 Example:
     >>> import numpy as np
