@@ -42,7 +42,10 @@ class GoalDistances:
         extent = np.array([world.size_m, world.size_m, world.h_max_m - world.h_min_m])
         self.max_padded = np.floor(extent / s + 1e-9).astype(int) + 3
         b = num_worlds
-        self.fields = np.full((2, b, int(np.prod(self.max_padded))), UNREACHED, dtype=np.int32)
+        # Uninitialised (no page is touched before a field is written): a row is read only after _fill.
+        self.fields = np.empty((2, b, int(np.prod(self.max_padded))), dtype=np.int32)
+        #: World i's row of ``fields``: a batch that shrinks renumbers its worlds, not the fields.
+        self.rows = np.arange(b)
         self.ready = np.zeros((2, b), dtype=bool)
         self.origin = np.zeros((b, 3))
         self.lo_idx = np.zeros((b, 3), dtype=np.int64)
@@ -68,8 +71,9 @@ class GoalDistances:
         grid = self._grids[i]
         assert grid is not None
         dist = grid.distances(grid.goal_nodes(self.goals[which, i], self.world.goal_radius_m))
-        self.fields[which, i, : len(dist)] = dist
-        self.fields[which, i, len(dist) :] = UNREACHED
+        row = self.fields[which, self.rows[i]]
+        row[: len(dist)] = dist
+        row[len(dist) :] = UNREACHED
         self.ready[which, i] = True
 
     def retarget_stations(self, idx: np.ndarray, cs: np.ndarray) -> None:
@@ -80,9 +84,8 @@ class GoalDistances:
 
     def keep(self, idx: np.ndarray) -> None:
         """Keep only worlds ``idx``, renumbered 0, 1, ... in that order (:meth:`BatchSim.keep_worlds`)."""
-        for name in ("origin", "lo_idx", "shape", "strides"):
+        for name in ("origin", "lo_idx", "shape", "strides", "rows"):
             setattr(self, name, getattr(self, name)[idx])
-        self.fields = self.fields[:, idx]
         self.ready = self.ready[:, idx]
         self.goals = self.goals[:, idx]
         self._grids = [self._grids[int(i)] for i in idx]
@@ -97,7 +100,7 @@ class GoalDistances:
         idx = np.rint((pos - self.origin[worlds]) / self.world.stride_m).astype(np.int64) - self.lo_idx[worlds]
         idx = np.clip(idx, 0, self.shape[worlds] - 1) + 1
         flat = (idx * self.strides[worlds]).sum(axis=1)
-        return self.fields[which, worlds, flat]
+        return self.fields[which, self.rows[worlds], flat]
 
     def __call__(self, pos: np.ndarray, to_target: np.ndarray, worlds: np.ndarray | None = None) -> np.ndarray:
         """Distances (K,) from ``pos`` (K, 3) of ``worlds`` (default: all) to the target where ``to_target``,
