@@ -70,9 +70,8 @@ class GoalDistances:
     def _fill(self, which: int, i: int) -> None:
         grid = self._grids[i]
         assert grid is not None
-        dist = grid.distances(grid.goal_nodes(self.goals[which, i], self.world.goal_radius_m))
         row = self.fields[which, self.rows[i]]
-        row[: len(dist)] = dist
+        dist = grid.distances(grid.goal_nodes(self.goals[which, i], self.world.goal_radius_m), out=row)
         row[len(dist) :] = UNREACHED
         self.ready[which, i] = True
 

@@ -25,6 +25,8 @@ Example:
 
 from __future__ import annotations
 
+import functools
+import threading
 from collections.abc import Callable
 
 import numpy as np
@@ -39,14 +41,16 @@ UNREACHED = -1
 N_DIRECTIONS = len(DIRECTIONS)
 
 
-def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, sources: np.ndarray) -> np.ndarray:
+def _bfs_distances(
+    allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, sources: np.ndarray, dist: np.ndarray, queue: np.ndarray
+) -> np.ndarray:
     """Fewest moves (int32) from every node into ``sources`` (:data:`UNREACHED` where none): a queue over the
     flat nodes, compiled (about 1 ms on a paper world's 190k nodes, against 10-20 ms for :meth:`Grid._layers`'s
     numpy frontiers; int32 and the constant direction count halve it against int64 and a loop bound read from
-    the array). The move graph is undirected, so the search runs outward from the sources."""
-    n = free.shape[0]
-    dist = np.full(n, UNREACHED, np.int32)
-    queue = np.empty(n, np.int32)
+    the array). The move graph is undirected, so the search runs outward from the sources. It writes into
+    ``dist`` and uses ``queue`` (int32, one entry per node each), the caller's buffers: fresh ones of that size
+    cost page faults every time."""
+    dist[:] = UNREACHED
     tail = 0
     for s in sources:
         if free[s] and dist[s] == UNREACHED:
@@ -67,7 +71,35 @@ def _bfs_distances(allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, s
     return dist
 
 
-_compiled_bfs: Callable[..., np.ndarray] | None = None
+def _bfs_free_distances(
+    offsets: np.ndarray, free: np.ndarray, sources: np.ndarray, dist: np.ndarray, queue: np.ndarray
+) -> np.ndarray:
+    """:func:`_bfs_distances` where every move between free neighbours is allowed (a world without boxes
+    thinner than a stride): it reads ``free`` (one byte per node) instead of the (6, nodes) ``allowed``
+    table, and needs no table built (0.96 ms against 1.25 ms on urban10 worlds, and 0.3-0.4 ms less to build
+    the grid). The nodes it queues are free, so a move's end is inside the padded grid."""
+    dist[:] = UNREACHED
+    tail = 0
+    for s in sources:
+        if free[s] and dist[s] == UNREACHED:
+            dist[s] = 0
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        u = queue[head]
+        head += 1
+        du = dist[u] + 1
+        for d in range(N_DIRECTIONS):
+            v = u + offsets[d]
+            if free[v] and dist[v] == UNREACHED:
+                dist[v] = du
+                queue[tail] = v
+                tail += 1
+    return dist
+
+
+_compiled: dict[Callable[..., np.ndarray], Callable[..., np.ndarray]] = {}
 #: Whole-lattice searches a process runs with numpy frontiers (about 10 ms each) before it compiles the
 #: search (numba's import and the compiled function's load cost 0.7-1.4 s once, then about 1 ms each): a
 #: short job (an evaluation of a few episodes, a test's process) never pays for the compiler.
@@ -75,14 +107,27 @@ COMPILE_AFTER = 64
 _searches = 0
 
 
-def _bfs() -> Callable[..., np.ndarray]:
-    """:func:`_bfs_distances` compiled with numba (cached on disk beside this module), on first use."""
-    global _compiled_bfs
-    if _compiled_bfs is None:
+_queues: dict[int, np.ndarray] = {}
+
+
+def _queue(n: int) -> np.ndarray:
+    """A search's queue of ``n`` nodes, reused by the searches of this thread (a fresh one faults its pages in
+    each time)."""
+    key = threading.get_ident()
+    buf = _queues.get(key)
+    if buf is None or len(buf) < n:
+        buf = _queues[key] = np.empty(n, dtype=np.int32)
+    return buf[:n]
+
+
+def _bfs(search: Callable[..., np.ndarray] = _bfs_distances) -> Callable[..., np.ndarray]:
+    """``search`` (:func:`_bfs_distances` or :func:`_bfs_free_distances`) compiled with numba (cached on disk
+    beside this module), on first use."""
+    if search not in _compiled:
         import numba
 
-        _compiled_bfs = numba.njit(cache=True, nogil=True)(_bfs_distances)
-    return _compiled_bfs
+        _compiled[search] = numba.njit(cache=True, nogil=True)(search)
+    return _compiled[search]
 
 
 class Grid:
@@ -118,28 +163,35 @@ class Grid:
         strides = np.array([padded[1] * padded[2], padded[2], 1])
         #: Flat-index offset of each direction.
         self.offsets = DIRECTIONS @ strides
-        #: Per direction (rows), the nodes from which that move is allowed: (6, nodes).
-        self.allowed = np.empty((len(self.offsets), len(self.free)), dtype=bool)
+        #: The boxes thinner than a stride, (5, K, 1) columns, or None: they forbid moves between free nodes.
+        self.thin = np.array(thin, dtype=float).T[:, :, None] if thin else None
+
+    @functools.cached_property
+    def allowed(self) -> np.ndarray:
+        """Per direction (rows), the nodes from which that move is allowed: (6, nodes), built on first use
+        (the search of :meth:`distances` needs it only where there are thin boxes)."""
         n = len(self.free)
+        allowed = np.empty((len(self.offsets), n), dtype=bool)
         for d, o in enumerate(self.offsets):
             # free & np.roll(free, -o), without the copy: node i and node (i + o) mod n.
             o = int(o) % n
-            np.logical_and(self.free[: n - o], self.free[o:], out=self.allowed[d, : n - o])
-            np.logical_and(self.free[n - o :], self.free[:o], out=self.allowed[d, n - o :])
-        if thin:
-            self._block_thin(np.array(thin, dtype=float).T[:, :, None])
+            np.logical_and(self.free[: n - o], self.free[o:], out=allowed[d, : n - o])
+            np.logical_and(self.free[n - o :], self.free[:o], out=allowed[d, n - o :])
+        if self.thin is not None:
+            self._block_thin(self.thin, allowed)
+        return allowed
 
-    def _block_thin(self, cols: np.ndarray) -> None:
+    def _block_thin(self, cols: np.ndarray, allowed: np.ndarray) -> None:
         """Forbid the moves between free nodes whose segment crosses a box thinner than a stride."""
         nodes = np.flatnonzero(self.free)
         points = self.points(nodes)
         for d in range(len(self.offsets)):
-            ok = np.flatnonzero(self.allowed[d][nodes])
+            ok = np.flatnonzero(allowed[d][nodes])
             a = nodes[ok]
             if not len(a):
                 continue
             hit = segment_hits_boxes(points[ok], points[ok] + DIRECTIONS[d] * self.stride, np.repeat(cols, len(a), 2))
-            self.allowed[d][a[hit.any(axis=0)]] = False
+            allowed[d][a[hit.any(axis=0)]] = False
 
     # ------------------------------------------------------------------ nodes
     def points(self, nodes: np.ndarray) -> np.ndarray:
@@ -263,14 +315,23 @@ class Grid:
                 break
         return out
 
-    def distances(self, sources: np.ndarray) -> np.ndarray:
-        """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected."""
+    def distances(self, sources: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Fewest moves from every node into ``sources`` (UNREACHED where none); the graph is undirected.
+
+        ``out``: an int32 array of at least one entry per node, whose first entries receive the distances
+        (returned as that view), e.g. a row that is written again and again; default: a new array."""
         global _searches
         _searches += 1
         sources = np.asarray(sources, dtype=np.int64)
-        if _compiled_bfs is None and _searches <= COMPILE_AFTER:
-            return self.frontier_distances(sources)
-        return _bfs()(self.allowed, self.offsets.astype(np.int64), self.free, sources)
+        n = len(self.free)
+        dist = np.empty(n, dtype=np.int32) if out is None else out[:n]
+        if not _compiled and _searches <= COMPILE_AFTER:
+            dist[:] = self.frontier_distances(sources)
+            return dist
+        queue = _queue(n)
+        if self.thin is None:
+            return _bfs(_bfs_free_distances)(self.offsets.astype(np.int64), self.free, sources, dist, queue)
+        return _bfs()(self.allowed, self.offsets.astype(np.int64), self.free, sources, dist, queue)
 
     def frontier_distances(self, sources: np.ndarray) -> np.ndarray:
         """:meth:`distances` by numpy frontiers (:meth:`_layers`), the search before it is compiled."""
