@@ -19,5 +19,5 @@ hydra:
   sweeper:
     params:
       world: urban5,urban10,grid_city,dense30,dynamic,windy,gusty,multi_cs
-      algo: ppo_tuned,a2c,dqn
+      algo: ppo_tuned,a2c,dqn,maskable_ppo,recurrent_ppo
       seed: 0,1,2
