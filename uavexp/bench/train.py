@@ -1,4 +1,5 @@
-"""``uavexp-bench train``: PPO env steps/s with the recipe's hyperparameters, per torch thread count.
+"""``uavexp-bench train``: PPO env steps/s with the recipe's hyperparameters, per torch thread count (another
+algorithm's with ``algo=NAME``, e.g. ``algo=recurrent_ppo``: sb3-contrib's class as it is against uavexp's).
 
 Measures, after a one-rollout warm-up each, SB3's PPO on a DummyVecEnv of single envs (the baseline), uavexp's
 PPO on it, and uavexp's PPO on the batched VecEnv (what ``uavexp-train`` runs), with the share of the training
@@ -56,7 +57,10 @@ def bench_train(steps: int, threads: Sequence[int] | None = None, cfg: Any = Non
     """
     import torch
 
+    from uavexp.agents.registry import spec
+
     cfg = cfg or recipe()
+    algo = spec(cfg.algo.name).class_name  # the tables name the algorithm (PPO, RecurrentPPO, ...)
     dummy, batched = train_makers(cfg).items()
     before = torch.get_num_threads()
     rows = []
@@ -73,6 +77,7 @@ def bench_train(steps: int, threads: Sequence[int] | None = None, cfg: Any = Non
                 rows.append(
                     {
                         "threads": n,
+                        "algo": algo,
                         "env": name,
                         "ppo": ppo,
                         "steps_per_s": steps / wall,
@@ -100,15 +105,16 @@ def format_train_table(rows: list[dict[str, Any]]) -> str:
         ]
         for r in rows
     ]
-    header = ["vectorised env", "PPO", "torch threads", "PPO env steps/s", "env share of training time", "wall (s)"]
+    algo = rows[0].get("algo", "PPO") if rows else "PPO"
+    header = ["vectorised env", algo, "torch threads", f"{algo} env steps/s", "env share of training time", "wall (s)"]
     lines = [markdown_table(header, cells), ""]
     counts = list(dict.fromkeys(r["threads"] for r in rows))
     for n in counts:
         base, dummy, batched = (r["steps_per_s"] for r in rows if r["threads"] == n)
         label = "" if len(counts) == 1 else f" ({n} torch thread{'s' if n != 1 else ''})"
         lines.append(
-            f"batched, uavexp's PPO / DummyVecEnv, SB3's PPO{label}: {batched / base:.2f}x"
-            f" (/ DummyVecEnv, uavexp's PPO: {batched / dummy:.2f}x)"
+            f"batched, uavexp's {algo} / DummyVecEnv, SB3's {algo}{label}: {batched / base:.2f}x"
+            f" (/ DummyVecEnv, uavexp's {algo}: {batched / dummy:.2f}x)"
         )
     return "\n".join(lines)
 
