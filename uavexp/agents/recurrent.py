@@ -9,7 +9,8 @@ step: :class:`SequenceLstmPolicy` resets those sequences' initial states first (
 outputs are the same bit for bit (the example below); the weights' gradients sum the time steps in another
 order, so training agrees to float rounding (3e-8 after three updates, ``tests/agents/test_learned.py``).
 The update of one 4096-step rollout of ``conf/algo/recurrent_ppo.yaml`` takes 1.37 s instead of 8.1 s on
-one thread (``uavexp-bench train algo=recurrent_ppo``, BENCHMARKS.md). :func:`uavexp.agents.learned.sequence_lstm`
+one thread, and training runs 3.9x as many env steps per second (``uavexp-bench train algo=recurrent_ppo``,
+BENCHMARKS.md). :func:`uavexp.agents.learned.sequence_lstm`
 gives a model's policy this class; a saved model names sb3-contrib's class, as before.
 
 Example:
