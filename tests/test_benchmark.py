@@ -73,7 +73,7 @@ def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = (out / "report.md").read_text().splitlines()
     first = lines.index("| world | heuristic |")  # the first table: one column, a row per family
-    rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[first + 2 : first + 9]}
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[first + 2 : first + 2 + len(benchmark.WORLDS)]}
     assert list(rows) == list(benchmark.WORLDS)
     assert "(1) |" in rows["urban5"] and "(1) |" in rows["windy"] and "not run yet" in rows["grid_city"]
     runs = pd.read_csv(out / "runs.csv")
