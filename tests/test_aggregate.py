@@ -1,14 +1,15 @@
-"""rliable's aggregate statistics on small synthetic sets of runs with known answers."""
+"""The aggregate statistics (uavexp.aggregate): small synthetic sets of runs with known answers, and the recorded
+studies' numbers (written with rliable 1.2 before uavexp computed them itself) recomputed from their runs."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from uavexp import aggregate
-
-pytest.importorskip("rliable")
 
 
 def test_the_iqm_is_the_mean_of_the_middle_half():
@@ -57,3 +58,52 @@ def test_the_performance_profile_is_a_figure_per_group():
     (ax,) = fig.axes
     assert [line.get_label() for line in ax.lines] == ["a", "b"]
     assert ax.lines[0].get_ydata()[50] == 1.0 and ax.lines[1].get_ydata()[50] == 0.0  # tau = 0.5
+
+
+#: The recorded studies with aggregate statistics: their aggregate.csv and improvement.csv were written by
+#: ``uavexp-report`` with rliable 1.2 (seeded); uavexp.aggregate must give the same numbers from their runs.csv.
+STUDIES = ["reward_ablation", "reward_weights", "literal", "map_aware"]
+RESULTS = Path(__file__).resolve().parent.parent / "experiments" / "results"
+
+
+@pytest.mark.parametrize("study", STUDIES)
+def test_the_recorded_studies_aggregate_statistics_are_recomputed_from_their_runs(study):
+    from uavexp import report
+
+    runs, _ = report.shared_overrides(pd.read_csv(RESULTS / study / "runs.csv"))
+    grouped = report.with_groups(runs)
+    scores = aggregate.score_matrices(grouped, report.obstacle_counts(runs), grouped["group"])
+    got = aggregate.iqm_table(scores)
+    recorded = pd.read_csv(RESULTS / study / "aggregate.csv")
+    assert got["group"].tolist() == recorded["group"].tolist()  # the same ranking
+    for column in ("iqm", "iqm_lo", "iqm_hi"):  # the CSV's round trip: the last bit
+        np.testing.assert_allclose(got[column], recorded[column], rtol=0, atol=1e-12)
+    poi = pd.concat(
+        [aggregate.improvement(scores, aggregate.references(list(scores), r, "reward")) for r in report.REFERENCES]
+    )
+    recorded_poi = pd.read_csv(RESULTS / study / "improvement.csv")
+    assert len(poi) == len(recorded_poi)
+    if len(poi):
+        both = poi.merge(recorded_poi, on=["group", "reference"], suffixes=("", "_recorded"))
+        assert len(both) == len(poi)
+        for column in ("probability", "lo", "hi"):
+            np.testing.assert_allclose(both[column], both[f"{column}_recorded"], rtol=0, atol=1e-12)
+        assert (both["resolved"] == both["resolved_recorded"]).all()
+
+
+def test_the_bootstrap_resamples_runs_within_each_task_only():
+    # Task 0's runs all score 0.1, task 1's all 0.9: any resample within tasks keeps the IQM at 0.5 exactly,
+    # while a resample across tasks would not.
+    scores = np.array([[0.1, 0.9], [0.1, 0.9], [0.1, 0.9]])
+    ((point, lo, hi),) = aggregate.stratified_bootstrap({"a": (scores,)}, aggregate.iqm, reps=300).values()
+    assert point[0] == lo[0] == hi[0] == 0.5
+
+
+def test_unequal_run_counts_resample_each_matrix_independently():
+    rng = np.random.default_rng(0)
+    x, y = rng.random((3, 2)), rng.random((5, 2))
+    est = aggregate.stratified_bootstrap({"xy": (x, y)}, aggregate.probability_of_improvement, reps=400)
+    point, lo, hi = est["xy"]
+    assert lo[0] <= point[0] <= hi[0] and 0.0 <= lo[0] < hi[0] <= 1.0
+    again = aggregate.stratified_bootstrap({"xy": (x, y)}, aggregate.probability_of_improvement, reps=400)
+    assert again["xy"][1][0] == lo[0]  # seeded: the same interval again

@@ -1,4 +1,4 @@
-"""A tiny two-variant sweep: its parent run carries the comparison, rliable's statistics and the learning
+"""A tiny two-variant sweep: its parent run carries the comparison, the aggregate statistics and the learning
 curves; uavexp-report writes the same files."""
 
 from __future__ import annotations
@@ -9,7 +9,9 @@ from runner_helpers import QUICK, run_cli, runs_of, uri_of
 
 from uavexp.figures import learning_curves
 
-pytest.importorskip("rliable")
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 SWEEP = [
     "-m",
     "+experiment=reward_ablation",
@@ -43,7 +45,7 @@ def test_the_sweep_parent_carries_the_table_the_aggregate_statistics_and_the_cur
     (parent,) = [r for r in runs if r.data.tags.get("uavexp.kind") == "sweep"]
     assert len([r for r in runs if r.data.tags.get("uavexp.kind") == "train"]) == 4
     note = parent.data.tags["mlflow.note.content"]
-    assert "## Aggregate statistics (rliable)" in note and "## Learning curves" in note
+    assert "## Aggregate statistics (IQM, stratified bootstrap)" in note and "## Learning curves" in note
     assert "| reward=paper | 2 | 3 |" in note  # the IQM row: 2 seeds x 3 obstacle counts
     assert "| reward=paper | reward=shaped_charge |" in note  # probability of improvement over shaped_charge
     files = {a.path.split("/")[-1] for a in MlflowClient(uri).list_artifacts(parent.info.run_id, "report")}
@@ -59,7 +61,7 @@ def test_uavexp_report_writes_the_same_files(sweep, tmp_path):
     proc = run_cli("uavexp-report", ["experiment=reward_ablation", f"tracking.uri={uri}", f"out={tmp_path}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert FILES | {"curves.png"} <= {p.name for p in tmp_path.iterdir()}
-    assert "## Aggregate statistics (rliable)" in (tmp_path / "report.md").read_text()
+    assert "## Aggregate statistics (IQM, stratified bootstrap)" in (tmp_path / "report.md").read_text()
 
 
 def test_the_curve_figure_has_a_panel_per_metric_and_a_band_across_seeds():

@@ -1,13 +1,18 @@
-"""Aggregate statistics of runs across training seeds and obstacle counts, with rliable (Agarwal et al., 2021).
+"""Aggregate statistics of runs across training seeds and tasks, after Agarwal et al. (2021), "Deep RL at the
+edge of the statistical precipice", on numpy and scipy.
 
 A group's scores are a matrix: one row per training seed, one column per task (an obstacle count of the
-test protocol), each entry a run's completion rate there. rliable gives, with stratified-bootstrap 95%
-intervals (runs resampled within each task):
+test protocol, or a world family), each entry a run's completion rate there. With stratified-bootstrap 95%
+intervals (runs resampled within each task, :func:`stratified_bootstrap`):
 
 - the interquartile mean (IQM) of a group's scores, the robust aggregate across seeds and tasks;
 - the probability of improvement P(X > Y) of a group over a reference, the chance that a run of X beats a
   run of Y on a task, averaged over tasks; a difference is *resolved* when its interval excludes 0.5;
 - the performance profile: the share of a group's runs whose completion exceeds each threshold tau.
+
+The methods are rliable's (archived by its authors in 2025, and pinning ``arch < 8``, which does not import
+with pandas 3); the draws are the ones rliable 1.2 made under the same seed, so the recorded reports keep
+their numbers (tests/test_aggregate.py recomputes them from their ``runs.csv``).
 
 Example:
     >>> import numpy as np
@@ -22,10 +27,9 @@ Example:
 
 from __future__ import annotations
 
-import contextlib
 import math
-import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -55,6 +59,31 @@ def across_seeds(values: Sequence[float]) -> tuple[float, float, float]:
     return mean, max(0.0, mean - half), min(1.0, mean + half)
 
 
+def seeds_and_worlds(
+    rates: Sequence[float], episodes: int, reps: int = 20_000, seed: int = 0
+) -> tuple[float, float, float]:
+    """Mean of per-seed rates and a 95% bootstrap interval that covers both the training seeds and the test
+    worlds: each resample draws the seeds with replacement and, for the worlds, each drawn seed's rate anew
+    as a binomial count of ``episodes`` at its measured rate. All seeds ran on the same worlds, so their
+    world draws are taken fully correlated (one uniform per resample, each seed's binomial quantile of it):
+    the widest the worlds' share can be, an interval that does not overstate what 3 seeds on 1000 worlds
+    show. For one seed it is the worlds' interval alone.
+
+    >>> mean, lo, hi = seeds_and_worlds([0.969, 0.969, 0.969], 1000)
+    >>> round(mean, 3), lo < 0.969 < hi, round(hi - lo, 3)  # 3 equal seeds: the worlds' width remains
+    (0.969, True, 0.021)
+    """
+    from scipy.stats import binom
+
+    p = np.asarray(rates, dtype=float)
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(p), size=(reps, len(p)))
+    u = rng.random(reps)[:, None]
+    drawn = binom.ppf(u, episodes, p[picks]) / episodes
+    lo, hi = np.percentile(drawn.mean(axis=1), [2.5, 97.5])
+    return float(p.mean()), float(lo), float(hi)
+
+
 def interval_of(runs: pd.DataFrame, column: str) -> tuple[float, float, float]:
     """Mean of ``column`` across the rows of ``runs`` (one per training seed) and its 95% interval: the
     t-interval across seeds (:func:`across_seeds`), or for one row its own ``column_lo`` / ``column_hi``
@@ -81,7 +110,7 @@ def group_of(overrides: str) -> str:
     return " ".join(kept) or "defaults"
 
 
-#: Bootstrap resamples of every interval (rliable's default is 50,000; 2,000 keep a report within seconds).
+#: Bootstrap resamples of every interval (rliable's default was 50,000; 2,000 keep a report within a second).
 REPS = 2000
 #: The thresholds of the performance profile: completion from 0 to 1.
 TAUS = np.linspace(0.0, 1.0, 101)
@@ -101,38 +130,100 @@ def score_matrices(runs: pd.DataFrame, counts: Sequence[int], groups: pd.Series)
     return {g: m for g, m in out.items() if len(m)}
 
 
-@contextlib.contextmanager
-def _seeded(seed: int) -> Iterator[None]:
-    """rliable's bootstrap draws from numpy's global generator (whatever ``random_state`` it is given): seed
-    it for the duration, then restore it; without arch's notice that its ``random_state`` will change."""
-    state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", category=FutureWarning, module=r"arch\.")
-            yield
-    finally:
-        np.random.set_state(state)
+def iqm(scores: np.ndarray) -> np.ndarray:
+    """The interquartile mean of each score matrix in the batch ``scores`` (resamples, runs, tasks): the mean
+    of its middle half (25% trimmed at each end).
+
+    >>> iqm(np.arange(8, dtype=float).reshape(1, 4, 2))  # mean(2, 3, 4, 5)
+    array([3.5])
+    """
+    from scipy.stats import trim_mean
+
+    return np.asarray(trim_mean(scores.reshape(len(scores), -1), proportiontocut=0.25, axis=1), dtype=float)
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """P(X > Y) for each pair of score matrices in the batches ``x`` and ``y`` (resamples, runs, tasks): per
+    task the chance that a run of ``x`` scores above a run of ``y`` (ties count one half: the Mann-Whitney U
+    statistic over ``nx * ny``), averaged over tasks.
+
+    >>> probability_of_improvement(np.array([[[0.9], [0.7]]]), np.array([[[0.8], [0.7]]]))
+    array([0.625])
+    """
+    pairs_x, pairs_y = x[:, :, None, :], y[:, None, :, :]
+    wins = (pairs_x > pairs_y).sum(axis=(1, 2)) + 0.5 * (pairs_x == pairs_y).sum(axis=(1, 2))
+    return np.asarray(np.mean(wins / (x.shape[1] * y.shape[1]), axis=1), dtype=float)
+
+
+def profile(scores: np.ndarray, taus: np.ndarray = TAUS) -> np.ndarray:
+    """The performance profile of each score matrix in the batch ``scores`` (resamples, runs, tasks): for each
+    threshold tau, the share of runs x tasks scoring above it; (resamples, taus).
+
+    >>> profile(np.array([[[0.2, 0.6]]]), np.array([0.0, 0.5, 1.0]))
+    array([[1. , 0.5, 0. ]])
+    """
+    return np.asarray((scores[..., None] > taus).mean(axis=(1, 2)), dtype=float)
+
+
+def _resamples(matrices: tuple[np.ndarray, ...], reps: int, rng: np.random.RandomState) -> list[np.ndarray]:
+    """``reps`` stratified resamples of each matrix: its runs drawn with replacement within each task (column),
+    independently per matrix; per resample the draws of the first matrix, then the second's (rliable's order)."""
+    runs = {m.shape[0] for m in matrices}
+    if len(runs) == 1:  # one call draws the same numbers as one call per resample and matrix
+        n = runs.pop()
+        flat = rng.choice(n, (reps, sum(m.size for m in matrices)), replace=True)
+        bounds = np.cumsum([0, *(m.size for m in matrices)])
+        rows = [flat[:, a:b].reshape(reps, *m.shape) for a, b, m in zip(bounds[:-1], bounds[1:], matrices)]
+    else:
+        draws = [[rng.choice(m.shape[0], m.shape, replace=True) for m in matrices] for _ in range(reps)]
+        rows = [np.stack([d[i] for d in draws]) for i in range(len(matrices))]
+    return [m[r, np.arange(m.shape[1])] for m, r in zip(matrices, rows)]
+
+
+def stratified_bootstrap(
+    samples: Mapping[Any, tuple[np.ndarray, ...]],
+    statistic: Callable[..., np.ndarray],
+    reps: int = REPS,
+    seed: int = 0,
+    size: float = 0.95,
+) -> dict[Any, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per key: ``statistic`` of its (runs, tasks) score matrices, and the percentile interval (``size``) of its
+    stratified bootstrap: each matrix's runs resampled with replacement within each task, independently per
+    matrix, ``reps`` times. ``statistic`` takes batches (a leading resample axis) and returns one row per
+    resample. Keys are resampled in order from one generator seeded ``seed``: the draws rliable 1.2 made
+    under ``np.random.seed(seed)``, so that the recorded reports keep their numbers.
+
+    :returns: ``{key: (point, lo, hi)}``, each a 1-D array.
+
+    >>> est = stratified_bootstrap({"a": (np.array([[0.2], [0.4], [0.9]]),)}, iqm, reps=500)
+    >>> point, lo, hi = est["a"]
+    >>> float(point[0]), bool(lo[0] <= point[0] <= hi[0]), bool(0.2 <= lo[0] and hi[0] <= 0.9)
+    (0.5, True, True)
+    """
+    rng = np.random.RandomState(seed)
+    alpha = (1.0 - size) / 2
+    out = {}
+    for key, matrices in samples.items():
+        point = np.asarray(statistic(*(m[None] for m in matrices)), dtype=float).reshape(-1)
+        values = np.asarray(statistic(*_resamples(matrices, reps, rng)), dtype=float).reshape(reps, -1)
+        lo, hi = np.percentile(values, [100 * alpha, 100 * (1.0 - alpha)], axis=0)
+        out[key] = (point, lo, hi)
+    return out
 
 
 def iqm_table(scores: Mapping[str, np.ndarray], reps: int = REPS, seed: int = 0) -> pd.DataFrame:
     """Per group: the IQM of its scores with a stratified-bootstrap 95% interval, and its runs and tasks."""
-    from rliable import library, metrics
-
-    with _seeded(seed):
-        point, interval = library.get_interval_estimates(
-            dict(scores), lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps
-        )
+    estimates = stratified_bootstrap({g: (m,) for g, m in scores.items()}, iqm, reps, seed)
     rows = [
         {
             "group": g,
             "runs": scores[g].shape[0],
             "tasks": scores[g].shape[1],
-            "iqm": float(point[g][0]),
-            "iqm_lo": float(interval[g][0][0]),
-            "iqm_hi": float(interval[g][1][0]),
+            "iqm": float(point[0]),
+            "iqm_lo": float(lo[0]),
+            "iqm_hi": float(hi[0]),
         }
-        for g in scores
+        for g, (point, lo, hi) in estimates.items()
     ]
     return pd.DataFrame(rows).sort_values("iqm", ascending=False, kind="stable").reset_index(drop=True)
 
@@ -144,22 +235,18 @@ def improvement(
 
     ``resolved`` says whether the interval excludes 0.5 (no difference).
     """
-    from rliable import library, metrics
-
-    pairs = {f"{g}\t{r}": (scores[g], scores[r]) for g, r in references.items() if g in scores and r in scores}
+    pairs = {(g, r): (scores[g], scores[r]) for g, r in references.items() if g in scores and r in scores}
     if not pairs:
         return pd.DataFrame(columns=["group", "reference", "probability", "lo", "hi", "resolved"])
-    with _seeded(seed):
-        point, interval = library.get_interval_estimates(pairs, metrics.probability_of_improvement, reps=reps)
+    estimates = stratified_bootstrap(pairs, probability_of_improvement, reps, seed)
     rows = []
-    for key in pairs:
-        g, r = key.split("\t")
-        lo, hi = (float(v) for v in np.ravel(interval[key]))
+    for (g, r), (point, lo_, hi_) in estimates.items():
+        lo, hi = float(lo_[0]), float(hi_[0])
         rows.append(
             {
                 "group": g,
                 "reference": r,
-                "probability": float(np.ravel(point[key])[0]),
+                "probability": float(point[0]),
                 "lo": lo,
                 "hi": hi,
                 "resolved": bool(lo > 0.5 or hi < 0.5),
@@ -190,16 +277,13 @@ def references(groups: Sequence[str], reference: str, key: str = "reward") -> di
 
 def profile_figure(scores: Mapping[str, np.ndarray], reps: int = REPS) -> Figure:
     """Performance profiles: the share of runs x tasks whose completion exceeds tau, with 95% bands."""
-    from rliable import library
-
-    with _seeded(0):
-        profiles, bands = library.create_performance_profile(dict(scores), TAUS, reps=reps)
+    estimates = stratified_bootstrap({g: (m,) for g, m in scores.items()}, profile, reps)
     fig = Figure(figsize=(7, 4.5), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    for g in scores:
-        ax.plot(TAUS, profiles[g], label=g, lw=1.4)
-        ax.fill_between(TAUS, bands[g][0], bands[g][1], alpha=0.2)
+    for g, (curve, lo, hi) in estimates.items():
+        ax.plot(TAUS, curve, label=g, lw=1.4)
+        ax.fill_between(TAUS, lo, hi, alpha=0.2)
     ax.set_xlabel("completion threshold tau")
     ax.set_ylabel("fraction of runs x obstacle counts > tau")
     ax.set_xlim(0, 1)
@@ -212,7 +296,7 @@ def profile_figure(scores: Mapping[str, np.ndarray], reps: int = REPS) -> Figure
 def to_markdown(iqm: pd.DataFrame, poi: Sequence[pd.DataFrame]) -> str:
     """The aggregate statistics as a report section."""
     lines = [
-        "## Aggregate statistics (rliable)",
+        "## Aggregate statistics (IQM, stratified bootstrap)",
         "",
         "Interquartile mean (IQM) of completion across training seeds and obstacle counts, with a",
         "stratified-bootstrap 95% interval; the probability that a run of one variant completes more than a",

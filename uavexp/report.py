@@ -5,7 +5,7 @@ overrides of a run, less its seed and bookkeeping (e.g. ``reward=shaped``;
 ``defaults`` when there are none). For each group and obstacle
 count: the mean rate across seeds with a 95% Student-t interval across seeds,
 or, for a single seed, the run's own Wilson interval; the paper's Table II
-beside it; rliable's aggregate statistics across seeds and obstacle counts (IQM, probability of improvement
+beside it; the aggregate statistics across seeds and obstacle counts (IQM, probability of improvement
 over ``shaped_charge`` and ``paper``, performance profiles) and the learning curves. Writes ``report.md``,
 ``report.csv``, ``completion.png``, ``aggregate.csv``, ``improvement.csv``, ``profile.png``, ``curves.png``.
 
@@ -244,7 +244,7 @@ REFERENCES = ("shaped_charge", "paper")
 
 
 def aggregate_section(runs: pd.DataFrame, out: Path) -> str:
-    """rliable's aggregate statistics of the groups (:mod:`uavexp.aggregate`): ``aggregate.csv``,
+    """The aggregate statistics of the groups (:mod:`uavexp.aggregate`): ``aggregate.csv``,
     ``improvement.csv`` and ``profile.png`` in ``out``; their markdown."""
     from uavexp import aggregate
 
