@@ -15,6 +15,9 @@ from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, pro
 
 from uavexp.tracking.spool import JOURNAL, read_journal
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 #: Small jobs that checkpoint and log often, so that a fault lands in the middle of one.
 JOB = [*QUICK, "train.n_envs=2", "train.torch_threads=1", "eval.episodes=4", "eval.trajectories=0"]
 KIND = "uavexp.kind"
@@ -115,17 +118,20 @@ def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_rec
         assert "Traceback" not in err
         folder = Path(lines[0].rsplit("uavexp-sync ", 1)[1].split(";")[0].strip())
         kept = read_journal(folder)
-        assert kept[-1] == {"kind": "terminate", "status": "FAILED"}
+        assert kept[-1] == {"kind": "terminate", "status": "FINISHED"}  # it completed: the sync ends it so
+        # The job did not stop for the store: it trained to its end, checkpointed and evaluated, all kept.
+        metrics = {m[0] for op in kept for m in op.get("metrics", [])}
+        assert {"train/wall_time_s", "eval/mean_completion_rate"} <= metrics, sorted(metrics)
         assert any(op["kind"] == "artifact" and op["path"].endswith("last.zip") for op in kept)
         assert next(work.rglob("last.zip")).is_file()  # the local checkpoint too
-        # The server back: uavexp-sync delivers the records; the run can then be continued.
+        # The server back: uavexp-sync delivers the records, the run's end included.
         server.start()
         server.wait_healthy()
         sync = subprocess.run([str(BIN / "uavexp-sync"), str(folder)], env=env(), capture_output=True, text=True)
         assert sync.returncode == 0, sync.stderr
         client = MlflowClient(server.url)
         record = client.get_run(run.info.run_id)
-        assert record.info.status == "FAILED"
+        assert record.info.status == "FINISHED" and "eval/mean_completion_rate" in record.data.metrics
         assert "checkpoints/last.zip" in artifact_paths(client, run.info.run_id)
     finally:
         server.stop()

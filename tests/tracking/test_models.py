@@ -10,6 +10,9 @@ from uavexp import api
 from uavexp.agents.learned import load_model
 from uavexp.envs.sb3 import UAVNavVecEnv
 
+#: Every test here trains or starts processes: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 TINY = [
     "train=quick",
     "eval=quick",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import subprocess
 import time
 from pathlib import Path
@@ -68,7 +69,8 @@ def test_a_batch_that_may_have_arrived_is_not_logged_twice(tmp_path):
 
 
 @pytest.mark.slow
-def test_an_outage_longer_than_mlflows_retries_loses_and_duplicates_nothing(tmp_path):
+def test_an_outage_longer_than_mlflows_retries_loses_and_duplicates_nothing(tmp_path, caplog):
+    caplog.set_level(logging.WARNING)
     server = proxied_server(tmp_path)
     try:
         server.wait_healthy()
@@ -93,6 +95,10 @@ def test_an_outage_longer_than_mlflows_retries_loses_and_duplicates_nothing(tmp_
         server.wait_healthy()
         spool.close()
         assert spool.pending == [] and not (tmp_path / "spool" / JOURNAL).exists()
+        # One line when the store went away, one when it answered again; none per retry of urllib3's.
+        said = [r.getMessage() for r in caplog.records]
+        assert sum("does not answer" in m for m in said) == 1 and sum("answers again" in m for m in said) == 1, said
+        assert not [m for m in said if m.startswith("Retrying (")], said
         assert _history(client, run_id, "step_metric") == [(s, float(s)) for s in range(4)]
         assert client.get_run(run_id).data.tags["after"] == "outage"
         local = tmp_path / "download"

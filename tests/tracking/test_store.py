@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from mlflow.tracking import MlflowClient
 
 from uavexp import tracking
@@ -11,7 +12,10 @@ from uavexp.tracking import store
 
 
 def view_columns(client: MlflowClient, exp_id: str) -> list[str]:
-    return json.loads(client.get_experiment(exp_id).tags[store.VIEW_TAG])["selectedColumns"]
+    """The view's columns; the grid's column order is the same (the UI sorts metric columns by name otherwise)."""
+    view = json.loads(client.get_experiment(exp_id).tags[store.VIEW_TAG])
+    assert view["columnOrder"] == view["selectedColumns"]
+    return view["selectedColumns"]
 
 
 def test_a_new_experiment_opens_on_its_runs_table_with_completion_per_obstacle_count(tmp_path):
@@ -37,6 +41,7 @@ def test_other_obstacle_counts_join_the_view_and_an_older_experiment_is_set_up(t
     assert view_columns(client, old) == [f"metrics.`completion_{n}`" for n in (0, 5, 10, 30)]
 
 
+@pytest.mark.e2e
 def test_a_job_logs_the_completion_columns(tmp_path):
     client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
     run = tracking.start_run(client, "study", "r", "eval", activate=True)

@@ -31,6 +31,18 @@ class SweepCallback(Callback):
         self.parent: tracking.Run | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """Open the sweep's parent run; if it cannot be opened, the command ends here, before any job, in one
+        line with exit status 2 (Hydra turns a callback's exception into a warning and launches the jobs
+        anyway, which would leave a sweep without its parent: no comparison, no ``resume=``)."""
+        from uavexp.cli.compose import die, one_line
+
+        try:
+            self._open_parent(config)
+        except Exception as e:
+            prog = Path(sys.argv[0]).name if Path(sys.argv[0]).name.startswith("uavexp-") else "uavexp-train"
+            die(prog, f"the sweep cannot open its parent run: {one_line(e)}")
+
+    def _open_parent(self, config: DictConfig) -> None:
         cfg = to_typed(config)
         client = tracking.connect(cfg.tracking.uri)
         overrides = list(config.hydra.overrides.task)

@@ -9,9 +9,11 @@ folder (``pending.jsonl``, the files they log copied beside it), and the job goe
 retries the oldest one, with a backoff from 1 to 30 s. When the store answers again, everything kept is
 delivered, oldest first. The end of the run (:meth:`Spool.close`) waits for the last delivery.
 
-A store that stays away longer than ``limit_s`` (``tracking.outage_limit_s``, 5 minutes by default) raises
-:class:`TrackingUnavailable`, naming the folder that holds what it did not receive; ``uavexp-sync FOLDER``
-delivers it later (:func:`uavexp.tracking.runs.sync`).
+The job never waits on the store while it works: however long the store is away, submitting keeps what it
+cannot send and returns. Only the end of the run (:meth:`Spool.close`) waits for the delivery of everything
+kept, up to ``limit_s`` (``tracking.outage_limit_s``, 5 minutes by default) from the moment it starts
+waiting, then raises :class:`TrackingUnavailable`, naming the folder that holds what the store did not
+receive; ``uavexp-sync FOLDER`` delivers it later (:func:`uavexp.tracking.runs.sync`).
 
 Nothing is sent twice: params, tags, files and the status are the same when sent again; metrics whose first
 send may have reached the store (a timeout after the request went out) are sent again only where the run's
@@ -33,6 +35,7 @@ Example (a store that answers: each operation is delivered at once, nothing is k
 from __future__ import annotations
 
 import json
+import logging
 import re
 import shutil
 import time
@@ -43,7 +46,22 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
 
-#: How long a store may be away before a job gives up on it (``tracking.outage_limit_s``).
+log = logging.getLogger(__name__)
+
+
+class _OneLinePerOutage(logging.Filter):
+    """Drops urllib3's warning per retry of a request (``Retrying (Retry(total=...)) after connection broken``):
+    the spool says when the store goes away and when it answers again, once each."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Retrying (")
+
+
+_QUIET = _OneLinePerOutage()
+logging.getLogger("urllib3.connectionpool").addFilter(_QUIET)  # a set: adding it twice keeps one
+
+
+#: How long the end of a run waits for an absent store before it gives up (``tracking.outage_limit_s``).
 DEFAULT_LIMIT_S = 300.0
 #: The spool's record of what the store has not received yet, one operation per line.
 JOURNAL = "pending.jsonl"
@@ -133,15 +151,17 @@ class Spool:
         self.flush(wait=False)
 
     def flush(self, wait: bool = True) -> None:
-        """Deliver what is kept, oldest first: until all is delivered (``wait``), or while the store answers
-        (``wait=False``: one try per backoff interval). TrackingUnavailable past the limit."""
+        """Deliver what is kept, oldest first: until all is delivered (``wait``; TrackingUnavailable after
+        ``limit_s`` seconds of waiting), or while the store answers (``wait=False``: one try per backoff
+        interval, and never an error for an absent store)."""
+        deadline = self.clock() + self.limit_s
         while self.pending:
             now = self.clock()
             if now < self._next_try:
-                self._check_limit(now)
                 if not wait:
                     return
-                self.sleep(min(self._next_try - now, 5.0))
+                self._check_deadline(now, deadline)
+                self.sleep(min(self._next_try - now, deadline - now, 5.0))  # deadline > now: checked above
                 continue
             op = self.pending[0]
             try:
@@ -150,11 +170,16 @@ class Spool:
                 if not transient(e):
                     raise
                 self._offline(e, op)
-                self._check_limit(self.clock())
+                if wait:
+                    self._check_deadline(self.clock(), deadline)
                 continue
             self.pending.pop(0)
             self._write_journal()
             if not self.pending:
+                if self.offline_since is not None:
+                    away = self.clock() - self.offline_since
+                    log.warning("the tracking store %s answers again after %.0f s: everything kept is delivered",
+                                self.client.tracking_uri, away)  # fmt: skip
                 self.offline_since, self._backoff, self._next_try = None, _BACKOFF_S[0], 0.0
 
     def keep(self) -> None:
@@ -163,8 +188,8 @@ class Spool:
         self._write_journal()
 
     def close(self) -> None:
-        """Wait until everything kept is delivered (TrackingUnavailable past the limit), then remove the folder's
-        journal and files."""
+        """Wait until everything kept is delivered (TrackingUnavailable after waiting ``limit_s``), then remove
+        the folder's journal and files."""
         self.flush(wait=True)
         for path in (self.directory / JOURNAL, self.directory / META):
             path.unlink(missing_ok=True)
@@ -175,15 +200,23 @@ class Spool:
         now = self.clock()
         if self.offline_since is None:
             self.offline_since = now
+            reason = str(error).splitlines()[0][:200] if str(error) else type(error).__name__
+            log.warning(
+                "the tracking store %s does not answer (%s); the run goes on, its records kept in %s until it does",
+                self.client.tracking_uri,
+                reason,
+                self.directory,
+            )
         if not _NOT_SENT.search(str(error)):
             op["uncertain"] = True  # it may have arrived: check before sending it again
         self._next_try = now + self._backoff
         self._backoff = min(2 * self._backoff, _BACKOFF_S[1])
 
-    def _check_limit(self, now: float) -> None:
-        if self.offline_since is not None and now - self.offline_since > self.limit_s:
+    def _check_deadline(self, now: float, deadline: float) -> None:
+        if now >= deadline:
             self._write_journal()
-            raise TrackingUnavailable(self.client.tracking_uri, now - self.offline_since, self.directory)
+            away = now - (self.offline_since if self.offline_since is not None else now)
+            raise TrackingUnavailable(self.client.tracking_uri, away, self.directory)
 
     def _kept(self, op: dict[str, Any]) -> dict[str, Any]:
         """``op`` as it is kept: the files it logs copied into the spool (the job may change or remove them)."""

@@ -260,9 +260,8 @@ def setup_dashboard(
 ) -> None:
     """Tag experiment ``exp_id`` so that the MLflow UI opens it on its runs table (the model-training view) with
     the completion columns of ``obstacles`` (see :func:`dashboard_url`), and describe it."""
-    columns = [f"metrics.`{completion_metric(n)}`" for n in obstacles]
     client.set_experiment_tag(exp_id, KIND_TAG, KIND)
-    client.set_experiment_tag(exp_id, VIEW_TAG, json.dumps({"selectedColumns": columns}))
+    client.set_experiment_tag(exp_id, VIEW_TAG, json.dumps(_view([], obstacles)))
     client.set_experiment_tag(exp_id, NOTE_TAG, describe(name, description))
 
 
@@ -275,11 +274,24 @@ def show_completion(client: MlflowClient, exp_id: str, obstacles: tuple[int, ...
         columns = []
     wanted = [f"metrics.`{completion_metric(n)}`" for n in obstacles]
     if not set(wanted) <= set(columns):
-        shown = {c for c in columns if c.startswith("metrics.`completion_")} | set(wanted)
-        counts = sorted(int(c[len("metrics.`completion_") : -1]) for c in shown)
-        others = [c for c in columns if c not in shown]
-        view = {"selectedColumns": [*others, *(f"metrics.`{completion_metric(n)}`" for n in counts)]}
-        client.set_experiment_tag(exp_id, VIEW_TAG, json.dumps(view))
+        shown = {c for c in columns if c.startswith(_COMPLETION)} | set(wanted)
+        counts = tuple(int(c[len(_COMPLETION) : -1]) for c in shown)
+        others = [c for c in columns if not c.startswith(_COMPLETION)]
+        client.set_experiment_tag(exp_id, VIEW_TAG, json.dumps(_view(others, counts)))
+
+
+_COMPLETION = "metrics.`completion_"
+
+
+def _view(others: list[str], obstacles: tuple[int, ...]) -> dict[str, list[str]]:
+    """The runs table's view: the columns ``others``, then completion per obstacle count in numeric order
+    (``columnOrder`` too: the table orders metric columns by name otherwise, completion_10 before completion_5).
+
+    >>> _view([], (10, 0, 5))["columnOrder"]
+    ['metrics.`completion_0`', 'metrics.`completion_5`', 'metrics.`completion_10`']
+    """
+    columns = [*others, *(f"metrics.`{completion_metric(n)}`" for n in sorted(set(obstacles)))]
+    return {"selectedColumns": columns, "columnOrder": columns}
 
 
 def dashboard_url(server: str, exp_id: str) -> str:
