@@ -20,6 +20,21 @@ from uavexp.envs.uav_env import UAVNavEnv
 
 ENV_ID = "uavexp/UAVNav-v0"
 
+
+@pytest.fixture(autouse=True)
+def _the_fast_tier_starts_no_process(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A test not marked ``e2e`` or ``slow`` runs in the fast tier, which starts no process: starting one fails
+    it, naming the marker it needs."""
+    if request.node.get_closest_marker("e2e") or request.node.get_closest_marker("slow"):
+        return
+    import subprocess
+
+    def refuse(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError(f"{request.node.nodeid} starts a process: mark it @pytest.mark.e2e")
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", refuse)
+
+
 # Actions (public contract): 0 up(+z), 1 down(-z), 2 forward(+x), 3 backward(-x), 4 left(+y), 5 right(-y), 6 hover.
 UP, DOWN, FORWARD, BACKWARD, LEFT, RIGHT, HOVER = range(7)
 UNIT_MOVES = {

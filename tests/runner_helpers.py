@@ -5,10 +5,12 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -51,8 +53,22 @@ def run_cli(script: str, args: list[str], cwd: Path, timeout: float = 300) -> su
     )
 
 
-def uri_of(tmp: Path) -> str:
-    return f"sqlite:///{tmp / 'mlflow.db'}"
+def uri_of(tmp: Path, fresh: bool = False) -> str:
+    """The SQLite store ``tmp/mlflow.db``: a copy of an empty store whose tables are made (MLflow's migrations
+    of a new file cost seconds of every command that opens it first), or with ``fresh`` a file that does not
+    exist yet, for the tests of a new store's creation."""
+    db = tmp / "mlflow.db"
+    if not fresh and not db.exists():
+        shutil.copyfile(_empty_store(), db)
+    return f"sqlite:///{db}"
+
+
+@functools.lru_cache(maxsize=1)
+def _empty_store() -> Path:
+    """An empty SQLite store with MLflow's tables, made once per test process."""
+    db = Path(tempfile.mkdtemp(prefix="uavexp-empty-store-")) / "mlflow.db"
+    tracking.connect(f"sqlite:///{db}").search_experiments()
+    return db
 
 
 @functools.lru_cache(maxsize=64)

@@ -18,6 +18,9 @@ from uavexp.envs.sb3 import UAVNavVecEnv
 from uavexp.evaluate import evaluate, summarize
 from uavexp.sim import presets
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 COLUMNS = [
     "episode_seed",
     "obstacles",
@@ -80,7 +83,7 @@ def test_a_bad_override_raises_value_error_naming_the_key(overrides, key):
 
 
 def test_a_bad_override_runs_nothing(tmp_path):
-    uri = uri_of(tmp_path)
+    uri = uri_of(tmp_path, fresh=True)
     with pytest.raises(ValueError, match=r"eval\.episodes"):
         api.evaluate(policy="heuristic", **{"eval.episodes": 0, "tracking.uri": uri}, out_dir=tmp_path / "out")
     assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "out").exists()

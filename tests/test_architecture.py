@@ -116,6 +116,7 @@ def test_no_module_over_500_lines():
     assert long == {}
 
 
+@pytest.mark.e2e
 def test_the_layer_contracts_hold():
     """import-linter's contracts of pyproject.toml (``lint-imports``), the same that CI runs."""
     exe = shutil.which("lint-imports", path=str(Path(sys.executable).parent))

@@ -8,6 +8,9 @@ import pytest
 
 from uavexp.bench import main
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 
 def test_env_benchmark_prints_a_row_per_obstacle_count(capsys):
     assert main(["env", "--obstacles", "0", "3", "--num-envs", "4", "--seconds", "0.05", "--repeats", "1"]) == 0

@@ -9,6 +9,9 @@ from runner_helpers import run_cli, uri_of
 
 from uavexp import benchmark
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 
 def _runs(world: str, method: str, rates: list[float], source: str = "") -> list[dict]:
     return [

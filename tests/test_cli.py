@@ -14,6 +14,9 @@ from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, run
 
 from uavexp.agents.learned import load_model
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, str]:
@@ -209,7 +212,7 @@ def test_multirun_with_joblib_gives_one_parent_and_two_children(tmp_path):
     ],
 )
 def test_bad_input_exits_nonzero_with_one_line_and_no_run(tmp_path, args, key):
-    uri = uri_of(tmp_path)
+    uri = uri_of(tmp_path, fresh=True)
     proc = run_cli("uavexp-train", [*args, f"tracking.uri={uri}"] if "tracking.uri" not in args[-1] else args, tmp_path)
     assert proc.returncode != 0
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
@@ -311,8 +314,18 @@ def test_hard_kill_leaves_a_loadable_checkpoint_and_the_next_start_marks_the_run
     ["http://127.0.0.1:9", "sqlite:////proc/version/under-a-file/mlflow.db"],  # nothing listens; a file as a folder
 )
 def test_an_unusable_store_fails_at_start_in_seconds(tmp_path, uri):
-    t0 = time.time()
     proc = run_cli("uavexp-train", [*QUICK, f"tracking.uri={uri}"], tmp_path)
     assert proc.returncode == 2 and "tracking.uri" in proc.stderr and "Traceback" not in proc.stderr
-    assert time.time() - t0 < 60  # the CLI's start-up included; training would take longer
+    assert "steps/s" not in proc.stdout + proc.stderr  # refused before training started (no progress line)
+    assert not list(tmp_path.rglob("checkpoints"))
+
+
+def test_a_sweep_whose_parent_run_cannot_be_opened_fails_before_any_job(tmp_path):
+    """Hydra turns a callback's exception into a warning and launches the jobs anyway: the sweep callback ends
+    the command itself, in one line with exit status 2, before any job runs."""
+    proc = run_cli("uavexp-train", ["-m", *QUICK, "seed=0,1", "tracking.uri=http://127.0.0.1:9"], tmp_path)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("uavexp-train: error: the sweep cannot open its parent run"), lines
+    assert "tracking.uri" in lines[0] and "Launching" not in proc.stdout + proc.stderr
     assert not list(tmp_path.rglob("checkpoints"))

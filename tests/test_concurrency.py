@@ -18,6 +18,9 @@ from runner_helpers import QUICK, TRAIN_ARTIFACTS, artifact_paths, run_cli, runs
 
 from uavexp.agents.learned import load_model
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 SEEDS = tuple(range(8))
 EPISODES = 4
 OBSTACLES = (0, 5, 10)
@@ -100,7 +103,7 @@ def _check_sweep(uri: str, tmp: Path) -> list:
 
 @pytest.mark.slow
 def test_eight_parallel_jobs_on_one_sqlite_store(tmp_path):
-    uri = uri_of(tmp_path)
+    uri = uri_of(tmp_path, fresh=True)  # eight jobs at once on a new file: its tables are made once
     proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={uri}"], tmp_path, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     children = _check_sweep(uri, tmp_path)

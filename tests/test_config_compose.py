@@ -80,6 +80,7 @@ def test_values_are_checked_for_meaning(override, key):
         to_typed(compose("config", [override]))
 
 
+@pytest.mark.e2e
 def test_cfg_job_prints_the_resolved_config(tmp_path):
     proc = run_cli("uavexp-train", ["--cfg", "job", "world=urban10"], tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -95,6 +96,7 @@ def test_the_algo_arguments_read_from_sb3s_source_are_its_constructors(algo):
     assert constructor_arguments(algo) == tuple(inspect.signature(algo_class(algo).__init__).parameters)
 
 
+@pytest.mark.e2e
 def test_checking_the_default_config_imports_neither_torch_nor_mlflow():
     import subprocess
     import sys

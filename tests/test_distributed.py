@@ -27,6 +27,9 @@ from uavexp.cli import check_command_line, compose, expand_sweep
 from uavexp.config import ExperimentConfig
 from uavexp.tune import load_space
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 TINY = [*QUICK, "train.n_envs=2", "train.timesteps=256", "eval.episodes=2", "eval.trajectories=0", "render.episodes=0"]
 
 
@@ -120,7 +123,7 @@ def test_tune_refuses_bad_input_in_one_line_before_tracking_anything(tmp_path, c
         str(tmp_path / "space.yaml") if a == "SPACE" else str(tmp_path / "bad.yaml") if a == "NOT_YAML" else a
         for a in args
     ]
-    uri = uri_of(tmp_path)
+    uri = uri_of(tmp_path, fresh=True)
     err = _tune_error(capsys, [*args, "--trials", "1", "--out", str(tmp_path / "out"), *TINY, f"tracking.uri={uri}"])
     assert needle in err
     assert not (tmp_path / "mlflow.db").exists() or runs_of(uri, "tune") == []

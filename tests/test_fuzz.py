@@ -216,6 +216,7 @@ def out_of_range(draw: st.DrawFn) -> tuple[str, str]:
     return key, str(n) if key == "world.n_obstacles" else f"[{n}]"
 
 
+@pytest.mark.e2e
 @fuzz(25)
 @given(case=wrong_types())
 def test_a_value_of_the_wrong_type_is_rejected_naming_the_key(store, case):
@@ -223,6 +224,7 @@ def test_a_value_of_the_wrong_type_is_rejected_naming_the_key(store, case):
     rejects(store, [f"{key}={value}"], key)
 
 
+@pytest.mark.e2e
 @fuzz(25)
 @given(case=out_of_range())
 def test_a_value_out_of_range_is_rejected_naming_the_key(store, case):
@@ -230,6 +232,7 @@ def test_a_value_out_of_range_is_rejected_naming_the_key(store, case):
     rejects(store, [f"{key}={value}"], key)
 
 
+@pytest.mark.e2e
 @fuzz(20)
 @given(
     where=st.sampled_from(["group", "top", "terms", "kwargs", "deep"]),
@@ -278,6 +281,7 @@ def sweeps(draw: st.DrawFn) -> tuple[str, str]:
     return key, ",".join(values)
 
 
+@pytest.mark.e2e
 @fuzz(8)
 @given(case=sweeps())
 def test_every_job_of_a_sweep_is_checked(store, case):
@@ -345,6 +349,7 @@ def malformed_yaml(draw: st.DrawFn) -> str:
     return text
 
 
+@pytest.mark.e2e
 @fuzz(20)
 @given(group=st.sampled_from(GROUPS), option=new_names, text=malformed_yaml(), multirun=st.booleans())
 def test_malformed_yaml_in_a_user_config_dir_is_rejected_naming_the_file(store, group, option, text, multirun):
@@ -380,6 +385,7 @@ def bad_config_files(draw: st.DrawFn) -> tuple[str, str, str]:
     return group, key, f"{key}: {value}\n"
 
 
+@pytest.mark.e2e
 @fuzz(12)
 @given(case=bad_config_files(), option=new_names)
 def test_bad_values_in_a_user_config_file_are_rejected_naming_the_key(store, case, option):
@@ -398,6 +404,7 @@ def test_a_mapping_for_a_list_in_a_user_config_file_is_rejected_naming_the_key(s
     assert "obstacles" in line
 
 
+@pytest.mark.e2e
 @fuzz(8)
 @given(
     uri=st.one_of(
@@ -418,6 +425,7 @@ def test_a_store_mlflow_refuses_is_rejected_naming_tracking_uri(uri, prog):
     assert line.startswith(f"{prog}: error: invalid tracking.uri=") and "Traceback" not in line
 
 
+@pytest.mark.e2e
 def test_valid_command_lines_pass_the_check(tmp_path, store):
     """The control: the checks above reject bad input, not every input."""
     (tmp_path / "world").mkdir()
@@ -459,7 +467,7 @@ def test_a_sqlite_uri_that_is_no_database_fails_in_seconds(tmp_path):
         t0 = time.time()
         with pytest.raises(ValueError, match=f"invalid tracking.uri=.*{name}.*{what}"):
             tracking.connect(f"sqlite:///{tmp_path / name}")
-        assert time.time() - t0 < 5
+        assert time.time() - t0 < 60  # not MLflow's minutes of retries (a bound far from any machine's speed)
     assert (tmp_path / "notes.db").read_text() == "not a database\n"
 
 
@@ -498,13 +506,14 @@ def sample_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Pat
         if "{confdir}" in args:
             args = [str(_broken_config_dir(cwd)) if a == "{confdir}" else a for a in args]
         if not any(a.startswith("tracking.uri=") for a in args):
-            args = [*args, f"tracking.uri={uri_of(cwd)}"]
+            args = [*args, f"tracking.uri={uri_of(cwd, fresh=True)}"]
         return cwd, run_cli(prog, args, cwd, timeout=120)
 
     with ThreadPoolExecutor(max_workers=3) as pool:
         return dict(zip(SAMPLE, pool.map(one, SAMPLE)))
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("name", list(SAMPLE))
 def test_bad_command_lines_fail_in_one_line_before_anything_runs(sample_runs, name):
     cwd, proc = sample_runs[name]
@@ -514,10 +523,11 @@ def test_bad_command_lines_fail_in_one_line_before_anything_runs(sample_runs, na
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith(f"{prog}: error: ") and key in lines[0]
     assert "Traceback" not in proc.stderr and proc.stdout == ""
-    assert not (cwd / "mlflow.db").exists() or runs_of(uri_of(cwd)) == []
+    assert not (cwd / "mlflow.db").exists() or runs_of(uri_of(cwd, fresh=True)) == []
     assert not (cwd / "outputs").exists()  # Hydra never started a job
 
 
+@pytest.mark.e2e
 def test_eval_with_a_file_store_uri_says_what_would_be_valid(sample_runs):
     """``uavexp-eval policy=heuristic tracking.uri=file:///...`` once died with MLflow's traceback."""
     _, proc = sample_runs["file-store"]

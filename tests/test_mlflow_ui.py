@@ -17,6 +17,9 @@ from runner_helpers import QUICK, MlflowServer, artifact_paths, run_cli, runs_of
 
 from uavexp import tracking
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
 #: The smallest complete job: one 64-step rollout, one episode per obstacle count, one trajectory figure.
@@ -182,3 +185,11 @@ def test_the_dashboard_url_opens_the_runs_table_with_completion_per_obstacle_cou
     )
     for n in (0, 5, 10):  # each run's value is in the table (MLflow prints the metric as it is)
         assert f"{ui['completion'][n]:g}" in cells, (n, cells)
+    # The columns by obstacle count, not by name (completion_10 would come before completion_5): the headers in
+    # the order the grid displays them (its aria-colindex, not the DOM's order).
+    order = driver.execute_script(
+        "return [...document.querySelectorAll('[role=columnheader][aria-colindex]')]"
+        ".map(h => [Number(h.getAttribute('aria-colindex')), h.innerText.trim()])"
+    )
+    shown_order = [text for _, text in sorted(order) if text in headers]
+    assert shown_order == headers, sorted(order)

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -92,6 +94,7 @@ def default_policy():
     return uavexp.load_policy()
 
 
+@pytest.mark.e2e
 def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(default_policy, tmp_path):
     from mlflow import MlflowClient
 
@@ -107,20 +110,34 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(def
     assert df.drop(columns=[c for c in df.columns if c not in direct.columns]).equals(direct)
 
 
-#: sha256 of the shipped policy's records on the paper's protocol, its first 300 episodes per obstacle count
-#: (3 x 300 from seed 1000000; the whole 3 x 1000 take 14 s with the guided policy's searches), as
-#: ``evaluate`` wrote them when the guided policy was shipped (2026-12-18; the policy before it, the recipe's
-#: seed 0 with the lookahead observation, had kept its records byte-identical through the redesign of the
-#: layers above sim/). A change of any episode's outcome, step count, path, energy or charges changes it.
-SHIPPED_RECORDS_SHA256 = "2932126c9d473dd51f2c1073984d93a34c510d887aff9966457424a1cb0f3242"
+#: The shipped policy's records on the paper's protocol, its first 300 episodes per obstacle count (3 x 300
+#: from seed 1000000; the whole 3 x 1000 take 14 s with the guided policy's searches): each episode's outcome,
+#: steps, charges, path length and energy, as ``evaluate`` wrote them on an AMD EPYC (AVX2), 2026-12-18 (their
+#: sha256 there, 108aa53e..., differs from the Intel Xeon's, 2932126c..., where the policy was shipped: the
+#: float kernels differ in the last bits). A change of the simulation, the observation or the evaluation moves
+#: many episodes; another CPU's float kernels may move a rare near-tie, so up to 1% of the episodes may differ.
+SHIPPED_RECORDS = Path(__file__).resolve().parent / "data" / "shipped_records.csv"
+#: The share of episodes whose outcome, steps and charges may differ from the recorded ones on another CPU.
+SHIPPED_TOLERANCE = 0.01
 
 
-def test_the_shipped_policy_s_evaluation_records_are_byte_identical_to_the_recorded_ones(default_policy):
+@pytest.mark.e2e
+def test_the_shipped_policy_s_evaluation_records_are_the_recorded_ones(default_policy):
     import hashlib
+
+    import pandas as pd
 
     from uavexp.evaluate import evaluate
 
     records = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 300, 1_000_000)
-    text = records.to_csv(index=False)
-    assert len(records) == 900
-    assert hashlib.sha256(text.encode()).hexdigest() == SHIPPED_RECORDS_SHA256
+    recorded = pd.read_csv(SHIPPED_RECORDS)
+    assert len(records) == len(recorded) == 900
+    assert records["episode_seed"].tolist() == recorded["episode_seed"].tolist()
+    same = (records[["outcome", "steps", "charges"]] == recorded[["outcome", "steps", "charges"]]).all(axis=1)
+    assert same.mean() >= 1 - SHIPPED_TOLERANCE, recorded[~same].head(10)
+    for column in ("path_length_m", "energy_used_j"):  # the episodes that flew the same way, the same figures
+        np.testing.assert_allclose(records.loc[same, column], recorded.loc[same, column], rtol=1e-6, atol=1e-3)
+    # On this machine the records are byte-identical whatever the batching (the digest before = after).
+    again = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 300, 1_000_000, batch_size=97)
+    digest = hashlib.sha256
+    assert digest(again.to_csv(index=False).encode()).digest() == digest(records.to_csv(index=False).encode()).digest()

@@ -17,6 +17,9 @@ from uavexp.policies import load_policy
 from uavexp.protocol import compute
 from uavexp.runtime import can_fork
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 torch.set_num_threads(1)
 
 

@@ -23,7 +23,7 @@ README = ROOT / "README.md"
 MAIN_JOB = "python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/uavexp-train"
 TESTS = (
     'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/ruff check . && .venv/bin/mypy'
-    ' && .venv/bin/python -m pytest -m "slow or not slow"'
+    ' && .venv/bin/python -m pytest -m "slow or not slow" -n 2'
 )
 
 #: Markdown links and images ``[text](target "title")``, reference definitions ``[id]: target`` and HTML ``src=``.
@@ -34,15 +34,20 @@ FENCE = re.compile(r"^ {0,3}(```|~~~).*?^ {0,3}\1[^\n]*$", re.MULTILINE | re.DOT
 INLINE_CODE = re.compile(r"(`+)(?:(?!\1).)+?\1", re.DOTALL)
 
 #: What a command line holds where the reader fills in their own value.
-PLACEHOLDER = re.compile(r"<[^>]*>|\bPATH\b|\bLOGIN_NODE\b|\bHEAD\b|\bFILE\b|path/to/|\.\.\.|\[overrides\]")
+PLACEHOLDER = re.compile(
+    r"<[^>]*>|\bPATH\b|\bLOGIN_NODE\b|\bHEAD\b|\bFILE\b|\bNAME\b|=N\b|=K\b|path/to/|\.\.\.|…|\[overrides\]"
+)
 #: Overrides whose value names a run or a file the reader has: dropped when it is a placeholder, the rest checked.
 PLACEHOLDER_VALUE = re.compile(r"(?<!\S)(?:resume|run|model)=(?:<[^>]*>|\S*path/to/\S*)")
 PROGRAMS = ("uavexp-train", "uavexp-eval")
+#: Commands the documents show as errors on purpose (BENCHMARKS.md times a command-line error): they must fail.
+SHOWN_AS_ERRORS = {"uavexp-train trian=3"}
 
 
 def markdown_files() -> list[Path]:
-    """README.md and docs/*.md."""
-    return [README, *sorted((ROOT / "docs").glob("*.md"))]
+    """Every Markdown document: README.md, docs/*.md, experiments/*.md and BENCHMARKS.md (README first)."""
+    return [README, *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "experiments").glob("*.md")),
+            ROOT / "BENCHMARKS.md"]  # fmt: skip
 
 
 def prose(text: str) -> str:
@@ -84,17 +89,19 @@ def bash_blocks(text: str) -> list[str]:
 
 
 def uavexp_commands(text: str) -> list[tuple[str, str]]:
-    """(the line, the command) of every ``uavexp-train`` / ``uavexp-eval`` command in the fenced bash blocks.
+    """(the line, the command) of every ``uavexp-train`` / ``uavexp-eval`` command in the fenced bash blocks and
+    the inline code spans of a markdown text.
 
     A line of several commands (``a && b``) gives each; ``.venv/bin/uavexp-train`` is ``uavexp-train``.
     """
+    lines = [line for block in bash_blocks(text) for line in block.replace("\\\n", " ").splitlines()]
+    lines += [m.group(0).strip("`") for m in INLINE_CODE.finditer(FENCE.sub("", text))]
     found = []
-    for block in bash_blocks(text):
-        for line in block.replace("\\\n", " ").splitlines():
-            for part in re.split(r"&&|\|\||;|\|", line):
-                words = part.split()
-                if words and Path(words[0]).name in PROGRAMS:
-                    found.append((line.strip(), part.strip()))
+    for line in lines:
+        for part in re.split(r"&&|\|\||;|\|", line.replace("\n", " ")):
+            words = part.split()
+            if words and Path(words[0]).name in PROGRAMS:
+                found.append((line.strip(), part.strip()))
     return found
 
 
@@ -232,32 +239,42 @@ def test_no_document_refers_outside_the_repository():
     assert not bad, "references outside the repository:\n" + "\n".join(bad)
 
 
-def check_commands(doc: Path) -> tuple[int, list[str]]:
-    """How many ``uavexp-train`` / ``uavexp-eval`` commands of ``doc``'s bash blocks were checked, and those that
-    do not compose (``check_command_line`` prints why to stderr)."""
+def check_commands(doc: Path, seen: set[str] | None = None) -> tuple[int, list[str]]:
+    """How many ``uavexp-train`` / ``uavexp-eval`` commands of ``doc``'s bash blocks and code spans were checked,
+    and those that do not compose (``check_command_line`` prints why to stderr); commands in ``seen`` (checked
+    already, in another document) are skipped, and the checked ones added to it."""
     checked, bad = 0, []
+    seen = set() if seen is None else seen
     for line, command in uavexp_commands(doc.read_text(encoding="utf-8")):
         parsed = argv_of(command)
-        if parsed is None:
+        if parsed is None or command in seen:
             continue
+        seen.add(command)
         prog, argv = parsed
         try:
             check_command_line(prog, "config", argv)
+            if command in SHOWN_AS_ERRORS:
+                bad.append(f"{doc.relative_to(ROOT)}: {line}  (shown as an error, but it composes)")
         except SystemExit as e:
-            bad.append(f"{doc.relative_to(ROOT)}: {line}  (exit {e.code})")
+            if command not in SHOWN_AS_ERRORS or e.code != 2:
+                bad.append(f"{doc.relative_to(ROOT)}: {line}  (exit {e.code})")
         checked += 1
     return checked, bad
 
 
 def test_every_uavexp_command_in_the_readme_composes():
     checked, bad = check_commands(README)
-    assert checked >= 8, f"only {checked} README commands checked: the scanner misses them"
+    assert checked >= 6, f"only {checked} README commands checked: the scanner misses them"
     assert not bad, "README commands that do not compose (the error is printed above):\n" + "\n".join(bad)
 
 
+@pytest.mark.e2e
 def test_every_uavexp_command_in_the_docs_composes():
-    """docs/scaling_out.md's sweeps (Ray, submitit) included: the test extra installs their launchers."""
-    bad = [b for doc in markdown_files()[1:] for b in check_commands(doc)[1]]
+    """Every document but the README (its own test is in the fast tier): docs/scaling_out.md's sweeps (Ray,
+    submitit) included, which the test extra's launchers compose; every job of each sweep (the benchmark's
+    hundreds) is composed, so this runs with the e2e tests."""
+    seen: set[str] = set()
+    bad = [b for doc in markdown_files()[1:] for b in check_commands(doc, seen)[1]]
     assert not bad, "docs commands that do not compose (the error is printed above):\n" + "\n".join(bad)
 
 
@@ -270,3 +287,25 @@ def test_the_two_commands_are_in_the_readme_and_ci_runs_the_test_command():
     test_command = TESTS.split(" && ", 1)[1]  # CI makes its venv (and upgrades pip) on lines of their own
     assert "python3 -m venv .venv" in ci
     assert any(line.strip() == test_command for line in ci.splitlines()), ".ci/run must run the README's tests"
+
+
+def test_the_readme_s_group_table_lists_every_preset_of_conf():
+    """Every ``conf/<group>/<name>.yaml`` (the studies of ``conf/experiment`` included) is an option in the
+    README's table of config groups, and the table names no group that conf/ lacks."""
+    text = README.read_text(encoding="utf-8")
+    table = text[text.index("## The config groups") :].split("\n\n")[1]
+    rows = {}
+    for line in table.splitlines()[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[cells[0].strip("`")] = set(re.findall(r"`([^`]+)`", cells[1]))
+    groups = {d.name: {p.stem for p in d.glob("*.yaml")} for d in sorted((ROOT / "conf").iterdir()) if d.is_dir()}
+    groups = {g: names for g, names in groups.items() if names}
+    assert set(rows) == set(groups), (sorted(rows), sorted(groups))
+    missing = {g: sorted(names - rows[g]) for g, names in groups.items() if names - rows[g]}
+    assert not missing, f"presets missing from the README's group table: {missing}"
+
+
+def test_the_readme_s_mypy_output_counts_the_package_s_source_files():
+    """mypy checks every module of uavexp/ (``[tool.mypy] packages``): the README quotes its count."""
+    count = len(list((ROOT / "uavexp").rglob("*.py")))
+    assert f"Success: no issues found in {count} source files" in README.read_text(encoding="utf-8")

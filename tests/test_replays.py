@@ -116,6 +116,7 @@ def test_render_config_is_a_checked_group():
             RenderConfig(episodes=bad)
 
 
+@pytest.mark.e2e
 def test_eval_logs_replays_as_artifacts(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     common = [

@@ -150,6 +150,7 @@ print("ok")
 """
 
 
+@pytest.mark.e2e
 @forking
 def test_forked_workers_of_a_process_that_ran_torch_on_threads_do_not_hang(tmp_path):
     import subprocess

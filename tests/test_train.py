@@ -35,6 +35,7 @@ def test_two_seeds_train_on_different_worlds():
     assert not worlds[0] & worlds[1]
 
 
+@pytest.mark.e2e
 def test_without_a_terminal_training_prints_one_line_every_log_every_steps(tmp_path):
     """A log file gets a compact line per ``train.log_every`` env steps, not SB3's table of every rollout."""
     from runner_helpers import QUICK, run_cli, uri_of

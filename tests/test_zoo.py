@@ -14,6 +14,9 @@ from uavexp import ENV_ID, api
 from uavexp.sim.config import make_config
 from uavexp.zoo import hyperparams_path
 
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
+pytestmark = pytest.mark.e2e
+
 #: RL Zoo's own keys; the rest go to the algorithm's constructor.
 ZOO_KEYS = {"n_timesteps", "n_envs", "policy", "normalize", "env_kwargs"}
 

@@ -31,6 +31,7 @@ def test_the_action_masks_are_the_lookaheads_box_touch_bits_and_hover():
         obs, *_ = env.step(np.random.default_rng(0).integers(0, 7, 32))
 
 
+@pytest.mark.e2e
 def test_a_masked_policy_never_collides_on_static_boxes():
     env = UAVNavVecEnv(4, config=CONFIG)
     model = make_model(AlgoConfig(name="maskable_ppo"), env, seed=0)  # untrained: its argmax is any action

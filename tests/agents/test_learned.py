@@ -48,18 +48,20 @@ def test_a_model_for_another_observation_space_is_refused(model_zip):
         load_model(model_zip, observation_space=UAVNavVecEnv(1).observation_space)
 
 
+@pytest.mark.e2e
 def test_eval_of_a_corrupt_model_exits_2_with_one_line_and_no_run(tmp_path):
     bad = tmp_path / "bad.zip"
     bad.write_bytes(b"\x00" * 1000)
-    proc = run_cli("uavexp-eval", [f"model={bad}", f"tracking.uri={uri_of(tmp_path)}"], tmp_path)
+    proc = run_cli("uavexp-eval", [f"model={bad}", f"tracking.uri={uri_of(tmp_path, fresh=True)}"], tmp_path)
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "invalid model=" in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "mlflow.db").exists()
 
 
+@pytest.mark.e2e
 def test_eval_of_a_model_for_another_observation_refuses_before_running(model_zip, tmp_path):
-    args = [f"model={model_zip}", "world.observation=default", f"tracking.uri={uri_of(tmp_path)}"]
+    args = [f"model={model_zip}", "world.observation=default", f"tracking.uri={uri_of(tmp_path, fresh=True)}"]
     proc = run_cli("uavexp-eval", args, tmp_path)
     assert proc.returncode == 2 and "(28,)" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "mlflow.db").exists()
@@ -102,6 +104,7 @@ def test_the_deterministic_actor_is_none_where_predict_could_differ():
     assert deterministic_actor(object()) is None
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("algo", ["ppo", "a2c"])
 def test_the_fast_rollouts_update_buffer_and_optimizer_train_bit_for_bit_as_sb3(algo):
     import torch
@@ -129,8 +132,9 @@ def _recurrent(kwargs):
     return AlgoConfig(name="recurrent_ppo", policy="MlpLstmPolicy", kwargs=kwargs)
 
 
+@pytest.mark.e2e
 def test_the_recurrent_update_runs_whole_sequences_and_trains_as_sb3_contrib_to_rounding():
-    """The forward passes are the same bit for bit (the doctest of uavexp.agents.recurrent); the gradients of
+    """The forward passes are the same to float rounding (the doctest of uavexp.agents.recurrent); the gradients of
     the weights sum the time steps in another order, so the trained weights agree to float rounding."""
     import torch
     from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
@@ -173,6 +177,7 @@ def test_the_recurrent_update_runs_whole_sequences_and_trains_as_sb3_contrib_to_
     assert max(float((a - b).abs().max()) for a, b in zip(initial, _policy_params(reference))) > 1e-3
 
 
+@pytest.mark.e2e
 def test_evaluation_with_the_deterministic_actor_equals_evaluation_with_predict():
     from uavexp.evaluate import run_episodes
     from uavexp.sim import make_config
@@ -232,6 +237,7 @@ def test_the_fast_evaluate_actions_gives_sb3s_values_and_gradients():
     assert all(torch.equal(a, b) for a, b in zip(fast, reference))
 
 
+@pytest.mark.e2e
 def test_loading_for_inference_gives_the_weights_and_predictions_of_sb3s_load(model_zip, tmp_path):
     import subprocess
     import sys

@@ -6,8 +6,10 @@ all the sequences (one small LSTM call per step, forward and backward), and a mi
 one. Its rollout buffer cuts the sequences at the episode starts, so a start is only ever a sequence's first
 step: :class:`SequenceLstmPolicy` resets those sequences' initial states first (the same product by
 1 − start that the step-by-step loop makes) and then runs every sequence through the LSTM in one call. The
-outputs are the same bit for bit (the example below); the weights' gradients sum the time steps in another
-order, so training agrees to float rounding (3e-8 after three updates, ``tests/agents/test_learned.py``).
+outputs are the same to float rounding (the example below; bit for bit on the Intel Xeon it was written on,
+in the last bits apart on an AMD EPYC, whose AVX2 kernels block the one long call differently from the short
+ones); the weights' gradients sum the time steps in another order, so training agrees to float rounding
+(3e-8 after three updates, ``tests/agents/test_learned.py``).
 The update of one 4096-step rollout of ``conf/algo/recurrent_ppo.yaml`` takes 1.37 s instead of 8.1 s on
 one thread, and training runs 3.9x as many env steps per second (``uavexp-bench train algo=recurrent_ppo``,
 BENCHMARKS.md). :func:`uavexp.agents.learned.sequence_lstm`
@@ -21,7 +23,7 @@ Example:
     >>> state = (th.randn(1, 2, 4), th.randn(1, 2, 4))
     >>> fast, _ = SequenceLstmPolicy._process_sequence(x, state, starts, lstm)
     >>> slow, _ = RecurrentActorCriticPolicy._process_sequence(x, state, starts, lstm)
-    >>> bool(th.equal(fast, slow))
+    >>> bool(th.allclose(fast, slow, rtol=0, atol=1e-6))
     True
 """
 
