@@ -87,6 +87,46 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
             signal.signal(sig, old)
 
 
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held for the duration of a block that must not stop half-way, then delivered as they
+    would have been (to the handlers in place before the block).
+
+    A write to the tracking store is such a block: an interrupt raised inside SQLite's transaction leaves its
+    connection holding the file's lock, so that the job's next write (its checkpoint's tag, its KILLED status)
+    waits on a lock that nothing releases. Only the main thread receives signals; elsewhere the block runs as
+    it is.
+
+    Example:
+        >>> import os
+        >>> try:
+        ...     with signals_held():
+        ...         os.kill(os.getpid(), signal.SIGINT)
+        ...         done = True  # reached: the interrupt waits for the block's end
+        ... except KeyboardInterrupt:
+        ...     print("interrupted after the block:", done)
+        interrupted after the block: True
+    """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is not None and handler != signal.SIG_IGN:  # None: set outside Python, left alone
+            previous[sig] = signal.signal(sig, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(held):
+            signal.raise_signal(sig)
+
+
 def _child_setup(parent: int) -> None:
     """First thing in a forked worker: die with its parent, and one torch thread if torch is loaded.
 

@@ -241,6 +241,13 @@ class Spool:
         tmp.replace(self.directory / JOURNAL)
 
     def _deliver(self, op: dict[str, Any]) -> None:
+        """Send ``op``, an interrupt held until it is sent (:func:`uavexp.runtime.signals_held`)."""
+        from uavexp.runtime import signals_held
+
+        with signals_held():
+            self._send(op)
+
+    def _send(self, op: dict[str, Any]) -> None:
         kind = op["kind"]
         if kind in self.handlers:
             self.handlers[kind](self.client, self.run_id, op)
