@@ -9,6 +9,7 @@ marching, the rotor power formula) are written from the model's documentation
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,21 @@ import uavexp  # noqa: F401  (registers uavexp/UAVNav-v0)
 from uavexp.envs.uav_env import UAVNavEnv
 
 ENV_ID = "uavexp/UAVNav-v0"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Under pytest-xdist (``-n N``), each worker takes its own share of the cores, and every process its tests
+    start inherits it (uavexp sizes torch threads and worker processes by the cores it may run on).
+
+    Without it, two workers' jobs each take all the cores: two torch thread pools on two cores, whose threads
+    wait on each other, made one short training 40x slower (3 ms per small linear layer) and the full suite
+    half an hour.
+    """
+    worker, count = os.environ.get("PYTEST_XDIST_WORKER", ""), int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if worker.startswith("gw") and count > 1 and hasattr(os, "sched_setaffinity"):
+        cores = sorted(os.sched_getaffinity(0))
+        if len(cores) >= count:
+            os.sched_setaffinity(0, cores[int(worker[2:]) :: count])
 
 
 @pytest.fixture(autouse=True)

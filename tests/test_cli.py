@@ -13,6 +13,7 @@ from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, run_cli, runs_of, uri_of
 
 from uavexp.agents.learned import load_model
+from uavexp.runtime import available_cores
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
 pytestmark = pytest.mark.e2e
@@ -176,10 +177,8 @@ def test_multirun_with_joblib_gives_one_parent_and_two_children(tmp_path):
     assert all(r.info.status == "FINISHED" for r in runs)
     assert sorted(c.info.run_name for c in children) == ["ppo-shaped_charge-urban5-s0", "ppo-shaped_charge-urban5-s1"]
     assert all("eval/obstacles_10/completion_rate" in c.data.metrics for c in children)
-    # two parallel jobs on 2 cores: one torch thread each
-    assert {c.data.params["train.torch_threads_used"] for c in children} == {
-        str(max(1, (__import__("os").cpu_count() or 1) // 2))
-    }
+    # two parallel jobs share the cores this process may run on (on 2 cores: one torch thread each)
+    assert {c.data.params["train.torch_threads_used"] for c in children} == {str(max(1, available_cores() // 2))}
     # The parent carries the comparison of its jobs: uavexp-report's table as its description, files as artifacts.
     note = parents[0].data.tags["mlflow.note.content"]
     assert "| swept | obstacles | seeds | completion %" in note and "finished jobs of this sweep (2 runs)" in note
