@@ -32,8 +32,68 @@ def make_spaces(sim: BatchSim) -> tuple[spaces.Box, spaces.Discrete]:
 class UAVNavEnv(gym.Env[np.ndarray, np.int64]):
     """Energy-aware UAV navigation to a target with an optional charging detour.
 
-    Keyword arguments are any world, energy, reward and selector setting (see
-    :func:`uavexp.sim.config.make_config`), or ``config=`` a :class:`SimConfig`.
+    A rotary-wing UAV flies on a lattice of 10 m strides through a city of box-shaped buildings
+    (``world.n_obstacles``, 5 by default) to a target, with a battery drained by a rotor power model; a task
+    flag says whether it should first fly to the charging station (CS). docs/model.md is the model in full.
+
+    ## Action Space
+
+    ``Discrete(7)``, one stride of ``world.speed_mps`` x ``world.dt_s`` (10 m) per step, clipped to the
+    airspace: ``0`` up (+z), ``1`` down (−z), ``2`` forward (+x), ``3`` backward (−x), ``4`` left (+y),
+    ``5`` right (−y), ``6`` hover (``uavexp.sim.core.MOVES``, ``ACTION_NAMES``).
+
+    ## Observation Space
+
+    ``Box(float32)`` of the blocks of :func:`uavexp.sim.observation.observation_layout`, by
+    ``world.observation`` (its bounds: :func:`~uavexp.sim.observation.observation_bounds`):
+
+    - ``sensors`` (``world.n_rays``, 16): horizontal range readings / ``world.r_fov_m``, in [0, 1];
+    - ``target_rel``, ``cs_rel`` (3 each): the target's and the CS's offsets / ``world.size_m``;
+    - ``battery``, ``task``, ``altitude`` (1 each; not with ``"paper"``): charge / capacity, 1 when the task
+      is the target (0: charge first), altitude / ``world.h_max_m``;
+    - ``goal_near`` (3; ``"extended"``, ``"lookahead"``, ``"guided"``): the current goal's offset at
+      ``world.near_field_m`` scale, clipped to [−1, 1];
+    - ``goal_next``, ``blocked_next`` (6 each; ``"lookahead"``, ``"guided"``): per move action, how far
+      outside the goal sphere it would end (in strides, clipped) and whether its segment touches a box;
+    - ``path_next`` (6; ``"guided"``, which reads the map): per move, −1 / 0 / +1 as it shortens / keeps /
+      lengthens the shortest lattice path to the current goal.
+
+    Sizes: ``"default"`` 25, ``"paper"`` 22, ``"extended"`` 28, ``"lookahead"`` 40, ``"guided"`` 46.
+
+    ## Rewards
+
+    A weighted sum of named terms (:mod:`uavexp.sim.reward`, ``reward.terms``). The default is the paper's
+    eq. (10), ``conf/reward/paper.yaml``: −0.025 x the distance to the current goal (m) plus the sum of
+    (reading − r_FOV) over the sensors while flying, −100 on a collision step. ``uavexp-train`` uses
+    ``reward=shaped_charge`` (``conf/reward/``).
+
+    ## Starting State
+
+    Each reset draws a world (``reset(seed=...)`` makes it reproducible): the boxes, a start, a target and
+    the CS outside every box (``world.layout`` and the world family's fields), and a battery uniform between
+    what the flight to the CS needs and full. ``reset(options={"scenario": {...}})`` starts from an explicit
+    scenario instead (:func:`uavexp.sim.world.parse_scenario`; ``env.scenario`` is the current one).
+
+    ## Episode End
+
+    Terminated on success (within ``world.goal_radius_m``, 10 m, of the target without a collision),
+    collision (the move's segment touches a box) or low battery (empty outside the CS radius); truncated at
+    the step limit (``world.max_steps``, default enough steps for three map diagonals: 427), outcome
+    ``"stuck"``. The endings exclude each other; ``info["outcome"]`` names the one that happened (None while
+    flying).
+
+    ## Info
+
+    ``outcome``, ``battery`` (fraction), ``energy_used_j``, ``distance_m`` (L1 length flown), ``task``
+    (``"target"`` or ``"charge"``), ``charges`` (arrivals at a CS), ``position`` and ``wind`` (3 floats each).
+
+    ## Arguments
+
+    Any world, energy, reward and selector setting as a keyword (:func:`uavexp.sim.config.make_config`,
+    e.g. ``n_obstacles=10``, ``observation="lookahead"``, ``battery_preset="lipo4s"``, ``reward="shaped"``),
+    or ``config=`` a :class:`SimConfig` or a mapping of groups; ``render_mode="rgb_array"`` draws the top
+    view. ``gym.make_vec("uavexp/UAVNav-v0", num_envs=64, vectorization_mode="vector_entry_point")`` steps
+    64 worlds in one call (:class:`uavexp.envs.vector_env.UAVNavVectorEnv`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
