@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import importlib
 from collections.abc import Sequence
+from pathlib import Path
 
 _MODULES = {
     "env": "env",
@@ -78,6 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--repeats", type=int, default=3, help="best of this many timings")
         p.add_argument("--recipe", action="store_true", help="the default recipe's env (conf/), not the env's defaults")
     env.add_argument("overrides", nargs="*", help="with --recipe: its overrides, e.g. world.observation=guided")
+    env.add_argument("--observations", nargs="+", default=None, help="batched only, a column per observation")
+    for p in (env, train, protocol, tt):
+        p.add_argument(
+            "--record", action="store_true", help="write the measured target into the Targets table of --targets-file"
+        )
+        p.add_argument("--targets-file", type=Path, default=Path("BENCHMARKS.md"), help="default: ./BENCHMARKS.md")
     for p in (prof, tt):
         p.add_argument("--torch-threads", type=int, default=None, help="default: as uavexp-train (the recipe's)")
     for p in (train, prof, tt):

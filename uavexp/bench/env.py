@@ -7,6 +7,8 @@ vector env (``vector_entry_point``) of the same size, each the best of ``--repea
     uavexp-bench env --obstacles 0 5 10 --num-envs 64 --seconds 1 --repeats 3 [--recipe [overrides]]
     uavexp-bench env --worlds urban5 grid_city dense30 dynamic windy multi_cs   # a row per world family
     uavexp-bench env --cpu-time      # CPU time, not wall time: for a machine busy with other work
+    uavexp-bench env --observations lookahead guided --obstacles 10   # batched, per observation, side by side
+    uavexp-bench env --record        # and write the target's measurement into BENCHMARKS.md's Targets table
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from uavexp.bench.recipe import env_config, env_label, recipe_or_exit
-from uavexp.bench.tables import machine
+from uavexp.bench.tables import machine, markdown_table
 from uavexp.envs import ENV_ID
 
 #: The clock of every timing: wall time, or with ``--cpu-time`` the process's CPU time (on a machine shared
@@ -114,6 +116,36 @@ def bench_worlds(
     return rows
 
 
+def bench_observations(
+    obstacles: Sequence[int], observations: Sequence[str], num_envs: int, seconds: float, repeats: int, config: Any
+) -> list[dict[str, Any]]:
+    """Batched env steps/s per observation (the world's ``observation``) at each obstacle count: the
+    observations take turns within each repeat, so that a change in the machine's load falls on all alike."""
+    from uavexp.sim.config import make_config
+
+    base = make_config(config)
+    configs = {o: dataclasses.replace(base, world=dataclasses.replace(base.world, observation=o)) for o in observations}
+    rows = []
+    for n in obstacles:
+        rates = {o: batched_rate(n, num_envs, seconds, 1, c) for o, c in configs.items()}
+        for _ in range(repeats - 1):
+            for o, c in configs.items():
+                rates[o] = max(rates[o], batched_rate(n, num_envs, seconds, 1, c))
+        rows.append({"obstacles": n, **rates})
+    return rows
+
+
+def format_observation_table(rows: list[dict[str, Any]], num_envs: int) -> str:
+    """A row per obstacle count: each observation's batched steps/s and its share of the first's."""
+    names = [k for k in rows[0] if k != "obstacles"]
+    header = ["obstacles", *(f"{o} x{num_envs} (steps/s)" for o in names), *(f"{o} / {names[0]}" for o in names[1:])]
+    cells = [
+        [str(r["obstacles"]), *(f"{r[o]:,.0f}" for o in names), *(f"{r[o] / r[names[0]]:.0%}" for o in names[1:])]
+        for r in rows
+    ]
+    return markdown_table(header, cells)
+
+
 def format_env_table(rows: list[dict[str, Any]], num_envs: int) -> str:
     """The env table: a row per obstacle count (or world family), the three rates and the batched / sync ratio."""
     family = bool(rows) and "world" in rows[0]
@@ -141,6 +173,35 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         if not args.recipe:
             parser.error(f"{' '.join(args.overrides)}: recipe overrides need --recipe")
         recipe_or_exit(parser, args.overrides)  # a bad override: one line, exit 2
+    from uavexp.bench import targets
+
+    clock = "CPU time" if args.cpu_time else "wall time"
+    head = f"# uavexp-bench env ({machine()}; {env_label(args)}; random actions; best of {args.repeats}, {clock})"
+    defaults = args.num_envs == 64 and 10 in args.obstacles and not args.recipe and not args.worlds
+    if args.observations:
+        from uavexp.sim.config import OBSERVATIONS
+
+        unknown = [o for o in args.observations if o not in OBSERVATIONS]
+        if unknown:
+            parser.error(f"--observations {' '.join(unknown)}: valid are {', '.join(OBSERVATIONS)}")
+        if args.record and not (defaults and args.observations[:2] == ["lookahead", "guided"]):
+            parser.error(
+                "--record with --observations measures the target's case: --observations lookahead guided, "
+                "--obstacles including 10, --num-envs 64, no --recipe"
+            )
+        obs_rows = bench_observations(
+            args.obstacles, args.observations, args.num_envs, args.seconds, args.repeats, env_config(args)
+        )
+        print(head)
+        print(format_observation_table(obs_rows, args.num_envs))
+        at_10 = next(r for r in obs_rows if r["obstacles"] == 10) if args.record else None
+        if at_10 is not None:
+            targets.report(args.targets_file, {"guided_env": at_10["guided"] / at_10["lookahead"]})
+        return
+    if args.record and not defaults:
+        parser.error(
+            "--record measures the target's case: --obstacles including 10, --num-envs 64, no --recipe, no --worlds"
+        )
     if args.worlds:
         from uavexp.sim.presets import names
 
@@ -152,6 +213,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         )
     else:
         rows = bench_env(args.obstacles, args.num_envs, args.seconds, args.repeats, env_config(args))
-    clock = "CPU time" if args.cpu_time else "wall time"
-    print(f"# uavexp-bench env ({machine()}; {env_label(args)}; random actions; best of {args.repeats}, {clock})")
+    print(head)
     print(format_env_table(rows, args.num_envs))
+    if args.record:
+        at_10 = next(r for r in rows if r["obstacles"] == 10)
+        targets.report(args.targets_file, {"batched_env": at_10["batched"] / at_10["sync"]})

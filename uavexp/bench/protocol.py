@@ -87,6 +87,8 @@ def time_commands(repeats: int) -> dict[str, list[float]]:
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``uavexp-bench protocol``: measures and prints the wall time of each part and the completion."""
     recipe_or_exit(parser, args.overrides)  # a bad override: one line, exit 2
+    if args.record and args.overrides:
+        parser.error("--record measures the target's case: the protocol's defaults (no overrides)")
     r = bench_protocol(args.command, args.repeats, args.overrides)
     print(f"# uavexp-bench protocol ({machine()}; the shipped policy, {r['episodes']:,} episodes, 1 torch thread)")
     cells = [
@@ -110,3 +112,11 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         ]
         print(f"\nNew processes, taking turns {len(next(iter(times.values())))} times:\n")
         print(markdown_table(["process", "wall (s), each", "median (s)", "x imports"], rows))
+    if args.record:
+        from uavexp.bench import targets
+
+        values = {"protocol": r["load_s"] + r["eval_s"]}
+        if "commands" in r:
+            medians = [statistics.median(ts) for ts in r["commands"].values()]
+            values["eval_command"] = medians[1] / medians[0]
+        targets.report(args.targets_file, values)

@@ -5,7 +5,6 @@ Shared by all sub-commands (``uavexp-bench <sub> ...``; ``uavexp-bench --help`` 
 
 from __future__ import annotations
 
-import os
 import platform
 
 import numpy as np
@@ -25,6 +24,8 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def machine() -> str:
-    """The processor, core count, Python and numpy versions, as the first line of each report names them."""
-    cpu = platform.processor() or platform.machine()
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
+    """The CPU model, core count, Python and numpy versions, as the first line of each report names them
+    (e.g. ``AMD EPYC, 2 cores, Python 3.11.7, numpy 2.3.5``)."""
+    from uavexp.tracking.provenance import machine as cpu
+
+    return f"{cpu()}, Python {platform.python_version()}, numpy {np.__version__}"

@@ -118,6 +118,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         parser.error("--seeds must be >= 0")
     if args.torch_threads is not None and args.torch_threads < 1:
         parser.error("--torch-threads must be >= 1")
+    if args.record and (args.overrides or args.target != 0.9 or len(args.seeds) < 3):
+        parser.error("--record measures the target's case: the default recipe (no overrides), --target 0.9, 3 seeds")
     cfg = recipe_or_exit(parser, args.overrides)
     try:
         cfgs = [dataclasses.replace(cfg, seed=s) for s in args.seeds]
@@ -146,3 +148,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         )
     else:
         print(f"\nmedian of {seeds}: not reached within {args.max_steps:,} env steps")
+    if args.record:
+        from uavexp.bench import targets
+
+        # A median not reached stands as the longest it trained: a lower bound, and above 60 s (not met).
+        reached = med["train_s"] if np.isfinite(med["train_s"]) else max(r["train_s"] for r in rows)
+        targets.report(args.targets_file, {"time_to_target": float(reached)})

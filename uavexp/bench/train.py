@@ -125,6 +125,13 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         parser.error("--steps must be >= 1")
     if args.torch_threads is not None and min(args.torch_threads) < 1:
         parser.error("--torch-threads must be >= 1")
+    if args.record and (args.overrides or 2 not in (args.torch_threads or [])):
+        parser.error("--record measures the target's case: the default recipe (no overrides), --torch-threads 2")
     rows = bench_train(args.steps, args.torch_threads, recipe_or_exit(parser, args.overrides))
     print(f"# uavexp-bench train ({machine()}; {recipe_label(args.overrides)}, {args.steps} timed steps each)")
     print(format_train_table(rows))
+    if args.record:
+        from uavexp.bench import targets
+
+        base, _, batched = (r["steps_per_s"] for r in rows if r["threads"] == 2)
+        targets.report(args.targets_file, {"ppo_vs_sb3": batched / base})
