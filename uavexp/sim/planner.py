@@ -28,11 +28,13 @@ from __future__ import annotations
 import functools
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import segment_hits_boxes
+from uavexp.sim.lattice import ball_nodes, box_ranges, lattice, thin_boxes
 
 #: Unit moves of the six move actions, in the order of ``uavexp.sim.core.MOVES``: up, down, +x, −x, +y, −y.
 DIRECTIONS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
@@ -99,12 +101,20 @@ def _bfs_free_distances(
     return dist
 
 
-_compiled: dict[Callable[..., np.ndarray], Callable[..., np.ndarray]] = {}
+_compiled: dict[Callable[..., Any], Callable[..., Any]] = {}
 #: Whole-lattice searches a process runs with numpy frontiers (about 10 ms each) before it compiles the
 #: search (numba's import and the compiled function's load cost 0.7-1.4 s once, then about 1 ms each): a
 #: short job (an evaluation of a few episodes, a test's process) never pays for the compiler.
 COMPILE_AFTER = 64
 _searches = 0
+
+
+def count_search() -> bool:
+    """Counts one search (:meth:`Grid.distances`, a field of :class:`~uavexp.sim.paths.GoalDistances`) and
+    says whether it runs compiled: once a search is compiled, or after :data:`COMPILE_AFTER` searches."""
+    global _searches
+    _searches += 1
+    return bool(_compiled) or _searches > COMPILE_AFTER
 
 
 _queues: dict[int, np.ndarray] = {}
@@ -120,51 +130,46 @@ def _queue(n: int) -> np.ndarray:
     return buf[:n]
 
 
-def _bfs(search: Callable[..., np.ndarray] = _bfs_distances) -> Callable[..., np.ndarray]:
-    """``search`` (:func:`_bfs_distances` or :func:`_bfs_free_distances`) compiled with numba (cached on disk
-    beside this module), on first use."""
-    if search not in _compiled:
+def compiling() -> bool:
+    """Whether the searches run compiled now (:data:`COMPILE_AFTER`), without counting one."""
+    return bool(_compiled) or _searches >= COMPILE_AFTER
+
+
+def compiled(function: Callable[..., Any]) -> Callable[..., Any]:
+    """``function`` (one of this module's searches) compiled with numba (cached on disk beside this module),
+    on first use."""
+    if function not in _compiled:
         import numba
 
-        _compiled[search] = numba.njit(cache=True, nogil=True)(search)
-    return _compiled[search]
+        _compiled[function] = numba.njit(cache=True, nogil=True)(function)
+    return _compiled[function]
+
+
+def _bfs(search: Callable[..., np.ndarray] = _bfs_distances) -> Callable[..., np.ndarray]:
+    """``search`` (:func:`_bfs_distances` or :func:`_bfs_free_distances`) compiled (:func:`compiled`)."""
+    return compiled(search)
 
 
 class Grid:
     """The move lattice of one world around ``origin``; ``cols`` are its boxes, (5, N, 1) columns."""
 
     def __init__(self, origin: np.ndarray, cols: np.ndarray, world: WorldConfig) -> None:
-        s = world.stride_m
-        self.stride = s
-        self.origin = np.asarray(origin, dtype=float)
-        low = np.array([0.0, 0.0, world.h_min_m])
-        high = np.array([world.size_m, world.size_m, world.h_max_m])
-        self.lo_idx = -np.floor((self.origin - low) / s + 1e-9).astype(int)
-        hi_idx = np.floor((high - self.origin) / s + 1e-9).astype(int)
-        self.shape = tuple(int(n) for n in hi_idx - self.lo_idx + 1)
-        #: Node coordinates along each axis.
-        self.axes = [self.origin[d] + s * np.arange(self.lo_idx[d], hi_idx[d] + 1) for d in range(3)]
+        self.stride = s = world.stride_m
+        self.origin, self.lo_idx, self.shape, self.axes = lattice(origin, world)
         padded = tuple(n + 2 for n in self.shape)
         self.padded = padded
         free = np.zeros(padded, dtype=bool)
         free[1:-1, 1:-1, 1:-1] = True
-        ax, ay, az = self.axes
-        thin = []
-        for x0, y0, x1, y1, h in cols[:, :, 0].T:
-            ix = np.flatnonzero((ax >= x0) & (ax <= x1))
-            iy = np.flatnonzero((ay >= y0) & (ay <= y1))
-            iz = np.flatnonzero(az < h)
-            if len(ix) and len(iy) and len(iz):
-                # The same closed-footprint, open-roof test as points_in_boxes, on index ranges.
-                free[ix[0] + 1 : ix[-1] + 2, iy[0] + 1 : iy[-1] + 2, 1 : iz[-1] + 2] = False
-            if h > az[0] and (x1 - x0 < s or y1 - y0 < s):
-                thin.append((x0, y0, x1, y1, h))
+        for x0, x1, y0, y1, z1 in box_ranges(self.axes, cols):
+            # The same closed-footprint, open-roof test as points_in_boxes, on index ranges.
+            free[x0:x1, y0:y1, 1:z1] = False
         self.free = free.ravel()
         strides = np.array([padded[1] * padded[2], padded[2], 1])
         #: Flat-index offset of each direction.
         self.offsets = DIRECTIONS @ strides
+        thin = thin_boxes(self.axes, cols, s)
         #: The boxes thinner than a stride, (5, K, 1) columns, or None: they forbid moves between free nodes.
-        self.thin = np.array(thin, dtype=float).T[:, :, None] if thin else None
+        self.thin = thin if thin.shape[1] else None
 
     @functools.cached_property
     def allowed(self) -> np.ndarray:
@@ -207,14 +212,8 @@ class Grid:
 
     def goal_nodes(self, centre: np.ndarray, radius: float) -> np.ndarray:
         """Free nodes within ``radius`` of ``centre`` (flat indices)."""
-        sel = []
-        for d in range(3):
-            sel.append(np.flatnonzero(np.abs(self.axes[d] - centre[d]) <= radius))
-        ix, iy, iz = np.meshgrid(*sel, indexing="ij")
-        pts = np.stack([self.axes[0][ix], self.axes[1][iy], self.axes[2][iz]], axis=-1).reshape(-1, 3)
-        flat = np.ravel_multi_index((ix.ravel() + 1, iy.ravel() + 1, iz.ravel() + 1), self.padded)
-        keep = (np.linalg.norm(pts - centre, axis=1) <= radius) & self.free[flat]
-        return flat[keep]
+        flat = ball_nodes(self.axes, self.padded, centre, radius)
+        return flat[self.free[flat]]
 
     # ----------------------------------------------------------------- search
     def _layers(self, sources: np.ndarray, limit: int | None = None):
@@ -320,12 +319,10 @@ class Grid:
 
         ``out``: an int32 array of at least one entry per node, whose first entries receive the distances
         (returned as that view), e.g. a row that is written again and again; default: a new array."""
-        global _searches
-        _searches += 1
         sources = np.asarray(sources, dtype=np.int64)
         n = len(self.free)
         dist = np.empty(n, dtype=np.int32) if out is None else out[:n]
-        if not _compiled and _searches <= COMPILE_AFTER:
+        if not count_search():
             dist[:] = self.frontier_distances(sources)
             return dist
         queue = _queue(n)
