@@ -5,6 +5,12 @@ absolute URI, whatever the working directory), with artifacts beside it in
 ``outputs/mlartifacts``. ``tracking.uri`` takes any MLflow URI, a tracking
 server included.
 
+A tracking server that asks for a login (MLflow's ``basic-auth`` app, ``tracking=team``) gets it from MLflow's
+own environment variables, ``MLFLOW_TRACKING_USERNAME`` and ``MLFLOW_TRACKING_PASSWORD``, never from the URI:
+the URI is recorded with every run (its config, ``spool.json``), so :func:`check_uri` refuses one that holds a
+password. :func:`connect` checks the login with one call before a job starts, and :func:`permitted` turns the
+server's refusal of a write (HTTP 403) into one line naming the permission missing.
+
 Example:
     >>> check_uri("sqlite:////tmp/mlflow.db")
     'sqlite:////tmp/mlflow.db'
@@ -75,6 +81,7 @@ def check_uri(uri: str | None) -> str:
 
     """
     uri = resolve_uri(uri)
+    _check_no_password(uri)
     scheme = urllib.parse.urlparse(uri).scheme
     if uri.startswith("databricks"):  # "databricks", "databricks://profile", "databricks-uc": not a path
         return uri
@@ -85,6 +92,93 @@ def check_uri(uri: str | None) -> str:
             "or a server, e.g. tracking.uri=http://127.0.0.1:5000 (or set MLFLOW_ALLOW_FILE_STORE=true)"
         )
     return uri
+
+
+#: MLflow's environment variables of a tracking server's login (MLflow reads them on each request).
+USERNAME_ENV, PASSWORD_ENV = "MLFLOW_TRACKING_USERNAME", "MLFLOW_TRACKING_PASSWORD"
+
+
+def _check_no_password(uri: str) -> None:
+    """ValueError, the password masked, if ``uri`` holds a login: a server's (``http://user:pass@host``, a user
+    alone too: MLflow would send it with an empty password) or a database's password.
+
+    Example:
+        >>> _check_no_password("http://alice:s3cret@127.0.0.1:5000")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: invalid tracking.uri='http://alice:***@127.0.0.1:5000': ... MLFLOW_TRACKING_USERNAME and ...
+        >>> _check_no_password("http://127.0.0.1:5000")
+    """
+    try:
+        parts = urllib.parse.urlsplit(uri)
+        user, password = parts.username, parts.password
+    except ValueError:  # a malformed netloc (e.g. a bad port): MLflow says what is wrong with it
+        return
+    http = parts.scheme in ("http", "https")
+    if password is None and not (http and user is not None):
+        return
+    host = parts.netloc.rpartition("@")[2]
+    login = f"{user}:***@" if password is not None else f"{user}@"
+    masked = urllib.parse.urlunsplit(parts._replace(netloc=login + host))
+    bare = urllib.parse.urlunsplit(parts._replace(netloc=(f"{user}@" if not http else "") + host))
+    where = (
+        f"MLflow's environment variables {USERNAME_ENV} and {PASSWORD_ENV}"
+        if http
+        else "the database client's own places (for PostgreSQL: PGPASSWORD or ~/.pgpass)"
+    )
+    raise ValueError(
+        f"invalid tracking.uri={masked!r}: a URI with a login is recorded with every run (its config and params); "
+        f"give the login in {where} instead, and tracking.uri={bare}"
+    )
+
+
+def refused(error: BaseException, uri: str, doing: str) -> ValueError | None:
+    """The one-line ValueError for the server's refusal, in ``error`` (an MLflow call's), of this process's login
+    (HTTP 401: ``MLFLOW_TRACKING_USERNAME`` and ``MLFLOW_TRACKING_PASSWORD`` wrong or missing) or of ``doing``
+    (403: the account lacks the permission); None for any other error.
+
+    Example:
+        >>> from mlflow.exceptions import MlflowException
+        >>> from mlflow.protos.databricks_pb2 import PERMISSION_DENIED
+        >>> denied = MlflowException("Permission denied", error_code=PERMISSION_DENIED)
+        >>> print(refused(denied, "http://127.0.0.1:5000", "write runs (EDIT)"))  # doctest: +ELLIPSIS
+        invalid tracking.uri='http://127.0.0.1:5000': ... lacks the permission to write runs (EDIT): ...
+        >>> refused(MlflowException("no such run"), "http://127.0.0.1:5000", "write runs (EDIT)") is None
+        True
+    """
+    status = getattr(error, "get_http_status_code", None)
+    code = status() if callable(status) else None
+    user = os.environ.get(USERNAME_ENV)
+    if code == 401:
+        if user:
+            return ValueError(
+                f"invalid credentials for tracking.uri={uri!r} ({USERNAME_ENV}={user!r}): the server refused this "
+                f"login; check {USERNAME_ENV} and {PASSWORD_ENV}"
+            )
+        return ValueError(
+            f"invalid credentials for tracking.uri={uri!r}: the server asks for a login; set {USERNAME_ENV} and "
+            f"{PASSWORD_ENV} (MLflow's environment variables)"
+        )
+    if code == 403:
+        who = f"user {user!r} ({USERNAME_ENV})" if user else f"this login ({USERNAME_ENV} is not set)"
+        return ValueError(
+            f"invalid tracking.uri={uri!r}: {who} lacks the permission to {doing}: the server answered 403 "
+            "Permission denied; ask its admin to grant it, or use an account that has it"
+        )
+    return None
+
+
+@contextmanager
+def permitted(client: MlflowClient, doing: str) -> Iterator[None]:
+    """MLflow calls to ``client``'s store that need a permission, ``doing`` (e.g. ``"write runs to experiment
+    'uavexp' (EDIT)"``): the server's refusal (HTTP 401 or 403) is a ValueError in one line (:func:`refused`)."""
+    try:
+        yield
+    except Exception as e:
+        error = refused(e, client.tracking_uri, doing)
+        if error is None:
+            raise
+        raise error from None
 
 
 def _check_sqlite_file(uri: str, db: Path) -> None:
@@ -150,7 +244,10 @@ def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0) -> Ml
     Raises ValueError naming ``tracking.uri`` when MLflow refuses the store
     (see :func:`check_uri`), the directory of a SQLite store cannot be written,
     a server does not answer (within ``wait_s`` seconds: a sweep's job waits out an
-    outage; a single command fails at once), or MLflow cannot open the store.
+    outage; a single command fails at once), a server refuses this process's login
+    (``MLFLOW_TRACKING_USERNAME`` and ``MLFLOW_TRACKING_PASSWORD``: one call checks it,
+    a search of one experiment, which every server answers and every account may make),
+    or MLflow cannot open the store.
     """
     uri = check_uri(uri)
     if uri.startswith("sqlite:///"):
@@ -182,8 +279,30 @@ def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0) -> Ml
     except Exception as e:  # MLflow's store errors, a missing database driver, ...
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise ValueError(f"invalid tracking.uri={uri!r}: MLflow cannot open this store ({first})") from None
+    if uri.startswith(("http://", "https://")):
+        _check_login(client)
     mlflow.set_tracking_uri(uri)
     return client
+
+
+def _check_login(client: MlflowClient) -> None:
+    """A server's refusal of this process's login as a ValueError now, before a job does anything: one call
+    that every server answers and every account may make, a search of one experiment (with no login asked, the
+    one round trip this costs). A server that does not answer it is left to the caller (a sweep's job starts in
+    an outage; its spool waits for the server)."""
+    from uavexp.tracking.spool import transient
+
+    try:
+        client.search_experiments(max_results=1)
+    except Exception as e:
+        error = refused(e, client.tracking_uri, "read experiments")
+        if error is not None:
+            raise error from None
+        if transient(e):
+            return
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        uri = client.tracking_uri
+        raise ValueError(f"invalid tracking.uri={uri!r}: MLflow cannot open this store ({first})") from None
 
 
 @contextmanager
@@ -200,18 +319,31 @@ def experiment_id(client: MlflowClient, name: str, description: str | None = Non
     """The id of experiment ``name``, created (with artifacts beside a SQLite store) if missing.
 
     A new experiment, or one that MLflow's UI would not open on its runs table, is set up for the UI
-    (:func:`setup_dashboard`) with ``description``.
+    (:func:`setup_dashboard`) with ``description``. On a tracking server, the account's permission to write
+    runs to it is checked: a refusal (a read-only account) is a ValueError in one line (:func:`permitted`).
     """
+    with permitted(client, f"write runs to experiment {name!r} (EDIT permission on it)"):
+        return _experiment_id(client, name, description)
+
+
+def _experiment_id(client: MlflowClient, name: str, description: str | None) -> str:
     from mlflow.exceptions import MlflowException
 
     exp = client.get_experiment_by_name(name)
     if exp is not None:
         if KIND_TAG not in exp.tags:  # made before the dashboard was, or by another tool
             setup_dashboard(client, str(exp.experiment_id), name, description)
+        elif client.tracking_uri.startswith(("http://", "https://")):
+            # A server's permission for the run to come (EDIT on the experiment: MLflow's basic-auth app lets
+            # every account read, and any account create an experiment of its own), checked before the run
+            # exists: the same write, the same value. A read-only account is refused here, with no run made.
+            client.set_experiment_tag(str(exp.experiment_id), KIND_TAG, exp.tags[KIND_TAG])
         return str(exp.experiment_id)
     try:
         exp_id = str(client.create_experiment(name, artifact_location=_artifact_root(client.tracking_uri)))
-    except MlflowException:
+    except MlflowException as e:
+        if refused(e, client.tracking_uri, "") is not None:
+            raise
         # Another job created it meanwhile.
         exp = client.get_experiment_by_name(name)
         if exp is None:
