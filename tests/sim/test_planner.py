@@ -144,11 +144,12 @@ def test_a_straight_path_that_fits_means_the_search_finds_one_within_the_limit(s
         assert grid.straight_path_fits(goal, n)  # open sky: the monotone path is a shortest one
 
 
-@pytest.mark.parametrize("n_obstacles", [0, 4, 8])
-def test_the_planners_shortcut_decides_as_the_search_alone(n_obstacles):
-    world = WorldConfig(**{**WORLD.__dict__, "n_obstacles": n_obstacles})
+@pytest.mark.parametrize(("n_obstacles", "goal_radius_m"), [(0, 10.0), (4, 10.0), (8, 10.0), (8, 60.0)])
+def test_the_planners_shortcut_decides_as_the_search_alone(n_obstacles, goal_radius_m):
+    # A radius of 60 m makes goal sets of hundreds of nodes, of which the shortcut tries the nearest.
+    world = WorldConfig(**{**WORLD.__dict__, "n_obstacles": n_obstacles, "goal_radius_m": goal_radius_m})
     rng = np.random.default_rng(n_obstacles)
-    for k in range(40):
+    for k in range(40 if goal_radius_m < 100 else 10):
         sc = sample_scenario(np.random.default_rng(k), world)
         cols = columns(sc.boxes[None])
         for moves in rng.uniform(5, 60, 4):

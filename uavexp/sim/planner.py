@@ -150,6 +150,10 @@ def _bfs(search: Callable[..., np.ndarray] = _bfs_distances) -> Callable[..., np
     return compiled(search)
 
 
+#: How many goal nodes (the nearest to the origin) :meth:`Grid.straight_path_fits` tries paths into.
+STRAIGHT_GOALS = 32
+
+
 class Grid:
     """The move lattice of one world around ``origin``; ``cols`` are its boxes, (5, N, 1) columns."""
 
@@ -243,13 +247,16 @@ class Grid:
         and for each altitude of the lattice, the climb or descent to it, the two horizontal legs (x first or y
         first) and the vertical leg onto the goal node. Each move is checked against :attr:`allowed`, the rule
         of :meth:`search`, so True means ``search([goals], limit=limit)`` would find a path; False says
-        nothing (search then).
+        nothing (search then). Of a large goal set only the :data:`STRAIGHT_GOALS` nodes nearest the origin are
+        tried (a goal radius of 300 m holds thousands of nodes, whose paths took 1.4 s per call).
         """
         goals = np.asarray(goals, dtype=np.int64)
         if not len(goals):
             return False
         start = np.array(np.unravel_index(self.node_of(self.origin), self.padded))
         ends = np.stack(np.unravel_index(goals, self.padded), axis=-1)  # (K, 3)
+        if len(ends) > STRAIGHT_GOALS:
+            ends = ends[np.argpartition(np.abs(ends - start).sum(axis=1), STRAIGHT_GOALS)[:STRAIGHT_GOALS]]
         k = len(ends)
         # Waypoints (K, C, 5, 3): each candidate is four legs, along one axis each (some of length 0).
         perms = ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))
