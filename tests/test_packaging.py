@@ -24,7 +24,6 @@ def test_wheel_ships_configs_and_experiments(tmp_path):
             "wheel",
             "--no-deps",
             "--no-build-isolation",
-            "-q",
             "-w",
             str(tmp_path),
             str(ROOT),
@@ -34,6 +33,8 @@ def test_wheel_ships_configs_and_experiments(tmp_path):
         timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
+    # A folder that ships data but is not a listed package: setuptools warns that later releases drop it.
+    assert "absent from the `packages` configuration" not in proc.stdout + proc.stderr, proc.stderr[-2000:]
     (wheel,) = tmp_path.glob("uavexp-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     expected = {
@@ -51,8 +52,13 @@ def test_wheel_ships_configs_and_experiments(tmp_path):
         "uavexp/policies/default.yaml",
         "uavexp/policies/default.json",
     }
-    # Every module of the source tree, so that a package left out of pyproject.toml's list fails here.
+    # Every module of the source tree and every config file, so that a package or a folder of conf/ left out of
+    # pyproject.toml's list fails here.
     expected |= {str(p.relative_to(ROOT)) for p in (ROOT / "uavexp").rglob("*.py")}
+    conf = [p for p in (ROOT / "conf").rglob("*.yaml") if "experiment" not in p.relative_to(ROOT / "conf").parts]
+    studies = [*(ROOT / "experiments").glob("*.yaml"), *(ROOT / "experiments").glob("*.md")]
+    expected |= {f"uavexp/conf/{p.relative_to(ROOT / 'conf')}" for p in conf}
+    expected |= {f"uavexp/conf/experiment/{p.name}" for p in studies}
     assert expected <= names, sorted(expected - names)
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry_points).decode()
