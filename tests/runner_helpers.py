@@ -125,7 +125,9 @@ class MlflowServer:
         self.process = subprocess.Popen(
             [*cmd, "--backend-store-uri", self.backend, *self.artifacts],
             cwd=self.tmp,
-            env=env(),
+            # No job-execution consumers (MLflow's GenAI jobs, which uavexp never runs): four fewer processes
+            # that each import MLflow, seconds of CPU at every start.
+            env={**env(), "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},
             stdout=self.log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
