@@ -13,6 +13,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, proxied_server, run_cli, runs_of, uri_of
 
+from uavexp import tracking
 from uavexp.tracking.spool import JOURNAL, read_journal
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
@@ -36,6 +37,21 @@ def _start(args: list[str], cwd: Path) -> subprocess.Popen:
     )
 
 
+def _start_logged(args: list[str], cwd: Path) -> subprocess.Popen:
+    """``uavexp-train ARGS`` in its own process group, its output in ``cwd/stdout.txt`` and ``cwd/stderr.txt``
+    (files, not pipes: a test that waits on an event never blocks the command on a full pipe)."""
+    with open(cwd / "stdout.txt", "w") as out, open(cwd / "stderr.txt", "w") as err:
+        proc = subprocess.Popen(
+            [str(BIN / "uavexp-train"), *args], cwd=cwd, env=env(), stdout=out, stderr=err, start_new_session=True
+        )
+    proc.work = cwd  # type: ignore[attr-defined]
+    return proc
+
+
+def _output(cwd: Path) -> tuple[str, str]:
+    return (cwd / "stdout.txt").read_text(), (cwd / "stderr.txt").read_text()
+
+
 def _wait_for(what: str, check, timeout: float = 180.0, proc: subprocess.Popen | None = None):
     t0 = time.time()
     while True:
@@ -43,9 +59,18 @@ def _wait_for(what: str, check, timeout: float = 180.0, proc: subprocess.Popen |
         if got:
             return got
         if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"the command ended (exit {proc.returncode}) before {what}: {proc.stderr.read()}")
+            said = proc.stderr.read() if proc.stderr is not None else _output(proc.work)[1]
+            raise AssertionError(f"the command ended (exit {proc.returncode}) before {what}: {said[-3000:]}")
         assert time.time() - t0 < timeout, f"no {what} after {timeout:.0f} s"
         time.sleep(0.2)
+
+
+def _kept(folder: Path) -> list[dict]:
+    return read_journal(folder) if folder.is_dir() else []
+
+
+def _sweep_dir(work: Path) -> Path | None:
+    return next(iter(sorted(work.glob("outputs/multirun/*/*"))), None)
 
 
 def _children(uri: str) -> list:
@@ -67,16 +92,16 @@ def test_a_sweep_goes_on_through_a_server_outage_longer_than_mlflows_retries(tmp
     work.mkdir()
     try:
         server.wait_healthy()
-        args = ["-m", *JOB, "train.timesteps=8192", "seed=0,1", f"tracking.uri={server.url}"]
+        args = ["-m", *JOB, "train.timesteps=2048", "seed=0,1", f"tracking.uri={server.url}"]
         proc = _start([*args, "tracking.outage_limit_s=180"], work)
         first = _wait_for("a first job's run", lambda: _children(server.backend), proc=proc)[0]
         server.stop()  # the whole process group, and its port checked closed
         down = time.time()
         assert not server.port_open()
-        time.sleep(25)  # the job's calls, 2 retries at most, would each have given up several times by now
-        assert proc.poll() is None, proc.stderr.read()  # the sweep waits the outage out
-        spooled = read_journal(work.glob("outputs/multirun/*/*/0/tracking-spool").__next__())
-        assert spooled, "nothing was kept while the server was away"
+        # A record kept: a call gave up after MLflow's own retries (2), and the job went on without it.
+        sweep = _wait_for("the sweep's directory", lambda: _sweep_dir(work), proc=proc)
+        spooled = _wait_for("a record kept", lambda: _kept(sweep / "0" / "tracking-spool"), proc=proc)
+        assert spooled[0]["kind"] != "create" and proc.poll() is None  # the sweep waits the outage out
         server.start()
         server.wait_healthy()
         up = time.time()
@@ -95,7 +120,7 @@ def test_a_sweep_goes_on_through_a_server_outage_longer_than_mlflows_retries(tmp
         assert any(down * 1000 < m.timestamp < up * 1000 for m in history), "no record made during the outage"
         steps = [m.step for m in history]
         assert len(steps) == len(set(steps)), "a metric was delivered twice"
-        assert not (work.glob("outputs/multirun/*/*/0/tracking-spool").__next__() / JOURNAL).exists()  # all delivered
+        assert not (sweep / "0" / "tracking-spool" / JOURNAL).exists()  # all delivered
     finally:
         server.stop()
 
@@ -107,7 +132,7 @@ def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_rec
     work.mkdir()
     try:
         server.wait_healthy()
-        args = [*JOB, "train.timesteps=16384", f"tracking.uri={server.url}", "tracking.outage_limit_s=8"]
+        args = [*JOB, "train.timesteps=2048", f"tracking.uri={server.url}", "tracking.outage_limit_s=3"]
         proc = _start(args, work)
         run = _wait_for("the job's run", lambda: _children(server.backend), proc=proc)[0]
         server.stop()
@@ -192,3 +217,65 @@ def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_job
         redone = {s for s in steps if steps.count(s) > 1}  # what ran again: only steps after the checkpoint
         assert ckpt >= 2048 and all(s > ckpt for s in redone) and max(steps) >= 12288, (ckpt, sorted(redone))
     assert client.get_run(parent.info.run_id).info.status == "FINISHED"
+
+
+@pytest.mark.slow
+def test_a_sweep_goes_on_past_a_job_whose_server_stays_away_and_a_job_started_in_the_outage_spools_from_its_start(
+    tmp_path,
+):
+    """Job 0 loses the server mid-training and gives up 3 s after its end; job 1 starts with the server still
+    away (its run's creation kept first in its spool), the server comes back while it trains, and its run
+    arrives whole. The driver compares what finished, then exits 1 in one line naming job 0's spool."""
+    server = proxied_server(tmp_path)
+    work = tmp_path / "work"
+    work.mkdir()
+    try:
+        server.wait_healthy()
+        # One swept key: job 0's end waits 3 s for the server, job 1's up to 120 s.
+        args = ["-m", *JOB, "train.timesteps=2048", "tracking.outage_limit_s=3,120", f"tracking.uri={server.url}"]
+        proc = _start_logged(args, work)
+        first = _wait_for("job 0's run", lambda: _children(server.backend), proc=proc)[0]
+        server.stop()
+        down = time.time()
+        sweep = _wait_for("the sweep's directory", lambda: _sweep_dir(work), proc=proc)
+        note = sweep / ".tracking" / "undelivered-0.json"
+        _wait_for("job 0 to give up", note.is_file, timeout=120, proc=proc)
+        creation = _wait_for("job 1's kept creation", lambda: _kept(sweep / "1" / "tracking-spool"), proc=proc)[0]
+        assert creation["kind"] == "create" and creation["tags"]["mlflow.parentRunId"], creation
+        server.start()
+        server.wait_healthy()
+        up = time.time()
+        assert proc.wait(timeout=240) == 1, _output(work)[1][-3000:]
+        out, err = _output(work)
+        said = out + err
+        # One line when the store went away and one when it answered, across both jobs; none per retry.
+        assert said.count("does not answer") == 1 and said.count("answers again") == 1, said[-4000:]
+        assert "Retrying (" not in said and "Traceback" not in err, err[-3000:]
+        job_lines = [line for line in err.splitlines() if "did not answer" in line]
+        assert len(job_lines) == 1 and job_lines[0].startswith("uavexp-train: the tracking store"), err[-3000:]
+        last = err.strip().splitlines()[-1]
+        folder = sweep / "0" / "tracking-spool"
+        assert last.startswith("uavexp-train: 1 job of the sweep (0) kept records") and last.endswith(
+            f"uavexp-sync {folder}"
+        ), last
+        client = MlflowClient(server.url)
+        parents = [r for r in runs_of(server.backend) if r.data.tags.get(KIND) == "sweep"]
+        assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+        assert "report/report.md" in artifact_paths(client, parents[0].info.run_id)  # what finished, compared
+        children = _children(server.backend)
+        assert len(children) == 2, [(c.info.run_name, c.info.status) for c in children]
+        second = next(c for c in children if c.info.run_id != first.info.run_id)
+        # Job 1 started in the outage: created on delivery, with its own start time, and whole.
+        _complete(client, second)
+        assert second.data.tags["mlflow.parentRunId"] == parents[0].info.run_id
+        assert second.data.tags["uavexp.local_id"].startswith("local-")
+        assert down * 1000 < second.info.start_time < up * 1000
+        history = client.get_metric_history(second.info.run_id, "time/total_timesteps")
+        assert any(m.timestamp < up * 1000 for m in history), "no record of job 1 made while the server was away"
+        assert len({m.step for m in history}) == len(history), "a metric was delivered twice"
+        # Job 0 stays RUNNING until its records are delivered; the sync (uavexp-sync's) ends it as it ended.
+        assert client.get_run(first.info.run_id).info.status == "RUNNING"
+        assert tracking.sync(folder)[0] == first.info.run_id
+        _complete(client, client.get_run(first.info.run_id))
+    finally:
+        server.stop()

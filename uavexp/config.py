@@ -157,7 +157,7 @@ class TrackingConfig:
     parent_run: str | None = None
     #: The experiment's description in the MLflow UI (markdown), set when a run creates the experiment.
     description: str | None = None
-    #: Seconds a job waits out a tracking server that does not answer, its records kept on local disk.
+    #: Seconds the end of a job waits for a tracking server that does not answer (its records kept on disk).
     outage_limit_s: float = 300.0
 
     def __post_init__(self) -> None:

@@ -6,6 +6,7 @@ description: >-
   Runs of uavexp-train and uavexp-eval with the project's defaults unless their overrides say otherwise.
 run_name: null
 log_model: true
-# Seconds a job goes on while the tracking server does not answer, keeping its records on local disk
-# (delivered when the server is back; past the limit the job fails, and uavexp-sync delivers them later).
+# A job goes on while the tracking server does not answer, its records kept on local disk and delivered
+# when it is back; at its end it waits this many seconds for the server, then exits 1 (in a sweep, the next
+# jobs run) and uavexp-sync delivers them later.
 outage_limit_s: 300

@@ -14,7 +14,17 @@ from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, artifact_paths, env, proxied_server
 
 from uavexp import tracking
-from uavexp.tracking.spool import JOURNAL, Spool, TrackingUnavailable, batch_op, metrics_op, read_journal, transient
+from uavexp.tracking.runs import HANDLERS
+from uavexp.tracking.spool import (
+    JOURNAL,
+    Spool,
+    TrackingUnavailable,
+    batch_op,
+    local_id,
+    metrics_op,
+    read_journal,
+    transient,
+)
 
 
 def _history(client: MlflowClient, run_id: str, key: str) -> list[tuple[int, float]]:
@@ -87,8 +97,11 @@ def test_an_outage_longer_than_mlflows_retries_loses_and_duplicates_nothing(tmp_
             spool.submit(metrics_op({"step_metric": float(step)}, step=step))
             spool.submit({"kind": "artifact", "path": str(ckpt), "artifact_path": "checkpoints"})
         spool.submit(batch_op(tags={"after": "outage"}))
-        # MLflow's own retries (2, backoff 1 s) are spent many times over by now, and nothing was lost.
-        time.sleep(max(0.0, 15 - (time.monotonic() - t0)))
+        # Tries go on, each one giving up after MLflow's own retries (2, backoff 1 s), and nothing is lost.
+        while spool._backoff < 8:  # three tries failed (the backoff doubles on each)
+            assert time.monotonic() - t0 < 60, "the spool did not try the store again"
+            spool.flush(wait=False)
+            time.sleep(0.1)
         kept = read_journal(tmp_path / "spool")
         assert len(kept) == len(spool.pending) >= 7 and kept[0]["metrics"][0][3] == 1
         server.start()
@@ -109,7 +122,7 @@ def test_an_outage_longer_than_mlflows_retries_loses_and_duplicates_nothing(tmp_
 
 
 @pytest.mark.slow
-def test_a_server_that_stays_away_fails_in_one_line_and_sync_delivers_later(tmp_path):
+def test_a_server_that_stays_away_fails_in_one_line_and_sync_delivers_later_a_run_never_created_too(tmp_path):
     server = proxied_server(tmp_path)
     try:
         server.wait_healthy()
@@ -127,19 +140,134 @@ def test_a_server_that_stays_away_fails_in_one_line_and_sync_delivers_later(tmp_
         assert [op["kind"] for op in read_journal(tmp_path / "spool")] == ["batch", "terminate"]
         meta = json.loads((tmp_path / "spool" / "spool.json").read_text())
         assert meta == {"run_id": run_id, "tracking_uri": server.url}
+        # A run that starts while the store is away: its creation is kept first, under a placeholder id.
+        started = time.time()
+        job = tracking.start_run(
+            client,
+            "away",
+            "never-created",
+            "train",
+            params={"seed": 3},
+            texts={"config.yaml": "seed: 3\n"},
+            parent=run_id,
+            activate=True,
+            spool_dir=tmp_path / "job-spool",
+            outage_limit_s=1,
+        )
+        assert tracking.is_local(job.run_id) and tracking.active_run_id() == job.run_id
+        tracking.log_metrics({"loss": 0.5}, step=7)
+        tracking.log_completion({0: 1.0})
+        with pytest.raises(TrackingUnavailable):
+            tracking.end_run("FINISHED")
+        kept = read_journal(tmp_path / "job-spool")
+        assert kept[0]["kind"] == "create" and kept[-1] == {"kind": "terminate", "status": "FINISHED"}
+        assert json.loads((tmp_path / "job-spool" / "spool.json").read_text())["run_id"] == job.run_id
         server.start()
         server.wait_healthy()
-        proc = subprocess.run(
-            [str(BIN / "uavexp-sync"), str(tmp_path / "spool")], env=env(), capture_output=True, text=True
-        )
+        up = time.time()
+        folders = [str(tmp_path / "spool"), str(tmp_path / "job-spool")]
+        proc = subprocess.run([str(BIN / "uavexp-sync"), *folders], env=env(), capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
-        assert "2 kept records delivered" in proc.stdout
+        lines = [line for line in proc.stdout.splitlines() if line.startswith("run ")]  # less MLflow's own
+        assert len(lines) == 2 and lines[0] == f"run {run_id}: 2 kept records delivered", proc.stdout
         run = client.get_run(run_id)
         assert run.info.status == "FAILED" and _history(client, run_id, "m") == [(1, 1.0)]
-        again = subprocess.run([str(BIN / "uavexp-sync"), str(tmp_path / "spool")], env=env(), capture_output=True)
+        # The run created on delivery: the store's id, everything the job logged, its own start time.
+        created = lines[1].split()[1].rstrip(":")
+        assert not tracking.is_local(created) and lines[1].endswith(f"{len(kept)} kept records delivered")
+        record = client.get_run(created)
+        assert record.info.status == "FINISHED" and record.info.run_name == "never-created"
+        assert started * 1000 <= record.info.start_time < up * 1000
+        assert record.data.params["seed"] == "3" and record.data.tags["mlflow.parentRunId"] == run_id
+        assert record.data.tags["uavexp.local_id"] == job.run_id and record.data.tags["uavexp.kind"] == "train"
+        assert _history(client, created, "loss") == [(7, 0.5)] and record.data.metrics["completion_0"] == 1.0
+        assert artifact_paths(client, created) == {"config.yaml"}
+        assert len(client.search_runs([record.info.experiment_id])) == 2  # created once
+        again = subprocess.run([str(BIN / "uavexp-sync"), folders[1]], env=env(), capture_output=True)
         assert again.returncode == 2 and b"not a run's kept records" in again.stderr  # delivered: gone
     finally:
+        tracking.abandon_run("FAILED")  # nothing active left for the next test, whatever failed above
         server.stop()
+
+
+def test_a_kept_creation_that_may_have_arrived_is_not_made_twice(tmp_path):
+    """The job's process ended after the store created its run but before its journal said so: the sync finds
+    the run by its placeholder id rather than creating another."""
+    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    placeholder = local_id()
+    create = {"kind": "create", "experiment": "e", "run_name": "r", "tags": {"t": "x"}, "start_time": 1_000}
+    spool = Spool(client, placeholder, tmp_path / "spool", limit_s=5, handlers=HANDLERS)
+    spool.pending = [dict(create), metrics_op({"m": 2.0}, step=4)]
+    spool.keep()
+    first = HANDLERS["create"](client, placeholder, dict(create))  # it arrived; the journal was not rewritten
+    assert tracking.sync(tmp_path / "spool") == (first, 2)
+    exp_id = client.get_experiment_by_name("e").experiment_id
+    runs = client.search_runs([exp_id])
+    assert [r.info.run_id for r in runs] == [first] and runs[0].data.metrics == {"m": 2.0}
+    assert runs[0].info.start_time == 1_000 and runs[0].data.tags["t"] == "x"
+
+
+class _Flaky:
+    """A store that refuses connections until ``up``; what it received in ``got``."""
+
+    def __init__(self, uri: str) -> None:
+        self.tracking_uri, self.up, self.got = uri, False, []
+
+    def log_batch(self, run_id, metrics=(), params=(), tags=()):
+        if not self.up:
+            raise ConnectionError("[Errno 111] Connection refused")
+        self.got += [(run_id, m.key) for m in metrics]
+
+
+def test_one_warning_per_outage_across_the_spools_of_a_process_and_of_a_sweep(tmp_path, caplog, monkeypatch):
+    from uavexp.tracking import outage
+
+    caplog.set_level(logging.WARNING)
+    now = [0.0]
+    store = _Flaky("http://127.0.0.1:1/flaky")
+    processes = [{}, {}]  # what each of two processes knows of the store (outage._AWAY)
+
+    def spool(name: str, notes: Path | None = None) -> Spool:
+        return Spool(store, name, tmp_path / name, limit_s=5, clock=lambda: now[0], notes=notes)
+
+    def said(word: str) -> int:
+        return sum(word in r.getMessage() for r in caplog.records)
+
+    # Two spools of one process (a sweep's jobs under the basic launcher): one warning each way.
+    monkeypatch.setattr(outage, "_AWAY", processes[0])
+    a, b = spool("a"), spool("b")
+    a.submit(metrics_op({"x": 1.0}))
+    b.submit(metrics_op({"x": 1.0}))
+    assert said("does not answer") == 1 and a.pending and b.pending
+    store.up, now[0] = True, 100.0
+    b.flush(wait=False)
+    a.flush(wait=False)
+    assert said("answers again") == 1 and not a.pending and not b.pending
+    # Spools of two processes sharing the sweep's notes (joblib, Ray, submitit): the same, between them.
+    store.up, notes = False, tmp_path / "sweep" / ".tracking"
+    c = spool("c", notes)
+    c.submit(metrics_op({"y": 1.0}))
+    monkeypatch.setattr(outage, "_AWAY", processes[1])
+    d = spool("d", notes)
+    d.submit(metrics_op({"y": 1.0}))
+    assert said("does not answer") == 2
+    store.up, now[0] = True, 200.0
+    d.flush(wait=False)
+    monkeypatch.setattr(outage, "_AWAY", processes[0])
+    c.flush(wait=False)
+    assert said("answers again") == 2 and not c.pending and not d.pending
+    # A job that gave up in the outage, and one that starts in a new process once the store is back: it says so.
+    store.up = False
+    monkeypatch.setattr(outage, "_AWAY", processes[1])
+    spool("f", notes).submit(metrics_op({"z": 1.0}))
+    assert said("does not answer") == 3
+    store.up = True
+    monkeypatch.setattr(outage, "_AWAY", {})
+    g = spool("g", notes)
+    g.submit(metrics_op({"w": 1.0}))
+    g.submit(metrics_op({"w": 2.0}))
+    assert said("answers again") == 3 and said("does not answer") == 3
+    assert [key for _, key in store.got] == ["x", "x", "y", "y", "w", "w"]
 
 
 @pytest.mark.parametrize("bad", ["-1", "0", "abc", "true"])
@@ -149,3 +277,20 @@ def test_the_outage_limit_is_a_checked_key(bad):
     with pytest.raises(ValueError, match=r"tracking\.outage_limit_s"):
         compose_typed([f"tracking.outage_limit_s={bad}"])
     assert compose_typed([]).tracking.outage_limit_s == 300
+
+
+def test_a_refused_creation_leaves_no_active_run(tmp_path, monkeypatch):
+    """A store that answers and refuses the run (a read-only account): the error is the caller's, and no run is
+    left active to end (an end would be sent for a run that does not exist)."""
+    from uavexp.tracking import runs
+
+    def refuse(*args):
+        raise ValueError("invalid tracking.uri=...: user 'reader' lacks the permission to write runs")
+
+    monkeypatch.setattr(runs, "_experiment_of_new_run", refuse)
+    monkeypatch.setattr(runs, "provenance_tags", dict)  # its git call: a process, which the fast tier has none of
+    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    with pytest.raises(ValueError, match="lacks the permission"):
+        tracking.start_run(client, "e", "r", "train", activate=True, spool_dir=tmp_path / "spool")
+    assert tracking.active_run_id() is None and tracking.end_run("FAILED") is None
+    assert read_journal(tmp_path / "spool") == []  # nothing kept for a later sync either

@@ -42,7 +42,7 @@ from uavexp.cli.compose import (
     split_argv,
 )
 from uavexp.cli.jobs import JobResult, UserError, guarded, run_eval_job, run_train_job
-from uavexp.cli.sweep import SweepCallback
+from uavexp.cli.sweep import SweepCallback, undelivered_line
 
 __all__ = [
     "CONFIG_MODULE",
@@ -108,6 +108,10 @@ def _entry(prog: str, job: Callable[[DictConfig], JobResult]) -> Callable[[], No
         # The objects made so far are left out of the cyclic garbage collection that Python runs at exit (over
         # everything torch, MLflow and Hydra made); atexit handlers and file closing run as before.
         gc.freeze()
+        line = undelivered_line(prog)  # a sweep whose jobs went on through an outage: found by its callback
+        if line is not None:
+            print(line, file=sys.stderr)
+            sys.exit(1)
 
     main.__doc__ = f"The ``{prog}`` command."
     return main
@@ -130,6 +134,7 @@ def sync_main(argv: Sequence[str] | None = None) -> None:
     Example:
         uavexp-sync outputs/2026-12-17/10-00-00-cli/tracking-spool
         uavexp-sync DIR --tracking-uri http://127.0.0.1:5000 --wait 120
+        uavexp-sync DIR1 DIR2                 # the folders of a sweep's jobs, as its last line names them
     """
     import argparse
 
@@ -138,12 +143,15 @@ def sync_main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="uavexp-sync", description="Deliver the records a job kept while its tracking server was away."
     )
-    parser.add_argument("folder", help="a job's tracking-spool folder (its failure message names it)")
+    parser.add_argument(
+        "folder", nargs="+", help="a job's tracking-spool folder, or several (the failure message names them)"
+    )
     parser.add_argument("--tracking-uri", default=None, help="the store to deliver to (default: the run's own)")
     parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the store to answer")
     args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
-    try:
-        run_id, n = tracking.sync(args.folder, args.tracking_uri, args.wait)
-    except (ValueError, tracking.TrackingUnavailable) as e:
-        die("uavexp-sync", one_line(e))
-    print(f"run {run_id}: {n} kept records delivered")
+    for folder in args.folder:  # in order; the first that cannot be delivered ends the command
+        try:
+            run_id, n = tracking.sync(folder, args.tracking_uri, args.wait)
+        except (ValueError, tracking.TrackingUnavailable) as e:
+            die("uavexp-sync", one_line(e))
+        print(f"run {run_id}: {n} kept records delivered")

@@ -4,13 +4,17 @@ A job reads its Hydra context (output directory, chosen groups, overrides, wheth
 and how many run beside it), starts its tagged run (:func:`uavexp.tracking.start_run`), and hands the typed
 config to the plain-Python layers: :func:`uavexp.train.train` or :func:`uavexp.protocol.evaluate_and_log`.
 :func:`guarded` turns what a job raises into the command's exit: user errors in one line (status 2),
-interruption as the run KILLED with its checkpoint kept (status 130).
+interruption as the run KILLED with its checkpoint kept (status 130), a store away past
+``tracking.outage_limit_s`` in one line naming the run's spool (status 1; in a sweep, the sweep goes on to its
+next jobs and its driver exits 1 at the end, :mod:`uavexp.cli.sweep`).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import json
+import math
 import os
 import sys
 import tempfile
@@ -121,10 +125,32 @@ def spool_dir(out_dir: str | Path) -> Path:
     return Path(out_dir) / "tracking-spool"
 
 
-def job_connect(cfg: ExperimentConfig) -> Client:
-    """The job's store. A sweep's job waits up to ``tracking.outage_limit_s`` for a server that does not
-    answer (the sweep's driver reached it); a single job fails at once on a URI that answers nothing."""
-    return tracking.connect(cfg.tracking.uri, wait_s=cfg.tracking.outage_limit_s if sweep_parent() else 0.0)
+def sweep_state(sweep_dir: str | Path) -> Path:
+    """What a sweep's jobs leave for each other and for its driver, in any process (basic, joblib, Ray,
+    submitit): ``.tracking/`` in the sweep's directory, with the note of a store's outage (one warning for all
+    the jobs) and a file per job whose records the store did not receive."""
+    return Path(sweep_dir).absolute() / ".tracking"
+
+
+def _sweep_state() -> Path | None:
+    """This job's sweep's :func:`sweep_state` (None outside a sweep)."""
+    return sweep_state(HydraConfig.get().sweep.dir) if HydraConfig.initialized() and _multirun() else None
+
+
+def job_connect(cfg: ExperimentConfig, reads: bool = False) -> Client:
+    """The job's store, and the rule for a tracking server that does not answer when the job starts.
+
+    A sweep's job is in an outage (its driver opened the sweep's parent run on this store, so it answered
+    before): it starts at once, its run's creation and all its records kept in its spool until the store
+    answers. A job that must read the store to start (``reads``: ``resume=``, ``run=``) waits for it up to
+    ``tracking.outage_limit_s`` instead. A single job fails at once on a URI that answers nothing (a wrong
+    URI, not an outage).
+    """
+    if sweep_parent() is None:
+        return tracking.connect(cfg.tracking.uri)
+    if reads:
+        return tracking.connect(cfg.tracking.uri, wait_s=cfg.tracking.outage_limit_s)
+    return tracking.connect_away(cfg.tracking.uri)
 
 
 def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, name: str) -> str:
@@ -150,25 +176,33 @@ def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind:
         description=cfg.tracking.description,
         spool_dir=spool_dir(hc.runtime.output_dir),
         outage_limit_s=cfg.tracking.outage_limit_s,
+        notes=_sweep_state(),
     )
-    return run.run_id
+    return run.run_id  # a placeholder while the store has not created it: end_run gives the store's
 
 
 def guarded(prog: str, body: Callable[[], Any]) -> Any:
-    """Run ``body``: user errors in one line (exit 2), interruption marks the run KILLED (exit 130)."""
+    """Run ``body``: user errors in one line (exit 2), interruption marks the run KILLED (exit 130), a store
+    away past the limit in one line naming the run's spool (exit 1; in a sweep, NaN: the sweep goes on)."""
     try:
         return body()
     except tracking.TrackingUnavailable as e:
         # The store is away: the run's end waits in its spool with the rest, for uavexp-sync.
         run_id = tracking.abandon_run("FAILED")
-        then = f"; then continue it with: uavexp-train resume={run_id}" if prog == "uavexp-train" and run_id else ""
+        then = ""
+        if prog == "uavexp-train" and run_id and not tracking.is_local(run_id):
+            then = f"; then continue it with: uavexp-train resume={run_id}"
         print(f"{prog}: {e}{then}", file=sys.stderr)
-        sys.exit(1)
+        state = _sweep_state()
+        if state is None:
+            sys.exit(1)
+        _note_undelivered(state, e)  # a SystemExit would end the sweep: its driver exits 1 at its end instead
+        return math.nan
     except (UserError, ValueError) as e:
-        tracking.end_run("FAILED")
+        _end(prog, "FAILED")
         die(prog, one_line(e))
     except KeyboardInterrupt:
-        run_id = tracking.end_run("KILLED")
+        run_id = _end(prog, "KILLED")
         if run_id is not None:
             print(
                 f"{prog}: interrupted; run {run_id} marked KILLED, checkpoint kept; "
@@ -177,8 +211,28 @@ def guarded(prog: str, body: Callable[[], Any]) -> Any:
             )
         sys.exit(130)
     except BaseException:
-        tracking.end_run("FAILED")
+        _end(prog, "FAILED")
         raise
+
+
+def _end(prog: str, status: str) -> str | None:
+    """End the active run with ``status``; if the store stays away, its end is kept in the spool (one line)."""
+    try:
+        return tracking.end_run(status)
+    except tracking.TrackingUnavailable as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return None
+
+
+#: The file a sweep's job leaves in :func:`sweep_state` when the store did not receive its records.
+UNDELIVERED = "undelivered-{job}.json"
+
+
+def _note_undelivered(state: Path, error: tracking.TrackingUnavailable) -> None:
+    job = HydraConfig.get().job.num
+    state.mkdir(parents=True, exist_ok=True)
+    record = {"job": job, "folder": str(error.directory), "uri": error.uri, "seconds": error.seconds}
+    (state / UNDELIVERED.format(job=job)).write_text(json.dumps(record) + "\n")
 
 
 def _stored_config(client: Client, run_id: str, key: str) -> ExperimentConfig:
@@ -230,7 +284,7 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
     from uavexp.train import train
 
     cfg = with_job_threads(to_typed(dcfg))
-    client = job_connect(cfg)
+    client = job_connect(cfg, reads=bool(cfg.resume))
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     if cfg.resume and cfg.resume == sweep_parent():  # -m ... resume=<the sweep's parent>: this job's own run
         previous = _previous_job_run(client, cfg)
@@ -261,7 +315,7 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
     else:
         run_id = start_job_run(client, cfg, dcfg, "train", run_name(cfg))
     _, summary = train(cfg, out_dir, client, resume=cfg.resume, parallel_jobs=parallel_jobs())
-    tracking.end_run("FINISHED")
+    run_id = tracking.end_run("FINISHED") or run_id
     return JobResult(run_id, client.tracking_uri, out_dir, summary, tracking.get_run(client, run_id).experiment_id)
 
 
@@ -319,7 +373,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     model_path: str | None = cfg.model
     algo = cfg.algo.name
     if cfg.policy is None and cfg.model is None and cfg.run is not None:
-        client = job_connect(cfg)
+        client = job_connect(cfg, reads=True)
         try:
             tracking.get_run(client, cfg.run)
             model_path = str(tracking.download(client, cfg.run, "model/model.zip", tmp.name))
@@ -355,7 +409,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     finally:
         ahead.close()
     protocol.log(result)
-    tracking.end_run("FINISHED")
+    run_id = tracking.end_run("FINISHED") or run_id
     tmp.cleanup()
     return JobResult(
         run_id, client.tracking_uri, out_dir, result.summary, tracking.get_run(client, run_id).experiment_id

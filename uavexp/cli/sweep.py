@@ -3,12 +3,18 @@
 ``conf/config.yaml`` installs :class:`SweepCallback` as ``hydra.callbacks.uavexp_sweep``. The parent's id
 travels in each job's config as ``hydra.job.env_set``, which Hydra applies in the job's own process: on this
 machine (basic, joblib), a Ray worker or a SLURM node alike.
+
+A job whose store stays away past ``tracking.outage_limit_s`` leaves a file in the sweep's ``.tracking/``
+(:func:`uavexp.cli.jobs.sweep_state`) and the sweep goes on; at its end the driver compares what finished,
+then (:func:`undelivered_line`, acted on by the command: Hydra turns a callback's exit into a warning) exits 1
+with one line naming those jobs' spool folders.
 """
 
 from __future__ import annotations
 
 import json
 import re
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -29,13 +35,18 @@ class SweepCallback(Callback):
 
     def __init__(self) -> None:
         self.parent: tracking.Run | None = None
+        self.state: Path | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """Open the sweep's parent run; if it cannot be opened, the command ends here, before any job, in one
         line with exit status 2 (Hydra turns a callback's exception into a warning and launches the jobs
         anyway, which would leave a sweep without its parent: no comparison, no ``resume=``)."""
         from uavexp.cli.compose import die, one_line
+        from uavexp.cli.jobs import sweep_state
 
+        _Ended.undelivered = []
+        self.state = sweep_state(str(config.hydra.sweep.dir))
+        shutil.rmtree(self.state, ignore_errors=True)  # a sweep directory given again: this sweep's notes only
         try:
             self._open_parent(config)
         except Exception as e:
@@ -68,15 +79,26 @@ class SweepCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if self.parent is None:
             return
+        from uavexp.cli.compose import one_line
+
         cfg = to_typed(config)
         try:
-            # A server away at the sweep's end is waited for, as its jobs wait (tracking.outage_limit_s).
-            tracking.connect(cfg.tracking.uri, wait_s=cfg.tracking.outage_limit_s)
+            # A server away at the sweep's end is waited for, as a job's end waits (tracking.outage_limit_s).
+            tracking.wait_for_store(cfg.tracking.uri, cfg.tracking.outage_limit_s, notes=self.state)
             self._compare(cfg)
         except Exception as e:  # the jobs are done and tracked: a failed comparison does not fail the sweep
             print(f"note: sweep run {self.parent.run_id}: no comparison ({type(e).__name__}: {e})", file=sys.stderr)
         finally:
-            self.parent.end("FINISHED")
+            try:
+                self.parent.end("FINISHED")
+            except Exception as e:  # the store away: the next start on it finds the driver gone, marks it FAILED
+                why = one_line(e)[:200]
+                print(
+                    f"note: sweep run {self.parent.run_id} not ended ({why}); the next start on the store marks it "
+                    "FAILED (its driver gone)",
+                    file=sys.stderr,
+                )
+            _Ended.undelivered = _undelivered(self.state) if self.state is not None else []
 
     def _compare(self, cfg: ExperimentConfig) -> None:
         """The comparison of the finished jobs (``uavexp-report``'s table, grouped by overrides less the seed):
@@ -103,6 +125,40 @@ class SweepCallback(Callback):
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         pass
+
+
+class _Ended:
+    """What the last sweep of this process left for its command (:func:`undelivered_line`)."""
+
+    undelivered: list[dict[str, Any]] = []
+
+
+def _undelivered(state: Path) -> list[dict[str, Any]]:
+    """The records the sweep's jobs left in ``state`` when the store did not receive theirs, by job."""
+    from uavexp.cli.jobs import UNDELIVERED
+
+    found = []
+    for path in state.glob(UNDELIVERED.format(job="*")):
+        try:
+            found.append(json.loads(path.read_text()))
+        except (OSError, ValueError):
+            continue
+    return sorted(found, key=lambda r: int(r.get("job", 0)))
+
+
+def undelivered_line(prog: str) -> str | None:
+    """The one line a sweep's command ends with (exit 1) when jobs kept records the store did not receive;
+    None when it received everything."""
+    jobs = _Ended.undelivered
+    if not jobs:
+        return None
+    folders = " ".join(str(j["folder"]) for j in jobs)
+    numbers = ", ".join(str(j["job"]) for j in jobs)
+    return (
+        f"{prog}: {len(jobs)} job{'s' if len(jobs) > 1 else ''} of the sweep ({numbers}) kept records the tracking "
+        f"store {jobs[0]['uri']} did not receive, in {folders}; deliver them when it is back with: "
+        f"uavexp-sync {folders}"
+    )
 
 
 def _resumed_parent(client: tracking.Client, run_id: str, experiment: str, overrides: list[str]) -> tracking.Run:

@@ -6,6 +6,8 @@
   artifacts back.
 - :mod:`~uavexp.tracking.provenance`: versions, machine, commit, host and pid of a run; config flattening.
 - :mod:`~uavexp.tracking.dead`: runs left RUNNING by a dead process become FAILED.
+- :mod:`~uavexp.tracking.spool`, :mod:`~uavexp.tracking.outage`: a job's records kept on local disk while the
+  store is away, and the outage said once.
 - :mod:`~uavexp.tracking.sb3`: SB3's logger into the active run.
 
 Every other module records through these functions and never imports MLflow. MLflow itself is imported when a
@@ -26,6 +28,7 @@ from uavexp.tracking.runs import (
     RunRecord,
     abandon_run,
     active_run_id,
+    connect_away,
     download,
     end_run,
     get_run,
@@ -42,8 +45,9 @@ from uavexp.tracking.runs import (
     set_tags,
     start_run,
     sync,
+    wait_for_store,
 )
-from uavexp.tracking.spool import TrackingUnavailable
+from uavexp.tracking.spool import TrackingUnavailable, is_local
 from uavexp.tracking.store import (
     NOTE_TAG,
     PARENT_ENV,
@@ -73,6 +77,7 @@ __all__ = [
     "check_uri",
     "completion_metric",
     "connect",
+    "connect_away",
     "dashboard_url",
     "default_uri",
     "download",
@@ -81,6 +86,7 @@ __all__ = [
     "flatten",
     "get_run",
     "git_commit",
+    "is_local",
     "log_artifact",
     "log_completion",
     "log_figure",
@@ -101,5 +107,6 @@ __all__ = [
     "start_run",
     "sync",
     "versions",
+    "wait_for_store",
     "warm_up",
 ]

@@ -22,21 +22,35 @@ Example:
 
 from __future__ import annotations
 
+import logging
+import os
 import sys
 import tempfile
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavexp.tracking.dead import mark_dead_runs_failed
+from uavexp.tracking.outage import known_away, outage_began, outage_ended, transient
 from uavexp.tracking.provenance import process_tags, provenance_tags
-from uavexp.tracking.spool import DEFAULT_LIMIT_S, Spool, batch_op, metrics_op, read_meta
+from uavexp.tracking.spool import (
+    DEFAULT_LIMIT_S,
+    LOCAL_ID_TAG,
+    Spool,
+    batch_op,
+    local_id,
+    metrics_op,
+    read_meta,
+)
 from uavexp.tracking.store import NOTE_TAG, completion_metric, experiment_id, show_completion
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
     from mlflow.tracking import MlflowClient
+
+log = logging.getLogger(__name__)
 
 #: MLflow accepts at most this many params in one call.
 _PARAMS_PER_CALL = 100
@@ -96,10 +110,15 @@ def start_run(
     description: str | None = None,
     spool_dir: Path | None = None,
     outage_limit_s: float | None = None,
+    notes: Path | None = None,
 ) -> Run:
     """Create a run in ``experiment`` (created if missing) with the framework's tags, params and text artifacts.
 
     Runs of this experiment left RUNNING by a dead process are marked FAILED first, each with a note on stderr.
+
+    An active run (``activate``) starts whether or not the store answers: its creation is the first record of
+    its spool, and until the store has it the run's id is a placeholder (:func:`~uavexp.tracking.spool.local_id`;
+    :func:`end_run` gives the store's).
 
     :param kind: the ``uavexp.kind`` tag: ``train``, ``eval``, ``sweep``, ``tune``, ``trial``.
     :param tags: more tags (they win over the framework's).
@@ -108,29 +127,31 @@ def start_run(
     :param parent: the parent run's id (a sweep's jobs, a study's trials).
     :param activate: make it this process's active run, which the ``log_*`` functions write to, through a
         :class:`~uavexp.tracking.spool.Spool` in ``spool_dir`` (a temporary folder if None) that keeps what
-        the store cannot receive for up to ``outage_limit_s`` seconds (5 minutes if None).
+        the store cannot receive; the end of the run waits for it up to ``outage_limit_s`` seconds (5 minutes if
+        None).
     :param description: the experiment's description, when this run creates it.
+    :param notes: a folder shared with other processes' runs (a sweep's), so that they warn once per outage.
     """
-    exp_id = experiment_id(client, experiment, description)
-    for run_id in mark_dead_runs_failed(client, exp_id):
-        print(
-            f"note: run {run_id} was RUNNING but its process is gone; marked FAILED "
-            f"(continue it with: uavexp-train resume={run_id})",
-            file=sys.stderr,
-        )
     all_tags = {**provenance_tags(), **process_tags(), "uavexp.kind": kind, "uavexp.study": experiment}
     if parent:
         all_tags["mlflow.parentRunId"] = parent
         all_tags["uavexp.sweep_parent"] = parent
     all_tags.update(tags or {})
-    run_id = client.create_run(exp_id, run_name=name, tags=all_tags).info.run_id
-    run = Run(client, run_id)
-    if activate:  # what follows goes through the run's spool, as everything the job logs later
-        _activate(client, run_id, exp_id, spool_dir, outage_limit_s)
+    if activate:  # the creation, and what follows, go through the run's spool, as everything the job logs later
+        spool = _activate(client, local_id(), spool_dir, outage_limit_s, notes)
+        create = {"experiment": experiment, "description": description, "run_name": name, "tags": all_tags}
+        try:
+            spool.submit({"kind": "create", **create, "start_time": int(time.time() * 1000)})
+        except BaseException:  # refused (not kept for later): no run, none active
+            _Active.spool = None
+            raise
         log_params(params or {})
         for path, text in (texts or {}).items():
             log_text(text, path)
-        return run
+        return Run(client, spool.run_id)
+    exp_id = _experiment_of_new_run(client, experiment, description)
+    run_id = client.create_run(exp_id, run_name=name, tags=all_tags).info.run_id
+    run = Run(client, run_id)
     for chunk in _param_chunks(params or {}):
         client.log_batch(run_id, params=[_param(k, str(v)) for k, v in chunk.items()])
     for path, text in (texts or {}).items():
@@ -138,19 +159,33 @@ def start_run(
     return run
 
 
+def _experiment_of_new_run(client: MlflowClient, experiment: str, description: str | None) -> str:
+    """The id of ``experiment`` (created if missing), its runs left RUNNING by a dead process marked FAILED."""
+    exp_id = experiment_id(client, experiment, description)
+    for run_id in mark_dead_runs_failed(client, exp_id):
+        print(
+            f"note: run {run_id} was RUNNING but its process is gone; marked FAILED "
+            f"(continue it with: uavexp-train resume={run_id})",
+            file=sys.stderr,
+        )
+    return exp_id
+
+
 class _Active:
-    """This process's active run: its spool (every record goes through it) and experiment."""
+    """This process's active run: its spool (every record goes through it)."""
 
     spool: Spool | None = None
-    experiment_id: str = ""
 
 
-def _activate(client: MlflowClient, run_id: str, exp_id: str, spool_dir: Path | None, limit_s: float | None) -> None:
+def _activate(
+    client: MlflowClient, run_id: str, spool_dir: Path | None, limit_s: float | None, notes: Path | None = None
+) -> Spool:
     if _Active.spool is not None:
         raise RuntimeError(f"run {_Active.spool.run_id} is active in this process; end it first")
     directory = Path(spool_dir) if spool_dir is not None else Path(tempfile.mkdtemp(prefix="uavexp-spool-"))
-    _Active.spool = Spool(client, run_id, directory, DEFAULT_LIMIT_S if limit_s is None else limit_s, handlers=HANDLERS)
-    _Active.experiment_id = exp_id
+    limit = DEFAULT_LIMIT_S if limit_s is None else limit_s
+    _Active.spool = Spool(client, run_id, directory, limit, handlers=HANDLERS, notes=notes)
+    return _Active.spool
 
 
 def _spool() -> Spool:
@@ -159,8 +194,23 @@ def _spool() -> Spool:
     return _Active.spool
 
 
+def _deliver_create(client: MlflowClient, placeholder: str, op: dict[str, Any]) -> str:
+    """Create the run of a ``create`` operation (its placeholder id as the tag ``uavexp.local_id``); its id. A
+    creation that may have arrived already is looked up by that tag rather than made twice."""
+    exp_id = _experiment_of_new_run(client, op["experiment"], op.get("description"))
+    if op.get("uncertain"):
+        query = f"tags.`{LOCAL_ID_TAG}` = '{placeholder}'"
+        found = client.search_runs([exp_id], filter_string=query, max_results=1)
+        if found:
+            return str(found[0].info.run_id)
+    tags = {**op["tags"], LOCAL_ID_TAG: placeholder}
+    run = client.create_run(exp_id, start_time=op.get("start_time"), tags=tags, run_name=op["run_name"])
+    return str(run.info.run_id)
+
+
 def _deliver_view(client: MlflowClient, run_id: str, op: dict[str, Any]) -> None:
-    show_completion(client, op["experiment_id"], tuple(op["counts"]))
+    exp_id = op.get("experiment_id") or client.get_run(run_id).info.experiment_id
+    show_completion(client, exp_id, tuple(op["counts"]))
 
 
 def _deliver_model(client: MlflowClient, run_id: str, op: dict[str, Any]) -> None:
@@ -170,7 +220,7 @@ def _deliver_model(client: MlflowClient, run_id: str, op: dict[str, Any]) -> Non
 
 
 #: How the spool delivers the operations of this package that are not plain MLflow calls.
-HANDLERS = {"view": _deliver_view, "model": _deliver_model}
+HANDLERS = {"create": _deliver_create, "view": _deliver_view, "model": _deliver_model}
 
 
 def _param(key: str, value: str) -> Any:
@@ -189,7 +239,7 @@ def resume_run(
     """Make an existing run the active one again (to continue it: RUNNING), with this process's tags and ``tags``."""
     client.update_run(run_id, status="RUNNING")
     client.log_batch(run_id, tags=[_tag(k, v) for k, v in {**process_tags(), **tags}.items()])
-    _activate(client, run_id, client.get_run(run_id).info.experiment_id, spool_dir, outage_limit_s)
+    _activate(client, run_id, spool_dir, outage_limit_s)
     return Run(client, run_id)
 
 
@@ -211,7 +261,8 @@ def active_run_id() -> str | None:
 
 
 def end_run(status: str = "FINISHED") -> str | None:
-    """End the active run, if there is one, with ``status``, once the store has received all of it; its id.
+    """End the active run, if there is one, with ``status``, once the store has received all of it; its id (the
+    store's, for a run whose creation was kept in its spool).
 
     TrackingUnavailable if the store stays away past the limit: the run's records, its end included, stay in
     the spool's folder (``uavexp-sync`` delivers them), and the run is no longer active here.
@@ -229,7 +280,8 @@ def end_run(status: str = "FINISHED") -> str | None:
 
 def abandon_run(status: str) -> str | None:
     """End the active run without waiting for the store (it is away): ``status`` is kept in the spool's folder
-    after what it has not received, for ``uavexp-sync``; the run's id."""
+    after what it has not received, for ``uavexp-sync``; the run's id (a placeholder if the store has not
+    created it yet)."""
     spool = _Active.spool
     if spool is None:
         return None
@@ -266,7 +318,7 @@ def log_completion(completion: dict[int, float]) -> None:
     experiment's runs table shows, adding any new count to the table's view."""
     spool = _spool()
     spool.submit(metrics_op({completion_metric(n): rate for n, rate in completion.items()}))
-    spool.submit({"kind": "view", "experiment_id": _Active.experiment_id, "counts": sorted(completion)})
+    spool.submit({"kind": "view", "counts": sorted(completion)})  # the run's experiment, once it has one
 
 
 def set_note(markdown: str) -> None:
@@ -301,8 +353,9 @@ def _log_written(kind: str, artifact_file: str, write: Any) -> None:
 
 def sync(directory: str | Path, uri: str | None = None, limit_s: float = 60.0) -> tuple[str, int]:
     """Deliver what spool folder ``directory`` kept (``uavexp-sync``) to its run's store, or to ``uri``; returns
-    the run id and the number of operations delivered. TrackingUnavailable if the store does not answer
-    within ``limit_s``; ValueError if ``directory`` is no spool folder."""
+    the run id (the store's, the run created first if the job could not create it) and the number of
+    operations delivered. TrackingUnavailable if the store does not answer within ``limit_s``; ValueError if
+    ``directory`` is no spool folder."""
     from uavexp.tracking.store import connect
 
     meta = read_meta(Path(directory))
@@ -310,7 +363,56 @@ def sync(directory: str | Path, uri: str | None = None, limit_s: float = 60.0) -
     spool = Spool(client, meta["run_id"], Path(directory), limit_s, handlers=HANDLERS)
     n = len(spool.pending)
     spool.close()
-    return meta["run_id"], n
+    return spool.run_id, n
+
+
+def connect_away(uri: str | None) -> MlflowClient:
+    """The store at ``uri`` (:func:`~uavexp.tracking.store.connect`), or, if it is a server that does not answer,
+    a client of it all the same, for a caller that knows it answered before (a sweep's job: its driver opened
+    the sweep's parent run there) and keeps its records in a spool meanwhile. ValueError as ``connect``'s for
+    any other problem with the store."""
+    import mlflow
+    from mlflow.tracking import MlflowClient
+
+    from uavexp.tracking.store import HTTP_RETRIES, check_uri, connect
+
+    uri = check_uri(uri)
+    try:
+        return connect(uri)
+    except ValueError as e:
+        if not uri.startswith(("http://", "https://")) or not (NO_ANSWER in str(e) or transient(e)):
+            raise
+    for key, value in HTTP_RETRIES.items():  # as connect sets them
+        os.environ.setdefault(key, value)
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    client = MlflowClient(uri)  # touches nothing: the first call is its spool's
+    mlflow.set_tracking_uri(uri)
+    return client
+
+
+#: What :func:`~uavexp.tracking.store.connect` says of a server that does not answer.
+NO_ANSWER = "no MLflow server answers"
+
+
+def wait_for_store(uri: str | None, limit_s: float, notes: Path | None = None) -> MlflowClient:
+    """The store at ``uri``, a server that does not answer waited for up to ``limit_s`` (a sweep's driver at its
+    end): one warning when it does not answer and one when it answers again, unless a spool of this process or
+    of those sharing the folder ``notes`` (the sweep's jobs) has said so. ValueError as
+    :func:`~uavexp.tracking.store.connect`'s."""
+    from uavexp.tracking.store import check_uri, connect
+
+    uri = check_uri(uri)
+    try:
+        client = connect(uri)
+    except ValueError as e:
+        if NO_ANSWER not in str(e):
+            raise
+        if outage_began(uri, notes):
+            log.warning("the tracking store %s does not answer; waiting up to %.0f s for it", uri, limit_s)
+        client = connect(uri, wait_s=limit_s)
+    if known_away(uri, notes) and (away := outage_ended(uri, notes)) is not None:
+        log.warning("the tracking store %s answers again after %.0f s", uri, away)
+    return client
 
 
 def log_policy_model(model_zip: str | Path, observations: Any) -> None:

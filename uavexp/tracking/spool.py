@@ -6,14 +6,25 @@ submitted to the run's :class:`Spool`. While the store answers, an operation is 
 call would be. When a call fails because the store is unreachable (connection refused or reset, a timeout, a
 502/503/504, a locked SQLite file), the operation and every later one are kept, in order, in the spool's
 folder (``pending.jsonl``, the files they log copied beside it), and the job goes on; each later submission
-retries the oldest one, with a backoff from 1 to 30 s. When the store answers again, everything kept is
-delivered, oldest first. The end of the run (:meth:`Spool.close`) waits for the last delivery.
+retries the oldest one, with a backoff from 1 to 30 s (every 2 s while the end of the run waits). When the
+store answers again, everything kept is delivered, oldest first. The end of the run (:meth:`Spool.close`)
+waits for the last delivery.
 
 The job never waits on the store while it works: however long the store is away, submitting keeps what it
 cannot send and returns. Only the end of the run (:meth:`Spool.close`) waits for the delivery of everything
 kept, up to ``limit_s`` (``tracking.outage_limit_s``, 5 minutes by default) from the moment it starts
 waiting, then raises :class:`TrackingUnavailable`, naming the folder that holds what the store did not
 receive; ``uavexp-sync FOLDER`` delivers it later (:func:`uavexp.tracking.runs.sync`).
+
+A run can start while the store is away: its creation is an operation too (``create``), the first one kept.
+Until it is delivered the spool's ``run_id`` is a local placeholder (``local-...``, :func:`local_id`); the
+delivery creates the run (tagged ``uavexp.local_id`` with the placeholder, so that a creation that may have
+arrived is found rather than made twice) and every later operation goes to the run's real id.
+
+One warning when a store goes away and one when it answers again, per outage rather than per spool: the spools
+of a process share what they know of each store, and spools in other processes (a sweep's jobs under joblib,
+Ray or submitit) share it through a folder they are given (``notes``: the sweep's ``.tracking/``), so that
+the jobs of a sweep that meet one outage say so once between them.
 
 Nothing is sent twice: params, tags, files and the status are the same when sent again; metrics whose first
 send may have reached the store (a timeout after the request went out) are sent again only where the run's
@@ -39,9 +50,12 @@ import logging
 import re
 import shutil
 import time
+import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from uavexp.tracking.outage import known_away, outage_began, outage_ended, transient
 
 if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
@@ -68,14 +82,26 @@ JOURNAL = "pending.jsonl"
 #: The run the spool belongs to, and its store.
 META = "spool.json"
 _BACKOFF_S = (1.0, 30.0)
+#: ... and while the end of a run waits for the store, with nothing else to do, at most this long between tries.
+_WAITING_S = 2.0
 
-#: What an unreachable store looks like from MLflow's client (HTTP through ``requests``, or SQLite).
-_TRANSIENT = re.compile(
-    r"Max retries exceeded|Connection refused|Connection aborted|Connection reset|RemoteDisconnected|"
-    r"timed out|NewConnectionError|error code (502|503|504)|TEMPORARILY_UNAVAILABLE|database is locked"
-)
 #: ... of which these say that the request never left: it cannot have been received.
 _NOT_SENT = re.compile(r"Connection refused|NewConnectionError|Failed to establish a new connection")
+
+
+#: The tag of a run created from a spool, the placeholder id it had until then.
+LOCAL_ID_TAG = "uavexp.local_id"
+_LOCAL = "local-"
+
+
+def local_id() -> str:
+    """A placeholder run id, for a run whose creation waits in its spool for the store."""
+    return _LOCAL + uuid.uuid4().hex
+
+
+def is_local(run_id: str | None) -> bool:
+    """Whether ``run_id`` is a placeholder (:func:`local_id`): the store has not created the run yet."""
+    return bool(run_id) and str(run_id).startswith(_LOCAL)
 
 
 class TrackingUnavailable(RuntimeError):
@@ -87,11 +113,6 @@ class TrackingUnavailable(RuntimeError):
             f"the tracking store {uri} did not answer for {seconds:.0f} s; what it did not receive is kept in "
             f"{directory}; deliver it when the store is back with: uavexp-sync {directory}"
         )
-
-
-def transient(error: BaseException) -> bool:
-    """Whether ``error`` (from an MLflow call) says the store is unreachable for now, not that the call is wrong."""
-    return bool(_TRANSIENT.search(f"{type(error).__name__}: {error}"))
 
 
 def metrics_op(metrics: Mapping[str, float], step: int | None = None) -> dict[str, Any]:
@@ -112,8 +133,9 @@ def batch_op(params: Mapping[str, Any] | None = None, tags: Mapping[str, str] | 
 class Spool:
     """The operations of run ``run_id`` on their way to ``client``'s store, kept in ``directory`` while it is away.
 
-    ``handlers`` deliver operation kinds of other modules (``{"model": fn(client, run_id, op)}``); ``clock``
-    and ``sleep`` are the time source (tests pass their own).
+    ``handlers`` deliver operation kinds of other modules (``{"model": fn(client, run_id, op)}``; the handler
+    of ``create`` returns the created run's id); ``notes`` is a folder shared with other processes' spools
+    (one warning per outage between them); ``clock`` and ``sleep`` are the time source (tests pass their own).
     """
 
     def __init__(
@@ -122,14 +144,17 @@ class Spool:
         run_id: str,
         directory: Path,
         limit_s: float = DEFAULT_LIMIT_S,
-        handlers: Mapping[str, Callable[[MlflowClient, str, dict[str, Any]], None]] | None = None,
+        handlers: Mapping[str, Callable[[MlflowClient, str, dict[str, Any]], Any]] | None = None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        notes: Path | None = None,
     ) -> None:
         self.client, self.run_id, self.directory, self.limit_s = client, run_id, Path(directory), float(limit_s)
         self.handlers = dict(handlers or {})
-        self.clock, self.sleep = clock, sleep
+        self.clock, self.sleep, self.notes = clock, sleep, notes
         self.pending: list[dict[str, Any]] = read_journal(self.directory)
+        if self.pending:  # the process that kept it may have ended right after delivering the first one
+            self.pending[0]["uncertain"] = True
         self.offline_since: float | None = clock() if self.pending else None
         self._next_try = 0.0
         self._backoff = _BACKOFF_S[0]
@@ -141,6 +166,8 @@ class Spool:
         if not self.pending:
             try:
                 self._deliver(op)
+                if known_away(self.client.tracking_uri, self.notes):  # another spool saw the store go away
+                    self._answered()
                 return
             except Exception as e:
                 if not transient(e):
@@ -157,6 +184,8 @@ class Spool:
         deadline = self.clock() + self.limit_s
         while self.pending:
             now = self.clock()
+            if wait:  # the job waits for the store alone now: try it often, not on the training's backoff
+                self._next_try = min(self._next_try, now + _WAITING_S)
             if now < self._next_try:
                 if not wait:
                     return
@@ -176,10 +205,7 @@ class Spool:
             self.pending.pop(0)
             self._write_journal()
             if not self.pending:
-                if self.offline_since is not None:
-                    away = self.clock() - self.offline_since
-                    log.warning("the tracking store %s answers again after %.0f s: everything kept is delivered",
-                                self.client.tracking_uri, away)  # fmt: skip
+                self._answered()
                 self.offline_since, self._backoff, self._next_try = None, _BACKOFF_S[0], 0.0
 
     def keep(self) -> None:
@@ -196,17 +222,25 @@ class Spool:
         shutil.rmtree(self.directory / "files", ignore_errors=True)
 
     # ------------------------------------------------------------------------------------------ internals
+    def _answered(self) -> None:
+        """The store answers again: say so, unless another spool (in this process or beside it) has."""
+        away = outage_ended(self.client.tracking_uri, self.notes)
+        if away is not None:
+            uri = self.client.tracking_uri
+            log.warning("the tracking store %s answers again after %.0f s: what was kept is delivered", uri, away)
+
     def _offline(self, error: BaseException, op: dict[str, Any]) -> None:
         now = self.clock()
         if self.offline_since is None:
             self.offline_since = now
-            reason = str(error).splitlines()[0][:200] if str(error) else type(error).__name__
-            log.warning(
-                "the tracking store %s does not answer (%s); the run goes on, its records kept in %s until it does",
-                self.client.tracking_uri,
-                reason,
-                self.directory,
-            )
+            if outage_began(self.client.tracking_uri, self.notes):  # not said yet by another spool
+                reason = str(error).splitlines()[0][:200] if str(error) else type(error).__name__
+                log.warning(
+                    "the tracking store %s does not answer (%s); the run goes on, its records kept in %s until it does",
+                    self.client.tracking_uri,
+                    reason,
+                    self.directory,
+                )
         if not _NOT_SENT.search(str(error)):
             op["uncertain"] = True  # it may have arrived: check before sending it again
         self._next_try = now + self._backoff
@@ -249,7 +283,9 @@ class Spool:
 
     def _send(self, op: dict[str, Any]) -> None:
         kind = op["kind"]
-        if kind in self.handlers:
+        if kind == "create":  # the run itself: from now on, its id is the store's
+            self.run_id = str(self.handlers[kind](self.client, self.run_id, op))
+        elif kind in self.handlers:
             self.handlers[kind](self.client, self.run_id, op)
         elif kind == "batch":
             self._deliver_batch(op)
