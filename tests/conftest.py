@@ -24,7 +24,8 @@ ENV_ID = "uavexp/UAVNav-v0"
 
 def pytest_configure(config: pytest.Config) -> None:
     """Under pytest-xdist (``-n N``), each worker takes its own share of the cores, and every process its tests
-    start inherits it (uavexp sizes torch threads and worker processes by the cores it may run on).
+    start inherits it (uavexp sizes torch threads and worker processes by the cores it may run on). With more
+    workers than cores (the full suite's ``-n 4`` on two), workers share a core, one thread each.
 
     Without it, two workers' jobs each take all the cores: two torch thread pools on two cores, whose threads
     wait on each other, made one short training 40x slower (3 ms per small linear layer) and the full suite
@@ -32,9 +33,8 @@ def pytest_configure(config: pytest.Config) -> None:
     """
     worker, count = os.environ.get("PYTEST_XDIST_WORKER", ""), int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
     if worker.startswith("gw") and count > 1 and hasattr(os, "sched_setaffinity"):
-        cores = sorted(os.sched_getaffinity(0))
-        if len(cores) >= count:
-            os.sched_setaffinity(0, cores[int(worker[2:]) :: count])
+        cores, index = sorted(os.sched_getaffinity(0)), int(worker[2:])
+        os.sched_setaffinity(0, cores[index::count] if len(cores) >= count else [cores[index % len(cores)]])
 
 
 @pytest.fixture(autouse=True)

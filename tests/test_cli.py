@@ -19,6 +19,10 @@ from uavexp.runtime import available_cores
 pytestmark = pytest.mark.e2e
 
 
+#: The tests of the ``trained`` run go to one xdist worker (``--dist loadgroup``), which trains it once.
+TRAINED_ONCE = pytest.mark.xdist_group("cli_trained")
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, str]:
     """One tiny training run: (working dir, store URI, run id)."""
@@ -31,6 +35,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, str]:
     return tmp, uri, runs[0].info.run_id
 
 
+@TRAINED_ONCE
 def test_train_end_to_end_logs_metrics_params_and_artifacts(trained):
     tmp, uri, run_id = trained
     client = MlflowClient(uri)
@@ -81,6 +86,7 @@ def test_train_prints_the_breakdown_table(tmp_path):
     assert "93.8 / 0.0 / 2.6 / 3.6" in proc.stdout  # the paper's row beside ours
 
 
+@TRAINED_ONCE
 def test_eval_of_a_run_a_model_and_a_baseline(trained, tmp_path):
     tmp, uri, run_id = trained
     for arg in (f"run={run_id}", f"model={next(Path(tmp).rglob('model.zip'))}", "policy=random", "policy=heuristic"):
@@ -91,6 +97,7 @@ def test_eval_of_a_run_a_model_and_a_baseline(trained, tmp_path):
     assert kinds.count("eval") == 4
 
 
+@TRAINED_ONCE
 def test_eval_of_a_run_in_a_world_named_on_the_command_line_tests_it_there(trained, tmp_path):
     """``run=ID world=NAME``: the run's model and env, except the world the command names (zero-shot)."""
     _, uri, run_id = trained
@@ -111,6 +118,7 @@ def test_eval_of_a_run_in_a_world_named_on_the_command_line_tests_it_there(train
         assert params[key] == trained_params[key], key
 
 
+@TRAINED_ONCE
 def test_eval_of_a_run_matches_its_training_evaluation(trained, tmp_path):
     """Same model, same episode seeds: byte-identical episode records."""
     _, uri, run_id = trained
@@ -131,6 +139,7 @@ def test_eval_of_a_run_matches_its_training_evaluation(trained, tmp_path):
     assert a == b
 
 
+@TRAINED_ONCE
 def test_report_writes_table_csv_and_figure(trained, tmp_path):
     tmp, uri, _ = trained
     proc = run_cli("uavexp-report", ["experiment=uavexp", f"tracking.uri={uri}", f"out={tmp_path}"], tmp)

@@ -17,8 +17,9 @@ from runner_helpers import QUICK, MlflowServer, artifact_paths, run_cli, runs_of
 
 from uavexp import tracking
 
-#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
-pytestmark = pytest.mark.e2e
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out. One worker of
+#: ``--dist loadgroup`` takes them all: one server and one browser for the module.
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("mlflow_ui")]
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")

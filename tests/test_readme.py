@@ -23,7 +23,7 @@ README = ROOT / "README.md"
 MAIN_JOB = "python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/uavexp-train"
 TESTS = (
     'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/ruff check . && .venv/bin/mypy'
-    ' && .venv/bin/python -m pytest -m "slow or not slow" -n 2'
+    ' && .venv/bin/python -m pytest -m "slow or not slow" -n 4 --dist loadgroup'
 )
 
 #: Markdown links and images ``[text](target "title")``, reference definitions ``[id]: target`` and HTML ``src=``.

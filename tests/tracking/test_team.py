@@ -30,7 +30,8 @@ import pytest
 from pg_helpers import Postgres, pg_bin
 from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, MlflowServer, artifact_paths, env
 
-pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+# One worker of ``--dist loadgroup`` takes the module: one PostgreSQL and one server for its tests.
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.xdist_group("team_server")]
 
 EXPERIMENT = "uavexp"
 #: A quick job, lighter still: the module shares two cores with whatever else runs.
