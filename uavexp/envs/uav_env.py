@@ -60,6 +60,20 @@ class UAVNavEnv(gym.Env[np.ndarray, np.int64]):
 
     Sizes: ``"default"`` 25, ``"paper"`` 22, ``"extended"`` 28, ``"lookahead"`` 40, ``"guided"`` 46.
 
+    The actions and the sizes above, as the code has them:
+
+    >>> from uavexp.sim.core import ACTION_NAMES
+    >>> from uavexp.sim.observation import observation_layout
+    >>> dict(enumerate(ACTION_NAMES))
+    {0: 'up', 1: 'down', 2: 'forward', 3: 'backward', 4: 'left', 5: 'right', 6: 'hover'}
+    >>> names = ("default", "paper", "extended", "lookahead", "guided")
+    >>> {name: sum(n for _, n in observation_layout(name, 16)) for name in names}
+    {'default': 25, 'paper': 22, 'extended': 28, 'lookahead': 40, 'guided': 46}
+    >>> import gymnasium as gym
+    >>> env = gym.make("uavexp/UAVNav-v0", observation="guided")
+    >>> env.observation_space.shape, env.action_space
+    ((46,), Discrete(7))
+
     ## Rewards
 
     A weighted sum of named terms (:mod:`uavexp.sim.reward`, ``reward.terms``). The default is the paper's
