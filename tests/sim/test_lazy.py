@@ -103,3 +103,13 @@ def test_the_compiled_path_next_is_the_numpy_one(seed, monkeypatch):
     monkeypatch.setattr(planner, "compiling", lambda: False)  # a short process: whole fields, numpy lookups
     for got, want in zip(compiled, answers()):
         np.testing.assert_array_equal(got, want)
+
+
+def test_a_batch_of_many_worlds_searches_compiled_from_its_first_field_and_a_few_worlds_do_not(monkeypatch):
+    monkeypatch.setattr(planner, "_compiled", {})
+    monkeypatch.setattr(planner, "_searches", 0)
+    world = WorldConfig(observation="guided")
+    GoalDistances(2, world)  # a short job's batch: numpy frontiers until COMPILE_AFTER searches
+    assert not planner.compiling()
+    GoalDistances(planner.COMPILE_AFTER // 2, world)  # its first reset alone runs COMPILE_AFTER searches
+    assert planner.compiling()

@@ -62,6 +62,7 @@ class GoalDistances:
         self.max_padded = np.floor(extent / s + 1e-9).astype(int) + 3
         self.max_nodes = int(np.prod(self.max_padded))
         b = num_worlds
+        planner.expect_searches(2 * b)  # each world's two fields at the first reset
         # Uninitialised (no page is touched before a field is written): a row is read only after its search
         # starts, which writes the whole lattice's nodes.
         self.fields = np.empty((2, b, self.max_nodes), dtype=np.int32)

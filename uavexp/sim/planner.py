@@ -109,6 +109,24 @@ COMPILE_AFTER = 64
 _searches = 0
 
 
+def expect_searches(n: int) -> None:
+    """This process is about to run ``n`` searches (the first fields of a batch of worlds): from
+    :data:`COMPILE_AFTER` of them on, they run compiled from the first, as they would after that many.
+
+    A batch of 64 guided worlds (training, an evaluation of 1000 episodes) thus never runs the slower numpy
+    searches first; a short job's few worlds still never import the compiler.
+
+    Example:
+        >>> before = compiling()
+        >>> expect_searches(2)
+        >>> compiling() == before
+        True
+    """
+    global _searches
+    if n >= COMPILE_AFTER:
+        _searches = max(_searches, COMPILE_AFTER)
+
+
 def count_search() -> bool:
     """Counts one search (:meth:`Grid.distances`, a field of :class:`~uavexp.sim.paths.GoalDistances`) and
     says whether it runs compiled: once a search is compiled, or after :data:`COMPILE_AFTER` searches."""
