@@ -10,8 +10,10 @@ disk for results), and submitit's local executor.
 from __future__ import annotations
 
 import importlib.util
+import os
 import secrets
 import shutil
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
@@ -29,6 +31,10 @@ from uavexp.tune import load_space
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
 pytestmark = pytest.mark.e2e
+
+#: The tests of a Ray cluster run one after another, on one pytest worker: ``ray stop --force`` (the fixture's
+#: end) stops every Ray process of the machine, another worker's cluster included.
+ONE_RAY_CLUSTER = pytest.mark.xdist_group("ray_cluster")
 
 TINY = [*QUICK, "train.n_envs=2", "train.timesteps=256", "eval.episodes=2", "eval.trajectories=0", "render.episodes=0"]
 
@@ -229,6 +235,7 @@ def ray_cluster(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
+@ONE_RAY_CLUSTER
 def test_a_ray_sweep_on_a_running_cluster_lands_in_one_tracking_server(tmp_path, ray_cluster, mlflow_server):
     url, _ = mlflow_server
     work = tmp_path / "work"
@@ -238,6 +245,24 @@ def test_a_ray_sweep_on_a_running_cluster_lands_in_one_tracking_server(tmp_path,
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     children = _check_children(url, work, 2, threads="1")  # resources.cpus_per_job=1: one torch thread each
     assert len({c.data.tags["uavexp.pid"] for c in children}) == 2  # two Ray worker processes (max_calls=1)
+
+
+@pytest.mark.slow
+@ONE_RAY_CLUSTER
+def test_a_ray_sweep_killed_through_its_driver_leaves_no_worker_training_and_resumes(
+    tmp_path, ray_cluster, mlflow_server
+):
+    """SIGKILL to the driver alone (``kill -9`` on the command; the cluster's processes are not its children):
+    Ray ends the dead driver's job, its workers with it, and ``resume=<parent>`` on the same cluster finishes the
+    sweep. The short job finishes before the long one is killed."""
+    from test_faults import JOB, killed_sweep_resumes
+
+    url, _ = mlflow_server
+    work = tmp_path / "work"
+    work.mkdir()
+    sweep = ["-m", *JOB, "train.timesteps=2048,8192", "train.checkpoint_freq=2048", "hydra/launcher=ray"]
+    sweep += [f"hydra.launcher.ray.init.address={ray_cluster}", "tracking=server", f"tracking.uri={url}"]
+    killed_sweep_resumes(work, url, sweep, 2, lambda pid: os.kill(pid, signal.SIGKILL))
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, proxied_server, run_cli, runs_of, uri_of
 
 from uavexp import tracking
+from uavexp.tracking.dead import alive
 from uavexp.tracking.spool import JOURNAL, read_journal
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
@@ -162,47 +164,48 @@ def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_rec
         server.stop()
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "launcher", [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]], ids=["basic", "joblib"]
-)
-def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_jobs(tmp_path, launcher):
-    uri = uri_of(tmp_path)
-    sweep = ["-m", *JOB, "train.timesteps=12288", "train.checkpoint_freq=2048", "seed=0,1,2", *launcher]
-    sweep.append(f"tracking.uri={uri}")
-    proc = _start(sweep, tmp_path)
+def killed_sweep_resumes(cwd: Path, uri: str, sweep: list[str], jobs: int, kill: Callable[[int], None]) -> None:
+    """Sweep ``sweep`` (``-m ...``, ending in ``tracking.uri={uri}``, ``jobs`` jobs) killed by ``kill(driver's
+    pid)`` once a job finished and another checkpointed: no process trains on; the next start on the store finds
+    the dead runs FAILED; ``resume=<parent>`` with other overrides is refused, with the same ones it finishes
+    the sweep: each job FINISHED once, the finished ones not rerun, the killed ones from their checkpoint."""
+    proc = _start(sweep, cwd)
 
     def a_job_done_and_one_checkpointed():
         children = _children(uri)
         done = [c for c in children if c.info.status == "FINISHED"]
         busy = [c for c in children if "uavexp.checkpoint_steps" in c.data.tags and c.info.status == "RUNNING"]
-        return (done, busy) if done and busy and len(done) < 3 else None
+        return (done, busy) if done and busy and len(done) < jobs else None
 
     wanted = "a finished job and a checkpointed running one"
     finished, killed = _wait_for(wanted, a_job_done_and_one_checkpointed, 300, proc)
-    os.killpg(proc.pid, signal.SIGKILL)
+    kill(proc.pid)
     proc.wait(timeout=30)
+    # No process trains on: each killed job's process (its run's process tags) ends, and nobody ends its run.
+    pids = {int(k.data.tags["uavexp.pid"]) for k in killed}
+    _wait_for("the killed jobs' processes to end", lambda: not any(alive(p) for p in pids), 60)
     client = MlflowClient(uri)
     parent = next(r for r in runs_of(uri) if r.data.tags.get(KIND) == "sweep")
     assert parent.info.status == "RUNNING" and client.get_run(killed[0].info.run_id).info.status == "RUNNING"
 
     # Another start on the store finds the dead driver's runs.
-    probe = run_cli("uavexp-eval", ["policy=random", "eval=quick", "eval.episodes=2", f"tracking.uri={uri}"], tmp_path)
+    probe = run_cli("uavexp-eval", ["policy=random", "eval=quick", "eval.episodes=2", f"tracking.uri={uri}"], cwd)
     assert probe.returncode == 0, probe.stderr[-2000:]
     assert client.get_run(parent.info.run_id).info.status == "FAILED"
     assert {client.get_run(k.info.run_id).info.status for k in killed} == {"FAILED"}
 
     # Other overrides than the sweep's: refused in one line.
-    other = [*sweep[:-1], "seed=0,1,2,3", f"tracking.uri={uri}", f"resume={parent.info.run_id}"]
-    refused = run_cli("uavexp-train", other, tmp_path)
+    refused = run_cli("uavexp-train", [*sweep, "seed=7", f"resume={parent.info.run_id}"], cwd)
     assert refused.returncode == 2 and "give the same ones" in refused.stderr and "Traceback" not in refused.stderr
 
-    resumed = run_cli("uavexp-train", [*sweep, f"resume={parent.info.run_id}"], tmp_path, timeout=400)
+    resumed = run_cli("uavexp-train", [*sweep, f"resume={parent.info.run_id}"], cwd, timeout=400)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
+    # What the jobs said: in the command's stderr, or in submitit's job logs.
+    said = resumed.stderr + "".join(p.read_text() for p in cwd.glob("outputs/multirun/*/*/.submitit/*/*.err"))
     for f in finished:
-        assert "skipped, finished in run " + f.info.run_id in resumed.stderr
+        assert "skipped, finished in run " + f.info.run_id in said, said[-3000:]
     children = _children(uri)
-    assert len(children) == 3, [(c.info.run_name, c.info.status) for c in children]  # no job ran twice
+    assert len(children) == jobs, [(c.info.run_name, c.info.status) for c in children]  # no job ran twice
     for child in children:
         _complete(client, child)
         assert child.data.tags["mlflow.parentRunId"] == parent.info.run_id
@@ -213,10 +216,35 @@ def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_job
         continued = by_id[k.info.run_id]
         assert "uavexp.resumed_in" in continued.data.tags  # in its own run, from its checkpoint
         steps = [m.step for m in client.get_metric_history(continued.info.run_id, "time/total_timesteps")]
-        ckpt = int(k.data.tags["uavexp.checkpoint_steps"])
+        ckpt, total = int(k.data.tags["uavexp.checkpoint_steps"]), int(k.data.params["train.timesteps"])
         redone = {s for s in steps if steps.count(s) > 1}  # what ran again: only steps after the checkpoint
-        assert ckpt >= 2048 and all(s > ckpt for s in redone) and max(steps) >= 12288, (ckpt, sorted(redone))
+        assert ckpt >= 2048 and all(s > ckpt for s in redone) and max(steps) >= total, (ckpt, sorted(redone))
     assert client.get_run(parent.info.run_id).info.status == "FINISHED"
+
+
+def _kill_group(pid: int) -> None:
+    """SIGKILL to the command's process group: the driver and every process it started (a terminal's job, a
+    supervisor stopping a service)."""
+    os.killpg(pid, signal.SIGKILL)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "launcher", [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]], ids=["basic", "joblib"]
+)
+def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_jobs(tmp_path, launcher):
+    uri = uri_of(tmp_path)
+    sweep = ["-m", *JOB, "train.timesteps=12288", "train.checkpoint_freq=2048", "seed=0,1,2", *launcher]
+    killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 3, _kill_group)
+
+
+@pytest.mark.slow
+def test_a_killed_submitit_local_sweep_leaves_no_job_training_and_resumes(tmp_path):
+    """submitit's local jobs (a controller and its task, children of the driver) end with the driver's process
+    group; the short job finishes before the long one is killed."""
+    uri = uri_of(tmp_path)
+    sweep = ["-m", *JOB, "train.timesteps=2048,8192", "train.checkpoint_freq=2048", "hydra/launcher=submitit_local"]
+    killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 2, _kill_group)
 
 
 @pytest.mark.slow
