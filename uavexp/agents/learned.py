@@ -5,6 +5,7 @@ SB3 model zips contain pickles: load them only from sources you trust.
 
 from __future__ import annotations
 
+import inspect
 import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -124,7 +125,10 @@ def _load_weights(cls: type[BaseAlgorithm], path: Path, device: str) -> BaseAlgo
     policy_kwargs.pop("device", None)
     model = cls(policy=data["policy_class"], env=None, device=device, _init_setup_model=False)  # type: ignore[call-arg]
     model.__dict__.update(data)
-    model.policy_kwargs = {**policy_kwargs, "optimizer_class": _NoOptimizer, "optimizer_kwargs": {}}
+    setup = {**policy_kwargs, "optimizer_class": _NoOptimizer, "optimizer_kwargs": {}}
+    if "ortho_init" in inspect.signature(data["policy_class"].__init__).parameters:
+        setup["ortho_init"] = False  # the weights are overwritten below; its QR factorizations took 1.1 s
+    model.policy_kwargs = setup
     model._setup_model()
     model.policy_kwargs = policy_kwargs
     # SB3 annotates params dict[str, Tensor]; its values are state dicts (one per module).
