@@ -150,7 +150,7 @@ def job_connect(cfg: ExperimentConfig, reads: bool = False) -> Client:
         return tracking.connect(cfg.tracking.uri)
     if reads:
         return tracking.connect(cfg.tracking.uri, wait_s=cfg.tracking.outage_limit_s)
-    return tracking.connect_away(cfg.tracking.uri)
+    return tracking.connect(cfg.tracking.uri, away_ok=True)
 
 
 def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, name: str) -> str:

@@ -23,7 +23,6 @@ Example:
 from __future__ import annotations
 
 import logging
-import os
 import sys
 import tempfile
 import time
@@ -33,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavexp.tracking.dead import mark_dead_runs_failed
-from uavexp.tracking.outage import known_away, outage_began, outage_ended, transient
+from uavexp.tracking.outage import known_away, outage_began, outage_ended
 from uavexp.tracking.provenance import process_tags, provenance_tags
 from uavexp.tracking.spool import (
     DEFAULT_LIMIT_S,
@@ -366,47 +365,17 @@ def sync(directory: str | Path, uri: str | None = None, limit_s: float = 60.0) -
     return spool.run_id, n
 
 
-def connect_away(uri: str | None) -> MlflowClient:
-    """The store at ``uri`` (:func:`~uavexp.tracking.store.connect`), or, if it is a server that does not answer,
-    a client of it all the same, for a caller that knows it answered before (a sweep's job: its driver opened
-    the sweep's parent run there) and keeps its records in a spool meanwhile. ValueError as ``connect``'s for
-    any other problem with the store."""
-    import mlflow
-    from mlflow.tracking import MlflowClient
-
-    from uavexp.tracking.store import HTTP_RETRIES, check_uri, connect
-
-    uri = check_uri(uri)
-    try:
-        return connect(uri)
-    except ValueError as e:
-        if not uri.startswith(("http://", "https://")) or not (NO_ANSWER in str(e) or transient(e)):
-            raise
-    for key, value in HTTP_RETRIES.items():  # as connect sets them
-        os.environ.setdefault(key, value)
-    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
-    client = MlflowClient(uri)  # touches nothing: the first call is its spool's
-    mlflow.set_tracking_uri(uri)
-    return client
-
-
-#: What :func:`~uavexp.tracking.store.connect` says of a server that does not answer.
-NO_ANSWER = "no MLflow server answers"
-
-
 def wait_for_store(uri: str | None, limit_s: float, notes: Path | None = None) -> MlflowClient:
     """The store at ``uri``, a server that does not answer waited for up to ``limit_s`` (a sweep's driver at its
     end): one warning when it does not answer and one when it answers again, unless a spool of this process or
     of those sharing the folder ``notes`` (the sweep's jobs) has said so. ValueError as
     :func:`~uavexp.tracking.store.connect`'s."""
-    from uavexp.tracking.store import check_uri, connect
+    from uavexp.tracking.store import ServerAway, check_uri, connect
 
     uri = check_uri(uri)
     try:
         client = connect(uri)
-    except ValueError as e:
-        if NO_ANSWER not in str(e):
-            raise
+    except ServerAway:
         if outage_began(uri, notes):
             log.warning("the tracking store %s does not answer; waiting up to %.0f s for it", uri, limit_s)
         client = connect(uri, wait_s=limit_s)

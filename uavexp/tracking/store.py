@@ -222,8 +222,13 @@ HTTP_RETRIES = {
 }
 
 
+class ServerAway(ValueError):
+    """A tracking server that does not answer its health check (:func:`connect`): the line names ``tracking.uri``."""
+
+
 def _wait_healthy(uri: str, timeout_s: float, wait_s: float) -> None:
-    """Until the server at ``uri`` answers its health check (ValueError after ``wait_s`` seconds; at once if 0)."""
+    """Until the server at ``uri`` answers its health check (:class:`ServerAway` after ``wait_s`` seconds; at
+    once if 0)."""
     deadline, pause = time.monotonic() + wait_s, 1.0
     while True:
         try:
@@ -233,12 +238,12 @@ def _wait_healthy(uri: str, timeout_s: float, wait_s: float) -> None:
         except (urllib.error.URLError, OSError) as e:
             if time.monotonic() + pause > deadline:
                 waited = f" for {wait_s:.0f} s" if wait_s else ""
-                raise ValueError(f"invalid tracking.uri={uri!r}: no MLflow server answers{waited} ({e})") from None
+                raise ServerAway(f"invalid tracking.uri={uri!r}: no MLflow server answers{waited} ({e})") from None
         time.sleep(pause)
         pause = min(2 * pause, 30.0)
 
 
-def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0) -> MlflowClient:
+def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0, away_ok: bool = False) -> MlflowClient:
     """Point MLflow at ``uri`` and check, in seconds, that the store is usable.
 
     Raises ValueError naming ``tracking.uri`` when MLflow refuses the store
@@ -248,8 +253,13 @@ def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0) -> Ml
     (``MLFLOW_TRACKING_USERNAME`` and ``MLFLOW_TRACKING_PASSWORD``: one call checks it,
     a search of one experiment, which every server answers and every account may make),
     or MLflow cannot open the store.
+
+    With ``away_ok``, a server that does not answer gets a client all the same (one that touches nothing: the
+    first call is the caller's), for a caller that knows it answered before (a sweep's job: its driver opened
+    the sweep's parent run there) and keeps its records in a spool meanwhile.
     """
     uri = check_uri(uri)
+    answered = True
     if uri.startswith("sqlite:///"):
         db = Path(uri[len("sqlite:///") :])
         try:
@@ -261,7 +271,12 @@ def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0) -> Ml
             raise ValueError(f"invalid tracking.uri={uri!r}: cannot write {db.parent} ({e.strerror})") from None
         _check_sqlite_file(uri, db)  # else MLflow retries for minutes
     elif uri.startswith(("http://", "https://")):
-        _wait_healthy(uri, timeout_s, wait_s)
+        try:
+            _wait_healthy(uri, timeout_s, wait_s)
+        except ServerAway:
+            if not away_ok:
+                raise
+            answered = False
         for key, value in HTTP_RETRIES.items():
             os.environ.setdefault(key, value)
     # Downloads print no progress bars into the logs of jobs (a run's artifacts are small).
@@ -277,9 +292,8 @@ def connect(uri: str | None, timeout_s: float = 10.0, wait_s: float = 0.0) -> Ml
         else:
             client = MlflowClient(uri)
     except Exception as e:  # MLflow's store errors, a missing database driver, ...
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ValueError(f"invalid tracking.uri={uri!r}: MLflow cannot open this store ({first})") from None
-    if uri.startswith(("http://", "https://")):
+        raise _cannot_open(uri, e) from None
+    if answered and uri.startswith(("http://", "https://")):
         _check_login(client)
     mlflow.set_tracking_uri(uri)
     return client
@@ -290,7 +304,7 @@ def _check_login(client: MlflowClient) -> None:
     that every server answers and every account may make, a search of one experiment (with no login asked, the
     one round trip this costs). A server that does not answer it is left to the caller (a sweep's job starts in
     an outage; its spool waits for the server)."""
-    from uavexp.tracking.spool import transient
+    from uavexp.tracking.outage import transient
 
     try:
         client.search_experiments(max_results=1)
@@ -300,9 +314,13 @@ def _check_login(client: MlflowClient) -> None:
             raise error from None
         if transient(e):
             return
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        uri = client.tracking_uri
-        raise ValueError(f"invalid tracking.uri={uri!r}: MLflow cannot open this store ({first})") from None
+        raise _cannot_open(client.tracking_uri, e) from None
+
+
+def _cannot_open(uri: str, error: BaseException) -> ValueError:
+    """The one line for MLflow's ``error`` on opening the store at ``uri``: its first line."""
+    first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return ValueError(f"invalid tracking.uri={uri!r}: MLflow cannot open this store ({first})")
 
 
 @contextmanager
