@@ -33,6 +33,7 @@ SWEEP = [
     "train.torch_threads=1",
     f"eval.episodes={EPISODES}",
     "eval.trajectories=0",
+    "render.episodes=0",  # replays are not what these tests check; 8 renders cost a quarter of the jobs' time
     f"seed={','.join(map(str, SEEDS))}",
     "hydra/launcher=joblib",
     f"hydra.launcher.n_jobs={len(SEEDS)}",

@@ -203,35 +203,39 @@ def _check_children(url: str, tmp: Path, n: int, threads: str) -> list:
     return children
 
 
-@pytest.fixture
-def ray_cluster(tmp_path, monkeypatch):
-    """A Ray cluster started by ``ray start --head`` on 127.0.0.1 (its address), stopped afterwards.
+@pytest.fixture(scope="module")
+def ray_cluster(tmp_path_factory):
+    """A Ray cluster started by ``ray start --head`` on 127.0.0.1 (its address), stopped after the module's tests.
 
-    Ray 2.61 and later refuse to start a cluster without an authentication token: the cluster and every
-    process that joins it (the sweep's driver here, through the environment) share one, as on a real cluster.
+    One cluster serves both Ray tests (they run on one worker, ``ONE_RAY_CLUSTER``), as a team's cluster serves
+    many sweeps: starting one takes half a minute on two busy cores. Ray 2.61 and later refuse to start a cluster
+    without an authentication token: the cluster and every process that joins it (the sweeps' drivers here,
+    through the environment) share one, as on a real cluster.
     """
-    monkeypatch.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
-    port = free_port()
-    temp = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths have a length limit
-    cmd = [
-        str(BIN / "ray"),
-        "start",
-        "--head",
-        "--node-ip-address=127.0.0.1",
-        f"--port={port}",
-        "--num-cpus=2",
-        "--object-store-memory=100000000",
-        "--include-dashboard=false",
-        "--disable-usage-stats",
-        f"--temp-dir={temp}",
-    ]
-    started = subprocess.run(cmd, env=env(), capture_output=True, text=True, timeout=180, cwd=tmp_path)
-    try:
-        assert started.returncode == 0, started.stdout[-2000:] + started.stderr[-2000:]
-        yield f"127.0.0.1:{port}"
-    finally:
-        subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env(), capture_output=True, timeout=120)
-        shutil.rmtree(temp, ignore_errors=True)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
+        port = free_port()
+        temp = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths have a length limit
+        cmd = [
+            str(BIN / "ray"),
+            "start",
+            "--head",
+            "--node-ip-address=127.0.0.1",
+            f"--port={port}",
+            "--num-cpus=2",
+            "--object-store-memory=100000000",
+            "--include-dashboard=false",
+            "--disable-usage-stats",
+            f"--temp-dir={temp}",
+        ]
+        cwd = tmp_path_factory.mktemp("ray")
+        started = subprocess.run(cmd, env=env(), capture_output=True, text=True, timeout=180, cwd=cwd)
+        try:
+            assert started.returncode == 0, started.stdout[-2000:] + started.stderr[-2000:]
+            yield f"127.0.0.1:{port}"
+        finally:
+            subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env(), capture_output=True, timeout=120)
+            shutil.rmtree(temp, ignore_errors=True)
 
 
 @pytest.mark.slow
