@@ -6,6 +6,7 @@ defaults:
   - energy: paper
   - reward: shaped_charge
   - selector: planner
+  - setting: recipe
   - algo: ppo_tuned
   - train: default
   - eval: default
@@ -15,13 +16,6 @@ defaults:
   - _self_
 
 seed: 0
-
-# The recipe's observation: the default one plus the current goal's offset at near-field scale (30 m), and
-# per move whether it arrives and whether it touches a box. Without the near-field offset PPO rarely learns
-# the last strides onto the target (the default observation resolves them at 1/1000); see experiments/README.md.
-world:
-  observation: lookahead
-  near_field_m: 30.0
 
 hydra:
   run:

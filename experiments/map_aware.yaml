@@ -1,14 +1,15 @@
 # @package _global_
-# The shipped default policy, uavexp.load_policy(): the recipe (conf/config.yaml) with the guided observation,
-# whose per-move block says which moves follow a shortest lattice path to the current goal. It reads the map
-# twice: for the charge decision (the planner) and for its moves. 3 training seeds; the training runs' own
+# The shipped default policy, uavexp.load_policy(): the recipe (conf/config.yaml) in the map-aware setting
+# (conf/setting/map_aware.yaml): the guided observation, whose per-move block says which moves follow a shortest
+# lattice path to the current goal, and the planner's charge decision. It reads the map twice: for the charge decision (the planner) and for its moves. 3 training seeds; the training runs' own
 # evaluation is on the tuning worlds (2,000,000+, where the decision to ship it was taken); the test is run once
 # per run on a range no decision has seen.
 #   uavexp-train -m +experiment=map_aware hydra/launcher=joblib hydra.launcher.n_jobs=2 train.torch_threads=1
 #   uavexp-eval run=<each run id> eval.seed=7000000 tracking.experiment=map_aware       (the test, once)
 #   uavexp-eval policy=oracle eval.seed=7000000 tracking.experiment=map_aware
-world:
-  observation: guided
+defaults:
+  - override /setting: map_aware
+
 eval:
   seed: 2000000
 render:

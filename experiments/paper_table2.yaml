@@ -7,11 +7,9 @@ defaults:
   - override /world: urban5
   - override /energy: paper
   - override /reward: paper
-  - override /selector: paper
+  - override /setting: paper
   - override /algo: ppo
 
-world:
-  observation: default  # docs/model.md, 'Observations': the paper's three plus battery, task flag, altitude
 train:
   timesteps: 500000
   n_envs: 4

@@ -120,14 +120,51 @@ def test_every_conf_preset_is_the_env_preset_of_the_same_name(group):
     from uavexp.sim.config import make_config
 
     assert presets.names(group) == tuple(options(group))
-    # The main config sets the recipe's observation on top of any world: reset it to the field defaults.
-    recipe_world = ["world.observation=default", "world.near_field_m=100.0"] if group == "world" else []
+    # setting=paper: the observation fields' defaults, which gym.make's env has without a setting.
     for name in options(group):
-        composed = getattr(to_typed(compose("config", [f"{group}={name}", *recipe_world])), group)
+        composed = getattr(to_typed(compose("config", [f"{group}={name}", "setting=paper"])), group)
         assert make_config(**{group: name}).to_dict()[group] == dataclasses.asdict(composed), name
         env = gym.make("uavexp/UAVNav-v0", **{group: name})
         assert getattr(env.unwrapped.sim.config, group) == composed, name
         env.close()
+
+
+@pytest.mark.parametrize("world", options("world"))
+def test_uavexp_train_world_name_and_gym_make_world_name_build_the_same_env(world):
+    """One meaning per preset name: ``uavexp-train world=W setting=S`` and ``gym.make(..., world=W, setting=S)``
+    build the same simulation, for every world preset and every information setting; without a setting on either
+    side, the CLI's is the recipe's (conf/config.yaml) and the env's the fields' defaults (``setting=paper``)."""
+    import gymnasium as gym
+
+    import uavexp  # noqa: F401  (registers the env)
+    from uavexp.sim import presets
+
+    def env_of(**kwargs):
+        env = gym.make("uavexp/UAVNav-v0", **kwargs)
+        try:
+            return env.unwrapped.sim.config
+        finally:
+            env.close()
+
+    assert presets.names("setting") == tuple(options("setting"))
+    for setting in options("setting"):
+        cli = to_typed(compose("config", [f"world={world}", f"setting={setting}"])).sim()
+        assert env_of(world=world, setting=setting, energy=cli.energy, reward=cli.reward) == cli, setting
+    default = to_typed(compose("config", [f"world={world}"])).sim()
+    assert default == to_typed(compose("config", [f"world={world}", "setting=recipe"])).sim()
+    assert env_of(world=world) == env_of(world=world, setting="paper")
+    assert env_of(world=world, setting="recipe", reward="shaped_charge") == default
+
+
+def test_a_setting_sets_the_selector_unless_one_is_given_and_an_explicit_field_wins_in_both_places():
+    from uavexp.sim.config import make_config
+
+    cli = to_typed(compose("config", ["setting=map_free", "selector=paper", "world.observation=guided"])).sim()
+    env = make_config(setting="map_free", selector="paper", observation="guided")
+    assert (cli.selector, cli.world.observation, cli.world.near_field_m) == (env.selector, "guided", 30.0)
+    assert make_config(setting="map_aware").world.observation == "guided"
+    with pytest.raises(ValueError, match=r"invalid setting='nope': valid settings are map_aware, map_free, paper"):
+        make_config(setting="nope")
 
 
 def test_an_unknown_env_preset_names_the_valid_ones():

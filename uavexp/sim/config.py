@@ -385,12 +385,19 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
     <group>=<name>`` composes (:mod:`uavexp.sim.presets`); ``reward`` also takes a
     mapping of term -> weight. Any leaf field (``n_obstacles``,
     ``battery_preset``, ``metric``, ...) may be given flat and overrides the group
-    value. Unknown keywords raise ValueError.
+    value. ``setting`` names an information setting, ``conf/setting/<name>.yaml``
+    (:func:`uavexp.sim.presets.setting`): its selector unless ``selector`` is
+    given, its observation fields over the world's unless given flat, as
+    ``uavexp-train setting=<name>`` composes them. Unknown keywords raise
+    ValueError.
 
     Example:
         >>> cfg = make_config(world="urban10", reward="paper", observation="lookahead")
         >>> cfg.world.n_obstacles, cfg.world.observation, cfg.reward.terms["collision"]
         (10, 'lookahead', 100.0)
+        >>> cfg = make_config(world="urban10", setting="map_free")
+        >>> cfg.world.n_obstacles, cfg.world.observation, cfg.world.near_field_m, cfg.selector.metric
+        (10, 'lookahead', 30.0, 'reach')
     """
     if config is None:
         base = SimConfig()
@@ -406,13 +413,20 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
         raise AssertionError  # unreachable
     groups = {name: getattr(base, name) for name in GROUP_TYPES}
     flat: dict[str, dict[str, Any]] = {name: {} for name in GROUP_TYPES}
+    info = kwargs.pop(presets.SETTING_GROUP, None)
+    if info is not None:
+        # As `uavexp-train setting=NAME` composes it: the setting's selector unless a selector is given, its world
+        # fields over the world group, an explicit field over both.
+        chosen = presets.setting(info)
+        groups["selector"] = _group("selector", chosen.selector)
+        flat["world"].update(chosen.world)
     for key, value in kwargs.items():
         if key in GROUP_TYPES:
             groups[key] = _group(key, value)
         elif key in _FLAT:
             flat[_FLAT[key]][key] = value
         else:
-            valid = sorted([*GROUP_TYPES, *_FLAT])
+            valid = sorted([*GROUP_TYPES, presets.SETTING_GROUP, *_FLAT])
             invalid(key, value, f"unknown setting; valid keywords are {', '.join(valid)}")
     for name, updates in flat.items():
         if updates:

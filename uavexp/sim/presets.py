@@ -16,6 +16,8 @@ Example:
     {'terms': {'distance': 0.025, 'proximity': 1.0, 'collision': 100.0}}
     >>> load("world", "urban10")
     {'n_obstacles': 10}
+    >>> setting("map_free")
+    Setting(selector='reach', world={'observation': 'lookahead', 'near_field_m': 30.0})
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import copy
 import functools
 import re
+from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any
 
@@ -84,3 +87,52 @@ def _load(group: str, name: str) -> dict[str, Any]:
     if not isinstance(data, dict) or "defaults" in data or "${" in text:
         raise ValueError(f"invalid {group}={name!r}: conf/{group}/{name}.yaml is not a plain mapping of fields")
     return data
+
+
+#: The group of information settings: what the policy's observation and the charge decision read.
+SETTING_GROUP = "setting"
+#: The fields of the world group a setting may set (the observation and its near-field scale).
+SETTING_WORLD_FIELDS = ("observation", "near_field_m")
+
+
+@dataclass(frozen=True)
+class Setting:
+    """An information setting (``conf/setting/<name>.yaml``): a selector preset and world fields over any world.
+
+    The file is a Hydra config of package ``_global_``: its defaults list names the selector
+    (``override /selector: NAME``), its ``world`` mapping the observation fields. ``uavexp-train setting=NAME``
+    composes it; ``make_config(setting=NAME)`` and ``gym.make(..., setting=NAME)`` apply the same values.
+    """
+
+    selector: str
+    world: dict[str, Any] = field(default_factory=dict)
+
+
+def setting(name: str) -> Setting:
+    """The information setting ``name``; ValueError names the valid ones, or what the file holds that it may not."""
+    return copy.deepcopy(_setting(name))
+
+
+@functools.cache
+def _setting(name: str) -> Setting:
+    valid = names(SETTING_GROUP)
+    if not isinstance(name, str) or name not in valid:
+        raise ValueError(f"invalid setting={name!r}: valid settings are {', '.join(valid) or 'none'}")
+    where = f"conf/{SETTING_GROUP}/{name}.yaml"
+    data = yaml.load((resources.files(CONFIG_PACKAGE) / SETTING_GROUP / f"{name}.yaml").read_text(), Loader=_Loader)
+    expected = f"a defaults list of one 'override /selector: NAME' and a world mapping of {SETTING_WORLD_FIELDS}"
+    if not isinstance(data, dict) or set(data) != {"defaults", "world"}:
+        raise ValueError(f"invalid setting={name!r}: {where} must hold {expected}")
+    defaults, world = data["defaults"], data["world"]
+    if (
+        not isinstance(defaults, list)
+        or len(defaults) != 1
+        or not isinstance(defaults[0], dict)
+        or list(defaults[0]) != ["override /selector"]
+        or not isinstance(world, dict)
+        or not set(world) <= set(SETTING_WORLD_FIELDS)
+    ):
+        raise ValueError(f"invalid setting={name!r}: {where} must hold {expected}")
+    selector = defaults[0]["override /selector"]
+    load("selector", selector)  # a valid preset, or the error names the valid ones
+    return Setting(selector=selector, world=world)

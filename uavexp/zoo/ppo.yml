@@ -18,12 +18,9 @@ uavexp/UAVNav-v0:
   clip_range: 0.2
   policy_kwargs:
     net_arch: [128, 128]
-  # Keyword arguments of the env (any of uavexp.sim.make_config): the recipe's world and reward.
+  # Keyword arguments of the env (any of uavexp.sim.make_config): the recipe's world, setting and reward.
   env_kwargs:
     n_obstacles: 5
-    observation: lookahead
-    near_field_m: 30.0
+    setting: recipe
     reward: shaped_charge
     battery_preset: paper
-    selector:
-      metric: planner
