@@ -120,6 +120,8 @@ def _tune_error(capsys, args: list[str]) -> str:
         (["--sampler-seed", "-1"], "--sampler-seed"),
         (["--storage", "bogus://x"], "--storage"),
         (["--space", "NOT_YAML"], "--space"),
+        (["--algo", "sac"], "--algo 'sac'"),
+        (["+train.worlds={urban5:1,nope:1}"], "train.worlds.nope"),
     ],
 )
 def test_tune_refuses_bad_input_in_one_line_before_tracking_anything(tmp_path, capsys, args, needle):
@@ -172,6 +174,32 @@ def test_the_best_config_brings_an_experiment_of_the_users_config_dir(tmp_path):
     assert best.train.n_envs == 4 and (tmp_path / "out" / "experiment" / "small.yaml").exists()
     full = compose("config", ["hydra.searchpath=['file://%s']" % (tmp_path / "out"), "+experiment=tuned"], True)
     assert full.hydra.sweeper.params is None  # the trials did not sweep the experiment's seeds
+
+
+@pytest.mark.parametrize("algo", tune.spaces())
+def test_every_shipped_search_space_composes_with_its_algorithm_on_the_tuning_protocol(tmp_path, algo):
+    """Every value a trial of ``uavexp-tune --algo NAME +experiment=tuning`` could sample composes (each key at its
+    ends and choices), on tuning worlds and seeds only, and the best config trains what the trials train."""
+    args = tune.parser().parse_intermixed_args(["--algo", algo, "--out", str(tmp_path / "out"), "+experiment=tuning"])
+    tuner = tune.Tuner(args, [f"algo={algo}", "+experiment=tuning"], load_space(None, algo))
+    tuner.check()
+    cfg = api.config(tuner.job_overrides({p.key: p.examples()[-1] for p in tuner.space}, 50, "x"))
+    assert cfg.algo.name == algo and cfg.algo.kwargs["policy_kwargs"]["net_arch"] == [128, 128]
+    assert (cfg.world.observation, cfg.selector.metric) == ("lookahead", "reach")  # map-free
+    assert {"grid_city", "dynamic"} <= set(cfg.train.worlds) and cfg.eval.seed == tune.TUNE_EVAL_SEED
+
+
+def test_a_space_extends_a_shipped_one_and_its_own_keys_win(tmp_path):
+    space = tmp_path / "space.yaml"
+    space.write_text(
+        "extends: ppo\nalgo.kwargs.n_epochs: {low: 1, high: 2}\nalgo.kwargs.vf_coef: {low: 0.1, high: 1.0}\n"
+    )
+    params = {p.key: p for p in load_space(space)}
+    assert params.keys() == {p.key for p in load_space(None, "ppo")} | {"algo.kwargs.vf_coef"}
+    assert (params["algo.kwargs.n_epochs"].low, params["algo.kwargs.n_epochs"].high) == (1, 2)
+    space.write_text("extends: nope\n")
+    with pytest.raises(ValueError, match="'extends': 'nope'; valid: a2c, dqn"):
+        load_space(space)
 
 
 def test_tune_reads_overrides_between_options():

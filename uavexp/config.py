@@ -29,6 +29,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from uavexp.agents import registry
+from uavexp.sim import presets
 from uavexp.sim.config import (
     GROUP_TYPES,
     MAX_GROUND_FILL,
@@ -90,6 +91,9 @@ class TrainConfig:
     n_envs: int = 16
     #: Obstacle counts of the training worlds, dealt round-robin over the n_envs worlds (None: world.n_obstacles).
     obstacles: list[int] | None = None
+    #: A mixture of world families to train on, world preset -> weight: the n_envs worlds dealt among them by
+    #: weight, each sensed as ``world`` senses (:mod:`uavexp.envs.mixture`). Empty: ``world`` alone.
+    worlds: dict[str, float] = field(default_factory=dict)
     #: Env steps between periodic evaluations (0: none).
     eval_freq: int = 50_000
     eval_episodes: int = 200
@@ -115,6 +119,22 @@ class TrainConfig:
                 _int_at_least("train.obstacles", n, 0)
         if self.torch_threads is not None:
             _int_at_least("train.torch_threads", self.torch_threads, 1)
+        if self.worlds:
+            _check_mixture(self)
+
+
+def _check_mixture(train: TrainConfig) -> None:
+    worlds = train.worlds
+    valid = presets.names("world")
+    for name, weight in worlds.items():
+        if name not in valid:
+            invalid(f"train.worlds.{name}", weight, f"not a world preset; valid: {', '.join(valid)}")
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not 0 < weight < math.inf:
+            invalid(f"train.worlds.{name}", weight, "a weight must be a finite number > 0")
+    if train.obstacles is not None:
+        invalid("train.obstacles", train.obstacles, "must be null with train.worlds (each family has its own)")
+    if train.n_envs < len(worlds):
+        invalid("train.n_envs", train.n_envs, f"must be at least the {len(worlds)} families of train.worlds")
 
 
 @dataclass

@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from uavexp import figures, tracking
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
+from uavexp.envs.mixture import MixtureVecEnv
 from uavexp.envs.sb3 import UAVNavVecEnv
 from uavexp.evaluate import OUTCOME_NAMES, run_episodes
 from uavexp.protocol import evaluate_and_log
@@ -141,7 +142,12 @@ def every(n_steps: int, callback: BaseCallback) -> list[BaseCallback]:
 
 
 def make_train_env(cfg: ExperimentConfig) -> VecMonitor:
-    env = UAVNavVecEnv(cfg.train.n_envs, config=cfg.sim(), obstacle_counts=cfg.train.obstacles)
+    """The training batch: ``train.n_envs`` worlds of ``world``, or of the mixture ``train.worlds``."""
+    env: VecEnv
+    if cfg.train.worlds:
+        env = MixtureVecEnv(cfg.train.n_envs, cfg.train.worlds, cfg.sim())
+    else:
+        env = UAVNavVecEnv(cfg.train.n_envs, config=cfg.sim(), obstacle_counts=cfg.train.obstacles)
     seed_train_env(env, cfg)
     return VecMonitor(env)
 

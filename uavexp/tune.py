@@ -47,6 +47,7 @@ from uavexp import api, tracking
 from uavexp.cli import die, one_line
 from uavexp.cli.experiment_file import write_experiment
 from uavexp.config import ExperimentConfig
+from uavexp.sim import presets
 
 PROG = "uavexp-tune"
 #: Training seeds of tuning: apart from the test protocol's 0–4 (their worlds start at seed * 10000).
@@ -55,6 +56,8 @@ TUNE_SEEDS = (50, 51)
 TEST_SEEDS = range(5)
 #: Evaluation worlds of tuning: apart from the test worlds (eval.seed 1000000 and up).
 TUNE_EVAL_SEED = 2_000_000
+#: Trials that run all their seeds before the median pruner may stop one.
+PRUNE_AFTER_TRIALS = 4
 #: What a trial sets for itself (its seeds, evaluation, replays, tracking): the best config leaves them to the
 #: test protocol's defaults.
 _TRIAL_KEYS = ("seed", "eval", "render", "tracking")
@@ -85,26 +88,47 @@ class Param:
         return list(self.choices) if self.choices else [self.low, self.high]
 
 
-def load_space(path: str | Path | None) -> list[Param]:
-    """The search space of a YAML file (``None``: the shipped ``conf/tune/ppo.yaml``); ValueError names a bad entry.
+def spaces() -> tuple[str, ...]:
+    """The shipped search spaces, one per algorithm: the stems of ``conf/tune/*.yaml``."""
+    return presets.names("tune")
+
+
+def _space_text(path: str | Path | None, algo: str | None = None) -> str:
+    if path is None:
+        name = algo or "ppo"
+        if name not in spaces():
+            raise ValueError(
+                f"invalid --algo {name!r}: no search space conf/tune/{name}.yaml; valid: {', '.join(spaces())}"
+            )
+        return resources.files("uavexp.conf").joinpath(f"tune/{name}.yaml").read_text()
+    try:
+        return Path(path).read_text()
+    except OSError as e:
+        raise ValueError(f"invalid --space {str(path)!r}: {e.strerror}") from None
+
+
+def load_space(path: str | Path | None, algo: str | None = None) -> list[Param]:
+    """The search space of a YAML file, or (``path`` None) the shipped ``conf/tune/<algo>.yaml`` (PPO's by default);
+    ValueError names a bad entry. ``extends: NAME`` starts from the shipped space ``NAME`` (its keys first).
 
     >>> [p.key for p in load_space(None)][:2]
     ['algo.kwargs.learning_rate', 'algo.kwargs.n_epochs']
+    >>> [p.key for p in load_space(None, "recurrent_ppo")][-1]
+    'algo.kwargs.policy_kwargs.lstm_hidden_size'
     """
-    if path is None:
-        text = resources.files("uavexp.conf").joinpath("tune/ppo.yaml").read_text()
-    else:
-        try:
-            text = Path(path).read_text()
-        except OSError as e:
-            raise ValueError(f"invalid --space {str(path)!r}: {e.strerror}") from None
+    text = _space_text(path, algo)
     try:
         raw = OmegaConf.to_container(OmegaConf.create(text))
     except Exception as e:  # YAML and OmegaConf parse errors
         raise ValueError(f"invalid --space {str(path)!r}: not a YAML mapping ({one_line(e)})") from None
     if not isinstance(raw, dict) or not raw:
         raise ValueError(f"invalid --space {str(path)!r}: expected a mapping of config keys to ranges or choices")
-    space = []
+    space: list[Param] = []
+    if "extends" in raw:
+        parent = raw.pop("extends")
+        if not isinstance(parent, str) or parent not in spaces() or parent == algo:
+            raise ValueError(f"invalid search space entry 'extends': {parent!r}; valid: {', '.join(spaces())}")
+        space = [p for p in load_space(None, parent) if p.key not in raw]
     for key, spec in raw.items():
         where = f"search space entry {key!r}"
         if not isinstance(spec, dict) or not (set(spec) <= {"low", "high", "log", "choices"}):
@@ -125,12 +149,13 @@ def load_space(path: str | Path | None) -> list[Param]:
 
 
 def trial_overrides(values: dict[str, Any]) -> list[str]:
-    """``key=value`` overrides of a trial's sampled values.
+    """Overrides of a trial's sampled values: a config key as ``++key=value`` (set, or added where the algorithm's
+    preset leaves it to SB3's default: ``algo.kwargs`` of ``conf/algo/a2c.yaml`` is empty), a group as ``group=name``.
 
-    >>> trial_overrides({"algo.kwargs.learning_rate": 0.0003, "algo.kwargs.n_epochs": 4})
-    ['algo.kwargs.learning_rate=0.0003', 'algo.kwargs.n_epochs=4']
+    >>> trial_overrides({"algo.kwargs.learning_rate": 0.0003, "algo.kwargs.n_epochs": 4, "reward": "paper"})
+    ['++algo.kwargs.learning_rate=0.0003', '++algo.kwargs.n_epochs=4', 'reward=paper']
     """
-    return api.overrides_of(**values)
+    return [f"++{o}" if "." in o.partition("=")[0] else o for o in api.overrides_of(**values)]
 
 
 def write_best(out_dir: Path, overrides: Sequence[str], header: str) -> Path:
@@ -225,11 +250,25 @@ class Tuner:
             )
             trial.set_user_attr("mlflow_run_id", run.run_id)
             rates = []
-            for seed in self.args.seeds:
+            for k, seed in enumerate(self.args.seeds):
                 out_dir = self.out / "trials" / f"{trial.number:03d}" / f"s{seed}"
-                records = api.train(self.job_overrides(values, seed, run.run_id), out_dir=out_dir)
-                rates.append(_completion(records))
+                overrides = self.job_overrides(values, seed, run.run_id)
+                records = api.train(overrides, out_dir=out_dir)
+                by_family = self.family_rates(overrides, records.attrs["model"])
+                for family, rate in by_family.items():
+                    run.log_metric(f"tune/completion_{family}_s{seed}", rate)
+                    trial.set_user_attr(f"completion_{family}_s{seed}", rate)
+                rates.append(sum(by_family.values()) / len(by_family) if by_family else _completion(records))
                 run.log_metric(f"tune/completion_s{seed}", rates[-1])
+                # Pruning on the seeds' running mean: a trial below the median of the earlier trials' after
+                # as many seeds stops there (Optuna's MedianPruner).
+                trial.report(sum(rates) / len(rates), step=k)
+                if k + 1 < len(self.args.seeds) and trial.should_prune():
+                    run.set_tag("uavexp.pruned", f"after {k + 1} of {len(self.args.seeds)} seeds")
+                    status = "FINISHED"
+                    import optuna
+
+                    raise optuna.TrialPruned()
             score = sum(rates) / len(rates)
             run.log_metric("tune/objective", score)
             status = "FINISHED"
@@ -240,6 +279,31 @@ class Tuner:
         finally:
             if run is not None:
                 run.end(status)
+
+    def family_rates(self, overrides: list[str], model_path: str) -> dict[str, float]:
+        """Completion of the trained model on each family of ``train.worlds`` (none without a mixture): the
+        family's own obstacle count, ``--eval-episodes`` tuning worlds from ``--eval-seed``."""
+        cfg = api.config(overrides)
+        if not cfg.train.worlds:
+            return {}
+        from uavexp.agents.learned import load_model
+        from uavexp.evaluate import evaluate
+        from uavexp.sim.config import family_world
+
+        sim = cfg.sim()
+        model = load_model(model_path, algo=cfg.algo.name, inference=True)
+        rates = {}
+        for family in cfg.train.worlds:
+            world = family_world(family, sim.world)
+            records = evaluate(
+                model,
+                dataclasses.replace(sim, world=world),
+                [world.n_obstacles],
+                self.args.eval_episodes,
+                self.args.eval_seed,
+            )
+            rates[family] = _completion(records)
+        return rates
 
     def _study(self) -> Any:
         import optuna
@@ -254,6 +318,7 @@ class Tuner:
             "seeds": list(self.args.seeds),
             "eval_seed": self.args.eval_seed,
             "eval_episodes": self.args.eval_episodes,
+            "prune": self.args.prune,
         }
         setup = json.loads(json.dumps(setup))  # tuples as lists, as a stored study gives them back
         try:
@@ -263,6 +328,9 @@ class Tuner:
                 load_if_exists=storage is not None,
                 direction="maximize",
                 sampler=optuna.samplers.TPESampler(seed=self.args.sampler_seed),
+                pruner=optuna.pruners.MedianPruner(n_startup_trials=PRUNE_AFTER_TRIALS)
+                if self.args.prune
+                else optuna.pruners.NopPruner(),
             )
         except Exception as e:  # a bad URL, an unreachable database, a study of another direction
             raise ValueError(f"invalid --storage {storage!r}: {one_line(e)}") from None
@@ -316,24 +384,38 @@ class Tuner:
 
     def _finish(self, study: Any) -> None:
         assert self.study_run is not None  # run() started it
-        done = [t for t in study.trials if t.value is not None and not math.isnan(t.value)]
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "trials.csv"
-            study.trials_dataframe().to_csv(path, index=False)
-            self.study_run.log_artifact(path)
+        import optuna
+
+        done = [
+            t
+            for t in study.trials
+            if t.state == optuna.trial.TrialState.COMPLETE and t.value is not None and not math.isnan(t.value)
+        ]
+        self.out.mkdir(parents=True, exist_ok=True)
+        path = self.out / "trials.csv"  # one row per trial: the sampled values, the objective, the state
+        study.trials_dataframe().to_csv(path, index=False)
+        self.study_run.log_artifact(path)
         if not done:
             return
         best = study.best_trial
+        per = "family of train.worlds" if api.config(self.base).train.worlds else "obstacle count"
         self.study_run.log_metric("tune/best_objective", best.value)
         self.study_run.set_tag("uavexp.best_trial_run", best.user_attrs.get("mlflow_run_id", ""))
         header = (
             f"# Written by uavexp-tune: study {study.study_name!r}, best trial {best.number} of {len(done)}, "
             f"mean completion {best.value:.3f}\n# on seeds {list(self.args.seeds)}, tuning worlds from "
-            f"eval.seed={self.args.eval_seed} ({self.args.eval_episodes} per obstacle count); MLflow run "
+            f"eval.seed={self.args.eval_seed} ({self.args.eval_episodes} per {per}); MLflow run "
             f"{self.study_run.run_id}.\n# Train it: uavexp-train --config-dir {self.out} +experiment=tuned"
         )
         target = write_best(self.out, [*self.base, *trial_overrides(best.params)], header)
         self.study_run.log_artifact(target)
+        algo = compose_best(self.out).algo
+        preset = self.out / "algo" / f"{algo.name}_tuned.yaml"
+        preset.parent.mkdir(parents=True, exist_ok=True)
+        body = OmegaConf.to_yaml(OmegaConf.create(dataclasses.asdict(algo)))
+        preset.write_text(f"{header.split(chr(10) + '# Train it')[0]}\n{body}")
+        self.study_run.log_artifact(preset, "algo")
+        print(f"the tuned algorithm: {preset} (a conf/algo preset)")
         print(f"best trial {best.number}: mean completion {best.value:.3f} with {best.params}")
         print(f"best config: {target}\ntrain it: uavexp-train --config-dir {self.out} +experiment=tuned")
 
@@ -350,7 +432,20 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, nargs="+", default=list(TUNE_SEEDS), help="training seeds per trial")
     p.add_argument("--eval-seed", type=int, default=TUNE_EVAL_SEED, help="first tuning evaluation world")
     p.add_argument("--eval-episodes", type=int, default=200, help="tuning episodes per obstacle count")
-    p.add_argument("--space", default=None, help="search space YAML (default: the shipped conf/tune/ppo.yaml)")
+    p.add_argument(
+        "--algo",
+        default=None,
+        help="algorithm to tune: trials start from conf/algo/ALGO.yaml and search conf/tune/ALGO.yaml "
+        f"({', '.join(spaces())}; default: the config's algo with PPO's space)",
+    )
+    p.add_argument("--space", default=None, help="search space YAML (default: the shipped one of --algo)")
+    p.add_argument(
+        "--no-prune",
+        dest="prune",
+        action="store_false",
+        help=f"run every seed of every trial (default: Optuna's median pruner after the first seed, from trial "
+        f"{PRUNE_AFTER_TRIALS + 1})",
+    )
     p.add_argument("--config-dir", default=None, help="a directory of your own config groups, as uavexp-train's")
     p.add_argument("--study", default=None, help="Optuna study name (default: generated)")
     p.add_argument("--storage", default=None, help="Optuna storage URL, e.g. sqlite:///study.db (default: memory)")
@@ -376,11 +471,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.out = str(Path("outputs") / "tune" / args.study)
     if args.storage is None and Path(args.out).exists():
         die(PROG, f"invalid --out {args.out}: exists (a study in memory starts afresh); give a new --out or --study")
-    base = list(args.overrides)
+    base = ([f"algo={args.algo}"] if args.algo else []) + list(args.overrides)
     if args.config_dir is not None:
         base.append(f"hydra.searchpath=['file://{Path(args.config_dir).absolute()}']")
     try:
-        tuner = Tuner(args, base, load_space(args.space))
+        tuner = Tuner(args, base, load_space(args.space, args.algo))
         tuner.check()
         return tuner.run()
     except ValueError as e:

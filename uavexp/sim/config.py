@@ -432,3 +432,21 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
         if updates:
             groups[name] = dataclasses.replace(groups[name], **updates)
     return SimConfig(**groups)
+
+
+#: The world fields of what the UAV senses: a mixture's families all take them from one world, so that one policy's
+#: observation fits every family.
+SENSOR_FIELDS: tuple[str, ...] = ("observation", "near_field_m", "n_rays", "r_fov_m")
+
+
+def family_world(name: str, like: WorldConfig) -> WorldConfig:
+    """World preset ``name`` (``conf/world/<name>.yaml`` over the field defaults) sensed as ``like`` senses
+    (:data:`SENSOR_FIELDS`): a family of a training mixture, or the world a mixture-trained policy is tested on.
+
+    Example:
+        >>> w = family_world("grid_city", make_config(world="urban5", setting="map_free").world)
+        >>> w.layout, w.n_obstacles, w.observation, w.near_field_m
+        ('grid', 40, 'lookahead', 30.0)
+    """
+    sensed = {f: getattr(like, f) for f in SENSOR_FIELDS}
+    return WorldConfig(**{**presets.load("world", name), **sensed})
