@@ -99,3 +99,113 @@ def test_the_oracle_scores_an_spl_equal_to_its_completion_and_a_detour_scores_le
     assert "spl" in format_table(summary).splitlines()[0].lower()
     longer = df.assign(path_length_m=df["path_length_m"] * 1.25)
     assert spl(longer) == pytest.approx(summary.loc[0, "completion_rate"] / 1.25)
+
+
+# ----------------------------------------------------------------- moving boxes: the space-time oracle
+
+
+def _reset(cfg, seed: int | None = None, scenario: dict | None = None):
+    from uavexp.sim import BatchSim, parse_scenario
+
+    sim = BatchSim(cfg, 1)
+    scenarios = None if scenario is None else [parse_scenario(scenario, cfg.world)]
+    sim.reset_worlds([0], rngs=[np.random.default_rng(seed)], scenarios=scenarios)
+    return sim
+
+
+def _fly_policy(sim, policy) -> dict:
+    policy.start(sim, [0])
+    for _ in range(sim.max_steps):
+        actions, _ = policy.predict(np.zeros((1, sim.obs_dim)))
+        res = sim.step(actions)
+        if res.terminated[0] or res.truncated[0]:
+            break
+    return sim.info(0)
+
+
+def test_space_time_plans_replayed_in_the_sim_never_collide_on_moving_boxes():
+    from uavexp.agents.oracle import plan_spacetime, replay_plan
+    from uavexp.sim.core import COLLISION, SUCCESS
+
+    cfg = make_config(world="dynamic")
+    feasible = 0
+    for seed in range(2_000_000, 2_000_030):
+        sim = _reset(cfg, seed)
+        plan = plan_spacetime(sim, 0)
+        if not plan.feasible:
+            assert not plan.actions
+            continue
+        feasible += 1
+        assert replay_plan(sim, 0, plan.actions) == SUCCESS
+        for k, action in enumerate(plan.actions):
+            res = sim.step(np.array([action]))
+            assert res.outcome[0] != COLLISION
+            if k < len(plan.actions) - 1:
+                assert not (res.terminated[0] or res.truncated[0])
+        assert res.outcome[0] == SUCCESS
+    assert feasible >= 25
+
+
+def test_on_moving_boxes_feasible_plans_succeed_and_the_oracle_is_a_ceiling_for_the_heuristic():
+    from uavexp.agents.heuristic import ClimbCruisePolicy
+
+    cfg = make_config(world="dynamic")
+    seeds = range(2_000_000, 2_000_040)
+    policy = OraclePolicy()
+    df = run_episodes(policy, cfg, 10, seeds, batch_size=40)
+    feasible = {2_000_000 + i: plan.feasible for i, plan in policy.info.items()}
+    df["feasible"] = df["episode_seed"].map(feasible)
+    assert (df["outcome"] != "collision").all()
+    assert (df.loc[df["feasible"], "outcome"] == "success").all()
+    assert (df.loc[~df["feasible"], "outcome"] != "success").all()
+    heuristic = run_episodes(ClimbCruisePolicy(cfg), cfg, 10, seeds, batch_size=40)
+    done = set(heuristic.episode_seed[heuristic.outcome == "success"])
+    assert done <= set(df.episode_seed[df.outcome == "success"])
+    greedy = run_episodes(OraclePolicy(spacetime=False), cfg, 10, seeds, batch_size=40)
+    assert set(greedy.episode_seed[greedy.outcome == "success"]) <= set(df.episode_seed[df.outcome == "success"])
+
+
+#: A wall taller than the airspace across the whole map at x = 490-510 but for a gap at y = 450-550, which a
+#: box sliding along +y at 0.5 m/s fills at first: the UAV, just in front of the gap, must wait for it to pass.
+GAP = {
+    "start": [480.0, 500.0, 50.0],
+    "target": [560.0, 500.0, 50.0],
+    "charging_station": [900.0, 900.0, 50.0],
+    "obstacles": [
+        [490.0, 0.0, 20.0, 450.0, 200.0],
+        [490.0, 550.0, 20.0, 450.0, 200.0],
+        [485.0, 455.0, 30.0, 90.0, 200.0],
+    ],
+    "obstacle_velocities": [[0.0, 0.0], [0.0, 0.0], [0.0, 0.5]],
+    "battery": 1.0,
+}
+
+
+def test_a_box_to_wait_for_defeats_the_greedy_oracle_but_not_the_space_time_one():
+    cfg = make_config(n_obstacles=3)
+    assert not plan_episode(_reset(cfg, scenario=GAP), 0).feasible  # on the boxes as they are, no way through
+    greedy = OraclePolicy(spacetime=False)
+    assert _fly_policy(_reset(cfg, scenario=GAP), greedy)["outcome"] != "success"
+    policy = OraclePolicy()
+    info = _fly_policy(_reset(cfg, scenario=GAP), policy)
+    assert info["outcome"] == "success" and policy.replans == 1 and policy.info[0].feasible
+    # The gap's free side starts at its lowest node, y = 460, 4 strides aside, and the box's face passes it at
+    # t = 10 s: the UAV moves into the wall (x = 490) at step 11 at the earliest, then needs 6 strides along x
+    # and 4 back to y = 500 (to x = 550, on the target's 10 m ball: the sim's success, one step before the
+    # plan's end at x = 560, as the search leaves the ball's surface out). It waits (flying back and forth,
+    # cheaper than hovering) 5 steps or more beyond the 16 moves of a way with no box in the gap.
+    plan = policy.info[0]
+    assert plan.moves >= 11 + 7 + 4 and info["distance_m"] >= (11 + 6 + 4) * 10.0 > 16 * 10.0
+
+
+@pytest.mark.parametrize("world", ["urban10", "windy"])
+def test_on_static_boxes_the_plans_and_records_are_the_greedy_oracles(world):
+    cfg = make_config(world=world)
+    n = cfg.world.n_obstacles
+    seeds = range(2_000_200, 2_000_216)
+    new, old = OraclePolicy(), OraclePolicy(spacetime=False)
+    pd_new = run_episodes(new, cfg, n, seeds, batch_size=16)
+    pd_old = run_episodes(old, cfg, n, seeds, batch_size=16)
+    assert pd_new.equals(pd_old)
+    assert new.replans == 0 and not any(new.exact.values())
+    assert all(new.info[i].actions == old.info[i].actions for i in old.info)

@@ -10,9 +10,28 @@ decision is taken from the planned paths' energy: fly straight to the target
 when the battery lasts, else to the charging station (of several, the one with
 the cheapest detour) first and on with a full battery. On static boxes an
 episode the oracle cannot complete is infeasible for any policy that moves on
-this lattice; on moving boxes it replans on their known motion
-(:class:`OraclePolicy`), which is no such bound, and in gusts it plans with the
-episode's steady wind (the gusts are not known in advance), no bound either.
+this lattice.
+
+On moving boxes (the ``dynamic`` family) it plans in space-time
+(:func:`plan_spacetime`, :mod:`uavexp.sim.spacetime`): the boxes' velocities
+are known, so their positions at every future step are those of
+:func:`~uavexp.sim.geometry.move_boxes` applied step after step, the
+simulator's own arithmetic, and the search runs over (lattice node, step)
+states up to the episode's step limit, hover being a wait, each action tested
+with the simulator's collision semantics (its segment against the boxes where
+they are after that step's motion) and the battery drained by the world's
+action energies (:meth:`~uavexp.sim.core.BatchSim.action_energies_j`, hover's
+included), charging where the path passes a station. That search is exact, so
+on moving boxes too the oracle is a ceiling: an episode it cannot complete is
+infeasible for any policy that moves on this lattice (hovering allowed) within
+the step limit. What that assumes: the boxes move as ``move_boxes`` says (their
+velocities known at the start, as the simulator has them); the battery drains
+by the steady action energies (in gusts it plans with the episode's steady
+wind, as the gusts are not known in advance: no bound there); and a margin of
+1 µm (:data:`uavexp.sim.spacetime.MARGIN`), by which the search widens every box
+and narrows the goal balls, so that it never plans a move the simulator would
+call a collision. Every plan is replayed with the simulator's arithmetic
+(:func:`replay_plan`) before the oracle flies it.
 
 Example:
     >>> import numpy as np
@@ -37,6 +56,7 @@ import numpy as np
 from uavexp.sim.core import HOVER, BatchSim
 from uavexp.sim.geometry import move_boxes, points_in_boxes
 from uavexp.sim.planner import DIRECTIONS, UNREACHED, Grid
+from uavexp.sim.spacetime import SUCCESS, replay, search
 
 
 @dataclass
@@ -110,30 +130,104 @@ def plan_episode(sim: BatchSim, i: int, boxes: np.ndarray | None = None) -> Plan
     return Plan(feasible=False)
 
 
+def _world_args(sim: BatchSim, i: int) -> dict[str, Any]:
+    """World ``i``'s state as :func:`uavexp.sim.spacetime.search` and ``replay`` take it."""
+    e = sim.energy
+    stations = np.unique(sim.stations[i], axis=0)
+    return {
+        "boxes": sim.boxes[:, :, i : i + 1],
+        "vel": sim.box_vel[:, :, i : i + 1],
+        "world": sim.world,
+        "costs": np.asarray(sim.action_energies_j(i), dtype=float),
+        "battery": float(sim.battery_j[i]),
+        "capacity": float(e.capacity_j),
+        "charge_j": None if e.charge_power_w is None else float(e.charge_power_w * e.dt_s),
+        "target": sim.target[i],
+        # One station: the simulator's charging test measures to it (``cs``), as replay does with one row.
+        "stations": sim.cs[i : i + 1] if sim.stations.shape[1] == 1 else stations,
+        "horizon": int(sim.max_steps - sim.steps[i]),
+    }
+
+
+def replay_plan(sim: BatchSim, i: int, actions: list[int]) -> int:
+    """The outcome code (``uavexp.sim.core.OUTCOMES``) of flying ``actions`` in world ``i`` from its current
+    state, its boxes moving as they will (:func:`uavexp.sim.spacetime.replay`, the simulator's arithmetic)."""
+    args = _world_args(sim, i)
+    moves = np.asarray(sim._moves, dtype=float)  # the simulator's own move table, stride included
+    return replay(sim.pos[i], moves=moves, actions=actions, **args)[0]
+
+
+def plan_spacetime(sim: BatchSim, i: int) -> Plan:
+    """Plan world ``i`` in space-time (:func:`uavexp.sim.spacetime.search`) on its boxes' known motion, hover
+    being a wait: direct if any path reaches the target before the battery runs out, the one of least energy;
+    else the earliest arrival of the paths that charge on the way, at any station (the one that leaves the
+    most battery, when several arrive at that step).
+
+    The plan is checked by :func:`replay_plan` before it is returned feasible. An infeasible plan has no
+    actions: no path on the lattice within the step limit gets there (up to the search's 1 µm margin).
+    """
+    args = _world_args(sim, i)
+    stations = args.pop("stations")
+    direct = search(sim.pos[i], stations=np.zeros((0, 3)), exhaustive=True, **args)
+    if direct is not None and replay_plan(sim, i, direct[0]) == SUCCESS:
+        return Plan(actions=direct[0], feasible=True)
+    via = search(sim.pos[i], stations=stations, exhaustive=False, **args)
+    if via is not None and replay_plan(sim, i, via[0]) == SUCCESS:
+        return Plan(actions=via[0], feasible=True, charge_first=True)
+    return Plan(feasible=False)
+
+
 class OraclePolicy:
     """Evaluation policy: plans each episode when it starts (needs the world, not only the observation).
 
-    ``run_episodes`` calls :meth:`start` with the simulator and the slots that began an episode. Where boxes
-    move, it checks each planned move against the boxes of the next step (their motion is known) and
-    replans on those boxes when the move would touch one; a UAV with no safe planned move takes any move
-    (hover first) that touches nothing. That oracle replans greedily on a frozen picture of the next step,
-    so on moving boxes it is a strong baseline, not a ceiling.
+    ``run_episodes`` calls :meth:`start` with the simulator and the slots that began an episode. On static
+    boxes it flies :func:`plan_episode`'s plan. Where the world's boxes move, it replays that plan on their
+    known motion (:func:`replay_plan`): a direct plan that succeeds there is flown as it is; otherwise (a
+    plan that would collide, charges first or finds no way on the boxes as they are) it plans in space-time
+    (:func:`plan_spacetime`, counted in :attr:`replans`), which finds a way wherever one exists on the
+    lattice within the step limit, waits included (see the module's docstring for what that assumes). A
+    plan checked on the boxes' motion is flown without replanning: on moving boxes the oracle is then a
+    ceiling on the lattice, as on static ones. Where even the space-time search finds no way (the episode
+    is infeasible), it falls back to the greedy replanning of before: it checks each planned move against
+    the boxes of the next step and replans on those boxes (frozen) when the move would touch one, a UAV with
+    no safe planned move taking any move (hover first) that touches nothing.
+
+    ``spacetime=False`` gives that greedy oracle alone on moving boxes (a strong baseline, no ceiling), for
+    comparison; on static boxes both are the same.
     """
 
     needs_world = True
 
-    def __init__(self) -> None:
+    def __init__(self, spacetime: bool = True) -> None:
+        #: Whether to plan in space-time on moving boxes (False: the greedy replanning alone, as before).
+        self.spacetime = spacetime
         self.plans: dict[int, list[int]] = {}
         self.info: dict[int, Plan] = {}
         self.sim: BatchSim | None = None
         self.replans = 0
+        #: Per slot: whether its plan was checked against the boxes' known motion (no replanning on the way).
+        self.exact: dict[int, bool] = {}
 
     def start(self, sim: BatchSim, slots: Any) -> None:
         self.sim = sim
         for i in slots:
-            plan = plan_episode(sim, int(i))
-            self.info[int(i)] = plan
-            self.plans[int(i)] = list(reversed(plan.actions))
+            i = int(i)
+            plan = plan_episode(sim, i)
+            exact = False
+            if self.spacetime and sim.moving and np.any(sim.box_vel[:, :, i] != 0):
+                # The static plan where it survives the boxes' known motion (and goes direct), else space-time.
+                survives = plan.feasible and replay_plan(sim, i, plan.actions) == SUCCESS
+                if survives and not plan.charge_first:
+                    exact = True
+                else:
+                    self.replans += 1
+                    timed = plan_spacetime(sim, i)
+                    if timed.feasible or not survives:
+                        plan = timed if timed.feasible else plan
+                    exact = timed.feasible or survives
+            self.exact[i] = exact
+            self.info[i] = plan
+            self.plans[i] = list(reversed(plan.actions))
 
     def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         n = len(np.atleast_2d(obs))
@@ -165,6 +259,8 @@ class OraclePolicy:
 
         every = np.arange(sim.num_worlds)
         for i in np.flatnonzero(unsafe(actions, every)):
+            if self.exact.get(int(i)):
+                continue  # its plan was replayed on the boxes' motion: it touches nothing
             one = np.array([i])
             self.replans += 1
             # Plan around where the boxes are in the next two steps (a frozen, conservative picture).
