@@ -4,8 +4,9 @@
 # each trial trains tuning seeds 50 and 51 (training worlds 500,000+ and 510,000+) for the benchmark's budget
 # (600k steps) and scores the mean completion over the families on 100 tuning worlds each from 2,000,000
 # (the family's own obstacle count). The test worlds (1,000,000+ to 8,000,000+ of the studies) are never used.
-# Every method gets the same budget: 16 trials (Optuna's TPE, sampler seed 0), the median pruner after a trial's
-# first seed from the fifth trial on, and two hidden layers of 128 (the recipe's) for every network.
+# Every method gets the same budget: 16 trials, trial 0 the preset's own values (conf/algo/NAME.yaml; PPO's
+# the recipe's ppo_tuned; SB3's defaults where a preset has none), then Optuna's TPE (sampler seed 0); the
+# median pruner after a trial's first seed from the fifth trial on; two hidden layers of 128 for every network.
 #   uavexp-tune --algo dqn --trials 16 --eval-episodes 100 --study dqn --storage sqlite:///outputs/tune/tuning.db \
 #     --out outputs/tune/dqn +experiment=tuning train.torch_threads=1
 # The best trial's algorithm is written as outputs/tune/<study>/algo/<algo>_tuned.yaml, committed as

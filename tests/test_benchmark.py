@@ -56,6 +56,17 @@ def test_the_table_marks_the_cells_not_run_yet_and_orders_the_columns():
     assert len(fig.axes[0].texts) == 2  # one world x two methods
 
 
+def test_a_cell_above_its_row_s_oracle_is_marked_and_explained():
+    frame = pd.DataFrame(
+        _runs("dynamic", "oracle", [0.86]) + _runs("dynamic", "A2C", [0.89, 0.90]) + _runs("urban5", "A2C", [0.5])
+    )
+    text = benchmark.matrix_markdown(benchmark.matrix(frame))
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    assert rows["dynamic"].count(benchmark.ABOVE_ORACLE) == 1 and "(2) ▲" in rows["dynamic"]
+    assert benchmark.ABOVE_ORACLE not in rows["urban5"]  # no oracle in that row: nothing to compare
+    assert text.strip().endswith("where the oracle is no ceiling.")
+
+
 def test_zero_shot_runs_are_labelled_by_the_run_they_evaluated():
     trained = _runs("urban5", "PPO (recipe)", [0.9])
     zero = _runs("grid_city", "PPO (recipe)", [0.5], source=trained[0]["run_id"])
@@ -81,4 +92,5 @@ def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     assert "(1) |" in rows["urban5"] and "(1) |" in rows["windy"] and "not run yet" in rows["grid_city"]
     runs = pd.read_csv(out / "runs.csv")
     assert sorted(runs["world"]) == ["urban5", "windy"] and set(runs["obstacles"]) == {5}
-    assert (out / "heatmap.png").stat().st_size > 1000
+    assert (out / "heatmap_recipe.png").stat().st_size > 1000  # the default setting's table
+    assert "## Setting `recipe`" in lines

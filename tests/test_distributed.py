@@ -181,8 +181,15 @@ def test_every_shipped_search_space_composes_with_its_algorithm_on_the_tuning_pr
     """Every value a trial of ``uavexp-tune --algo NAME +experiment=tuning`` could sample composes (each key at its
     ends and choices), on tuning worlds and seeds only, and the best config trains what the trials train."""
     args = tune.parser().parse_intermixed_args(["--algo", algo, "--out", str(tmp_path / "out"), "+experiment=tuning"])
-    tuner = tune.Tuner(args, [f"algo={algo}", "+experiment=tuning"], load_space(None, algo))
+    tuner = tune.Tuner(args, [f"algo={tune.START.get(algo, algo)}", "+experiment=tuning"], load_space(None, algo))
     tuner.check()
+    # trial 0: the preset's own values (SB3's defaults where it has none), inside the space
+    start = tuner.incumbent()
+    assert list(start) == [p.key for p in tuner.space]
+    if algo == "a2c":
+        assert start["algo.kwargs.n_steps"] == 5 and start["algo.kwargs.use_rms_prop"] is True  # SB3's defaults
+    if algo == "ppo":
+        assert start["algo.kwargs.n_steps"] == 64  # the recipe's conf/algo/ppo_tuned.yaml
     cfg = api.config(tuner.job_overrides({p.key: p.examples()[-1] for p in tuner.space}, 50, "x"))
     assert cfg.algo.name == algo and cfg.algo.kwargs["policy_kwargs"]["net_arch"] == [128, 128]
     assert (cfg.world.observation, cfg.selector.metric) == ("lookahead", "reach")  # map-free

@@ -34,17 +34,32 @@ from uavexp.aggregate import interval_of
 
 #: The rows, in this order; other families follow, sorted.
 WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "gusty", "multi_cs")
-#: ``algo`` choice or ``policy`` -> the column's name, in the columns' order.
+#: ``algo`` choice or ``policy`` -> the column's name, in the columns' order. ``*_tuned``: the values of
+#: ``uavexp-tune --algo NAME +experiment=tuning`` (experiments/results/tuning/).
 METHODS = {
     "ppo_tuned": "PPO (recipe)",
     "ppo": "PPO (SB3 defaults)",
+    "a2c_tuned": "A2C (tuned)",
     "a2c": "A2C",
+    "dqn_tuned": "DQN (tuned)",
     "dqn": "DQN",
+    "recurrent_ppo_tuned": "RecurrentPPO (tuned)",
     "recurrent_ppo": "RecurrentPPO",
+    "maskable_ppo_tuned": "MaskablePPO (tuned)",
     "maskable_ppo": "MaskablePPO",
     "heuristic": "heuristic",
     "oracle": "oracle",
 }
+#: The information settings (``conf/setting``), in the report's order, and what the learned methods and the
+#: heuristic read in each. A run from before the setting group had the recipe's.
+SETTINGS = {
+    "map_free": "no map: the lookahead observation (what the UAV senses) and the reach charge decision",
+    "map_aware": "the map: the guided observation (shortest-path moves) and the planner's charge decision",
+    "recipe": "the lookahead observation (no map) and the planner's charge decision (reads the map)",
+    "paper": "no map: the default observation and eq. (9)'s charge decision",
+}
+#: The mark of a cell above its row's oracle, where the oracle is no ceiling.
+ABOVE_ORACLE = "▲"
 RATES = ("completion", "collision", "low_battery", "stuck")
 #: What each column's policy reads, for the reports' "information" line.
 INFORMATION = {
@@ -74,6 +89,7 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
             "run_id": run.run_id,
             "run_name": run.name,
             "kind": kind,
+            "setting": tags.get("uavexp.choice.setting", "recipe"),
             "world": tags.get("uavexp.choice.world", ""),
             "method": METHODS.get(key, key),
             "source": source,
@@ -120,8 +136,9 @@ def _order(values: Sequence[str], first: Sequence[str]) -> list[str]:
 def matrix(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per (world, method): seeds, and each rate's mean and 95% interval (see the module's doc)."""
     rows = []
-    for (world, method), g in runs.groupby(["world", "method"], sort=False):
-        row: dict[str, Any] = {"world": world, "method": method, "seeds": len(g)}
+    keys = ["setting", "world", "method"] if "setting" in runs else ["world", "method"]
+    for key, g in runs.groupby(keys, sort=False):
+        row: dict[str, Any] = {**dict(zip(keys, key)), "seeds": len(g)}
         for rate in (r for r in RATES if r in g):
             mean, lo, hi = interval_of(g, rate)
             row.update({rate: mean, f"{rate}_lo": lo, f"{rate}_hi": hi})
@@ -133,7 +150,29 @@ def matrix(runs: pd.DataFrame) -> pd.DataFrame:
     methods = _order(table["method"], list(METHODS.values()))
     table["_w"] = table["world"].map(worlds.index)
     table["_m"] = table["method"].map(methods.index)
-    return table.sort_values(["_w", "_m"]).drop(columns=["_w", "_m"]).reset_index(drop=True)
+    order = ["_w", "_m"]
+    if "setting" in table:
+        settings = _order(table["setting"], list(SETTINGS))
+        table["_s"] = table["setting"].map(settings.index)
+        order = ["_s", *order]
+    return table.sort_values(order).drop(columns=order).reset_index(drop=True)
+
+
+def above_oracle(table: pd.DataFrame) -> set[tuple[str, str]]:
+    """The (world, method) cells of ``table`` (one setting) whose mean completion is above the oracle's in the
+    same world: where the oracle is no ceiling.
+
+    >>> t = pd.DataFrame({"world": ["w"] * 3, "method": ["A2C", "PPO (recipe)", "oracle"],
+    ...                   "completion": [0.97, 0.90, 0.95]})
+    >>> above_oracle(t)
+    {('w', 'A2C')}
+    """
+    oracle = {r.world: r.completion for r in table.itertuples() if r.method == "oracle"}
+    return {
+        (r.world, r.method)
+        for r in table.itertuples()
+        if r.method != "oracle" and r.world in oracle and r.completion > oracle[r.world]
+    }
 
 
 def _cell(r: pd.Series, rate: str = "completion") -> str:
@@ -141,17 +180,22 @@ def _cell(r: pd.Series, rate: str = "completion") -> str:
 
 
 def matrix_markdown(table: pd.DataFrame, worlds: Sequence[str] = WORLDS, methods: Sequence[str] | None = None) -> str:
-    """Completion % per world (rows) and method (columns); a missing cell reads "not run yet"."""
+    """Completion % per world (rows) and method (columns) of one setting; a missing cell reads "not run yet", a
+    cell above its row's oracle carries :data:`ABOVE_ORACLE` and a line under the table says so."""
     methods = list(methods) if methods is not None else _order(table["method"], list(METHODS.values()))
     worlds = _order([*worlds, *table["world"]], worlds)
     cells = {(r["world"], r["method"]): r for _, r in table.iterrows()}
+    marked = above_oracle(table)
     lines = ["| world | " + " | ".join(methods) + " |", "|---|" + "---:|" * len(methods)]
     for w in worlds:
         row = [w]
         for m in methods:
             r = cells.get((w, m))
-            row.append("not run yet" if r is None else f"{_cell(r)} ({int(r['seeds'])})")
+            mark = f" {ABOVE_ORACLE}" if (w, m) in marked else ""
+            row.append("not run yet" if r is None else f"{_cell(r)} ({int(r['seeds'])}){mark}")
         lines.append("| " + " | ".join(row) + " |")
+    if marked:
+        lines += ["", f"{ABOVE_ORACLE}: above the oracle's completion in its row, where the oracle is no ceiling."]
     return "\n".join(lines) + "\n"
 
 

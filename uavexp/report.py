@@ -358,17 +358,25 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None) -> str:
         "",
         "Completion % on the family's own worlds: with several training seeds the mean and 95% Student-t "
         "interval across seeds, the number of seeds in brackets; a single run (the deterministic baselines) "
-        "with its Wilson 95% interval over the episodes.",
+        "with its Wilson 95% interval over the episodes. One table per information setting; the oracle reads "
+        f"the map in every setting. {benchmark.ABOVE_ORACLE} marks a cell above its row's oracle.",
         "",
-        benchmark.matrix_markdown(table),
-        "![completion heatmap](heatmap.png)",
-        "",
-        "## Failure breakdown",
-        "",
-        benchmark.breakdown_markdown(table),
     ]
-    if not table.empty:
-        benchmark.heatmap_figure(table).savefig(out / "heatmap.png")
+    breakdowns = []
+    for setting, part in table.groupby("setting", sort=False) if not table.empty else []:
+        part = part.drop(columns="setting")
+        markdown += [
+            f"## Setting `{setting}`",
+            "",
+            f"What the learned methods and the heuristic read: {benchmark.SETTINGS.get(str(setting), str(setting))}.",
+            "",
+            benchmark.matrix_markdown(part),
+            f"![completion heatmap, {setting}](heatmap_{setting}.png)",
+            "",
+        ]
+        benchmark.heatmap_figure(part, f"completion %, setting {setting}").savefig(out / f"heatmap_{setting}.png")
+        breakdowns += [f"### Setting `{setting}`", "", benchmark.breakdown_markdown(part)]
+    markdown += ["## Failure breakdown", "", *breakdowns]
     if not zero.empty:
         zero_table = benchmark.matrix(zero)
         markdown += [

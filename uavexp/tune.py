@@ -56,6 +56,9 @@ TUNE_SEEDS = (50, 51)
 TEST_SEEDS = range(5)
 #: Evaluation worlds of tuning: apart from the test worlds (eval.seed 1000000 and up).
 TUNE_EVAL_SEED = 2_000_000
+#: The algorithm preset a study of ``--algo NAME`` starts from (trial 0's values), where it is not
+#: ``conf/algo/NAME.yaml``: PPO's is the recipe's, so that a study keeps it unless it finds better.
+START = {"ppo": "ppo_tuned"}
 #: Trials that run all their seeds before the median pruner may stop one.
 PRUNE_AFTER_TRIALS = 4
 #: What a trial sets for itself (its seeds, evaluation, replays, tracking): the best config leaves them to the
@@ -345,10 +348,35 @@ class Tuner:
             )
         return study
 
+    def incumbent(self) -> dict[str, Any]:
+        """Trial 0 of every study: the values the algorithm's preset trains with before tuning (SB3's default
+        where the preset leaves a key), so that the tuned values are no worse on the tuning worlds than the
+        untuned ones. ValueError names a key whose value lies outside the search space."""
+        import inspect
+
+        from uavexp.agents import registry
+
+        cfg = api.config(self.base)
+        node = OmegaConf.structured(cfg)
+        signature = inspect.signature(registry.spec(cfg.algo.name).load_class().__init__).parameters
+        values: dict[str, Any] = {}
+        for p in self.space:
+            value = OmegaConf.select(node, p.key, default=None)
+            leaf = p.key.removeprefix("algo.kwargs.")
+            if value is None and leaf in signature and signature[leaf].default is not inspect.Parameter.empty:
+                value = signature[leaf].default
+            inside = value in p.choices if p.choices else value is not None and p.low <= value <= p.high
+            if not inside:
+                raise ValueError(f"invalid search space entry {p.key!r}: the preset's value {value!r} lies outside it")
+            values[p.key] = value
+        return values
+
     def run(self) -> int:
         from uavexp.runtime import interrupts_as_keyboard_interrupt
 
         study = self._study()
+        if self.args.algo is not None and not study.trials:
+            study.enqueue_trial(self.incumbent())
         cfg = api.config([*self.base, f"tracking.experiment={self.args.experiment}"])
         self.client = tracking.connect(cfg.tracking.uri)
         self.study_run = tracking.start_run(
@@ -435,7 +463,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--algo",
         default=None,
-        help="algorithm to tune: trials start from conf/algo/ALGO.yaml and search conf/tune/ALGO.yaml "
+        help="algorithm to tune: trial 0 is conf/algo/ALGO.yaml's values (PPO: ppo_tuned's), the others search "
+        "conf/tune/ALGO.yaml "
         f"({', '.join(spaces())}; default: the config's algo with PPO's space)",
     )
     p.add_argument("--space", default=None, help="search space YAML (default: the shipped one of --algo)")
@@ -471,7 +500,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.out = str(Path("outputs") / "tune" / args.study)
     if args.storage is None and Path(args.out).exists():
         die(PROG, f"invalid --out {args.out}: exists (a study in memory starts afresh); give a new --out or --study")
-    base = ([f"algo={args.algo}"] if args.algo else []) + list(args.overrides)
+    base = ([f"algo={START.get(args.algo, args.algo)}"] if args.algo else []) + list(args.overrides)
     if args.config_dir is not None:
         base.append(f"hydra.searchpath=['file://{Path(args.config_dir).absolute()}']")
     try:

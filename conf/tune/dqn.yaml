@@ -3,7 +3,7 @@
 # so the replay ratio is gradient_steps * batch_size / (64 * train_freq); target_update_interval and
 # learning_starts are in transitions.
 algo.kwargs.learning_rate: {low: 5.0e-5, high: 1.0e-3, log: true}
-algo.kwargs.batch_size: {choices: [64, 128, 256, 512]}
+algo.kwargs.batch_size: {choices: [32, 64, 128, 256, 512]}
 algo.kwargs.buffer_size: {choices: [100000, 300000, 600000]}
 algo.kwargs.gamma: {choices: [0.98, 0.99, 0.995]}
 algo.kwargs.train_freq: {choices: [1, 2, 4]}
