@@ -15,7 +15,8 @@ from uavexp import api
 from uavexp.agents import ClimbCruisePolicy
 from uavexp.agents.learned import load_model
 from uavexp.envs.sb3 import UAVNavVecEnv
-from uavexp.evaluate import evaluate, summarize
+from uavexp.experiment.evaluate import evaluate
+from uavexp.report.tables import summarize
 from uavexp.sim import presets
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.

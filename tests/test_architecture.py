@@ -104,10 +104,10 @@ def test_the_cycle_check_finds_a_cycle(monkeypatch):
     original = imports
 
     def with_back_edge(name: str) -> set[str]:
-        return original(name) | ({"uavexp.cli.jobs"} if name == "uavexp.train" else set())
+        return original(name) | ({"uavexp.cli.jobs"} if name == "uavexp.experiment.train" else set())
 
     monkeypatch.setattr(sys.modules[__name__], "imports", with_back_edge)
-    with pytest.raises(pytest.fail.Exception, match=r"import cycle: .*uavexp\.train.*uavexp\.cli\.jobs"):
+    with pytest.raises(pytest.fail.Exception, match=r"import cycle: .*uavexp\.experiment\.train.*uavexp\.cli\.jobs"):
         test_no_import_cycle()
 
 

@@ -153,7 +153,7 @@ def test_report_writes_table_csv_and_figure(trained, tmp_path):
 
 
 def test_report_groups_runs_by_their_overrides_less_the_seed():
-    from uavexp.report import group_of
+    from uavexp.report.study import group_of
 
     assert group_of("reward=paper seed=2 tracking.uri=sqlite:///x.db") == "reward=paper"
     assert group_of("seed=1 hydra.launcher.n_jobs=2") == "defaults"

@@ -24,10 +24,11 @@ import yaml
 from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, free_port, run_cli, runs_of, uri_of
 
-from uavexp import api, tune
+from uavexp import api
+from uavexp.apps import tune
+from uavexp.apps.space import load_space, spaces
 from uavexp.cli import check_command_line, compose, expand_sweep
 from uavexp.config import ExperimentConfig
-from uavexp.tune import load_space
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
 pytestmark = pytest.mark.e2e
@@ -176,7 +177,7 @@ def test_the_best_config_brings_an_experiment_of_the_users_config_dir(tmp_path):
     assert full.hydra.sweeper.params is None  # the trials did not sweep the experiment's seeds
 
 
-@pytest.mark.parametrize("algo", tune.spaces())
+@pytest.mark.parametrize("algo", spaces())
 def test_every_shipped_search_space_composes_with_its_algorithm_on_the_tuning_protocol(tmp_path, algo):
     """Every value a trial of ``uavexp-tune --algo NAME +experiment=tuning`` could sample composes (each key at its
     ends and choices), on tuning worlds and seeds only, and the best config trains what the trials train."""

@@ -99,7 +99,7 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(def
     from mlflow import MlflowClient
 
     from uavexp import api
-    from uavexp.evaluate import evaluate
+    from uavexp.experiment.evaluate import evaluate
 
     uri = f"sqlite:///{tmp_path / 'm.db'}"
     df = api.evaluate(**{"eval.episodes": 3, "tracking.uri": uri, "world.observation": "default"}, out_dir=tmp_path)
@@ -127,7 +127,7 @@ def test_the_shipped_policy_s_evaluation_records_are_the_recorded_ones(default_p
 
     import pandas as pd
 
-    from uavexp.evaluate import evaluate
+    from uavexp.experiment.evaluate import evaluate
 
     records = evaluate(default_policy.model, default_policy.config.sim(), [0, 5, 10], 300, 1_000_000)
     recorded = pd.read_csv(SHIPPED_RECORDS)

@@ -10,8 +10,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from uavexp.aggregate import seeds_and_worlds
-from uavexp.evaluate import PAPER_TABLE2
+from uavexp.report.aggregate import seeds_and_worlds
+from uavexp.report.tables import PAPER_TABLE2
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "experiments" / "results"
@@ -81,7 +81,7 @@ def test_the_readme_quotes_the_oracle_of_the_map_aware_worlds():
 
 
 def test_a_seeds_and_worlds_interval_is_wider_than_the_seeds_alone():
-    from uavexp.aggregate import across_seeds
+    from uavexp.report.aggregate import across_seeds
 
     rates = [0.914, 0.906, 0.899]
     _, lo, hi = seeds_and_worlds(rates, 1000)

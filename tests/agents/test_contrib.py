@@ -9,7 +9,7 @@ import pytest
 from uavexp.agents.learned import make_model
 from uavexp.config import AlgoConfig
 from uavexp.envs.sb3 import UAVNavVecEnv
-from uavexp.evaluate import Acting, run_episodes
+from uavexp.experiment.evaluate import Acting, run_episodes
 from uavexp.sim.config import make_config
 from uavexp.sim.observation import observation_layout
 

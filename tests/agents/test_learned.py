@@ -179,7 +179,7 @@ def test_the_recurrent_update_runs_whole_sequences_and_trains_as_sb3_contrib_to_
 
 @pytest.mark.e2e
 def test_evaluation_with_the_deterministic_actor_equals_evaluation_with_predict():
-    from uavexp.evaluate import run_episodes
+    from uavexp.experiment.evaluate import run_episodes
     from uavexp.sim import make_config
 
     cfg = make_config(observation="lookahead", selector={"metric": "planner"})

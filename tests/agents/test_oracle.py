@@ -8,7 +8,8 @@ import pytest
 
 import uavexp  # noqa: F401
 from uavexp.agents.oracle import OraclePolicy, plan_episode
-from uavexp.evaluate import format_table, run_episodes, spl, summarize
+from uavexp.experiment.evaluate import run_episodes
+from uavexp.report.tables import format_table, spl, summarize
 from uavexp.sim import make_config
 
 

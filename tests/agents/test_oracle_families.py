@@ -150,7 +150,7 @@ def test_in_gusts_the_oracle_plans_with_the_episodes_steady_wind():
 @pytest.mark.parametrize("family", (*FAMILIES, "gusty"))
 def test_the_oracle_and_the_heuristic_run_on_every_family(family):
     from uavexp.agents.heuristic import ClimbCruisePolicy
-    from uavexp.evaluate import run_episodes
+    from uavexp.experiment.evaluate import run_episodes
 
     cfg = make_config(world=family)
     n = cfg.world.n_obstacles

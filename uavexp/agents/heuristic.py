@@ -28,7 +28,8 @@ UP, DOWN, FORWARD, BACKWARD, LEFT, RIGHT, HOVER = range(7)
 class RandomPolicy:
     """Uniformly random actions."""
 
-    #: Its actions draw random numbers: the evaluation runs it in one process (see ``uavexp.evaluate.evaluate``).
+    #: Its actions draw random numbers: the evaluation runs it in one process
+    #: (see ``uavexp.experiment.evaluate.evaluate``).
     stochastic = True
 
     def __init__(self, seed: int | None = None) -> None:

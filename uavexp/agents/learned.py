@@ -350,8 +350,8 @@ def sequence_lstm(model: BaseAlgorithm) -> bool:
 def torch_threads(n: int) -> Iterator[None]:
     """Torch's intra-op threads set to ``n`` for the duration, then restored.
 
-    Evaluation runs its per-step forward with one thread (``uavexp.evaluate``): a small network's forward gains
-    little from a second thread and loses much when another process is busy on the other core.
+    Evaluation runs its per-step forward with one thread (``uavexp.experiment.evaluate``): a small network's
+    forward gains little from a second thread and loses much when another process is busy on the other core.
     """
     import torch as th
 

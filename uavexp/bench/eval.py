@@ -22,7 +22,7 @@ def bench_eval(episodes: int) -> list[dict[str, Any]]:
     """Evaluation episodes/s of an (untrained) recipe PPO model: one episode at a time vs batched."""
     import torch
 
-    from uavexp.evaluate import run_episodes
+    from uavexp.experiment.evaluate import run_episodes
 
     cfg = recipe()
     torch.set_num_threads(os.cpu_count() or 1)

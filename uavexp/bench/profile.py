@@ -38,7 +38,7 @@ def profile_train(steps: int, cfg: Any) -> tuple[pstats.Stats, int]:
 
 def profile_eval(episodes: int, cfg: Any) -> pstats.Stats:
     """cProfile of a batched evaluation of ``episodes`` episodes at 5 obstacles (untrained recipe model)."""
-    from uavexp.evaluate import run_episodes
+    from uavexp.experiment.evaluate import run_episodes
 
     sim_cfg, model = eval_setup(cfg)
     seeds = range(cfg.eval.seed, cfg.eval.seed + episodes)

@@ -29,8 +29,9 @@ def bench_protocol(command: bool, repeats: int = 5, overrides: Sequence[str] = (
     with ``command`` the wall times of :func:`time_commands`. ``overrides`` change the protocol as
     ``uavexp-eval``'s would (e.g. ``eval.episodes=200``); the commands are timed with the defaults."""
     from uavexp.agents.learned import torch_threads
-    from uavexp.evaluate import evaluate, summarize
+    from uavexp.experiment.evaluate import evaluate
     from uavexp.policies import load_policy
+    from uavexp.report.tables import summarize
 
     cfg = recipe(overrides)
     e = cfg.eval

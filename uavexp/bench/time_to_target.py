@@ -31,8 +31,8 @@ def time_to_target(
     Training runs in chunks of ``check_every`` env steps (whole rollouts); each chunk is followed by an
     evaluation, whose time counts in ``total_s`` but not in ``train_s``.
     """
-    from uavexp.evaluate import run_episodes
-    from uavexp.train import make_train_env, new_model
+    from uavexp.experiment.evaluate import run_episodes
+    from uavexp.experiment.train import make_train_env, new_model
 
     t_start = time.perf_counter()
     # As uavexp-train builds them.
@@ -108,7 +108,7 @@ def median_time_to_target(rows: list[dict[str, Any]]) -> dict[str, float]:
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``uavexp-bench time-to-target``: checks the arguments, trains each seed after an untimed warm-up and
     prints the table and the median."""
-    from uavexp.train import make_train_env
+    from uavexp.experiment.train import make_train_env
 
     if not 0 < args.target <= 1:
         parser.error("--target must be in (0, 1]")

@@ -67,7 +67,7 @@ __all__ = [
 
 
 def _print_result(result: JobResult) -> float:
-    from uavexp.evaluate import format_table
+    from uavexp.report.tables import format_table
 
     print(format_table(result.summary))
     print(f"MLflow run {result.run_id} in {result.tracking_uri}")
@@ -123,7 +123,7 @@ eval_main = _entry("uavexp-eval", run_eval_job)
 
 def report_main(argv: Sequence[str] | None = None) -> None:
     """The ``uavexp-report`` command."""
-    from uavexp.report import main
+    from uavexp.report.study import main
 
     sys.exit(main(sys.argv[1:] if argv is None else list(argv)))
 

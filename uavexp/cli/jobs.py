@@ -2,7 +2,8 @@
 
 A job reads its Hydra context (output directory, chosen groups, overrides, whether it is one job of a sweep
 and how many run beside it), starts its tagged run (:func:`uavexp.tracking.start_run`), and hands the typed
-config to the plain-Python layers: :func:`uavexp.train.train` or :func:`uavexp.protocol.evaluate_and_log`.
+config to the plain-Python layers: :func:`uavexp.experiment.train.train` or
+:func:`uavexp.experiment.protocol.evaluate_and_log`.
 :func:`guarded` turns what a job raises into the command's exit: user errors in one line (status 2),
 interruption as the run KILLED with its checkpoint kept (status 130), a store away past
 ``tracking.outage_limit_s`` in one line naming the run's spool (status 1; in a sweep, the sweep goes on to its
@@ -281,7 +282,7 @@ def _stored_summary(client: Client, run_id: str) -> pd.DataFrame:
 # -------------------------------------------------------------------------------------------- train
 def run_train_job(dcfg: DictConfig) -> JobResult:
     """The job of ``uavexp-train`` (in a Hydra job context): train, evaluate and log in one MLflow run."""
-    from uavexp.train import train
+    from uavexp.experiment.train import train
 
     cfg = with_job_threads(to_typed(dcfg))
     client = job_connect(cfg, reads=bool(cfg.resume))
@@ -362,7 +363,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     episodes and figures are spread over the job's cores. The run starts once the policy has loaded: a file
     that is no model leaves no run.
     """
-    from uavexp import protocol
+    from uavexp.experiment import protocol
     from uavexp.runtime import Ahead, set_threads, threads_for
 
     cfg = with_job_threads(to_typed(dcfg))
@@ -385,7 +386,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     asked = cfg
 
     def evaluation() -> Generator[tuple[ExperimentConfig, str], None, protocol.Evaluation]:
-        import uavexp.replays  # noqa: F401  (matplotlib, while this process's parent opens the store)
+        import uavexp.report.replays  # noqa: F401  (matplotlib, while this process's parent opens the store)
 
         # Forked, it runs torch on one thread (uavexp.runtime._child_setup): the job's cores are its workers.
         set_threads(asked.train.torch_threads if workers <= 1 else 1, parallel_jobs())

@@ -104,7 +104,7 @@ class SweepCallback(Callback):
         """The comparison of the finished jobs (``uavexp-report``'s table, grouped by overrides less the seed):
         the parent's description, and ``report.md``, ``report.csv``, ``runs.csv`` and ``completion.png``
         as its artifacts under ``report/``."""
-        from uavexp import report
+        from uavexp.report import study as report
 
         assert self.parent is not None
         try:

@@ -4,7 +4,7 @@ The project's protocol (experiments/RESULTS.md): every decision is taken on tuni
 training run's own evaluation, ``eval.seed``), then each trained run is tested once on a fresh range
 (``uavexp-eval run=ID eval.seed=S``) and the baselines on the same worlds (``uavexp-eval policy=oracle
 eval.seed=S``). This module collects those evaluation runs of an MLflow experiment: each is a row of its
-*method* (the trained run's group, :func:`uavexp.aggregate.group_of` of its overrides, or ``policy=NAME``;
+*method* (the trained run's group, :func:`uavexp.report.aggregate.group_of` of its overrides, or ``policy=NAME``;
 with the evaluation's own changes, such as ``selector.margin=0``, appended), its training seed and its test
 range. A cell is the mean rate across training seeds with a 95% Student-t interval (one run: its Wilson
 interval), as in the reports. ``uavexp-report`` adds the table to ``report.md`` and writes ``heldout.csv``.
@@ -27,7 +27,7 @@ from typing import Any
 import pandas as pd
 
 from uavexp import tracking
-from uavexp.aggregate import group_of, interval_of
+from uavexp.report.aggregate import group_of, interval_of
 
 RATES = ("completion", "collision", "low_battery", "stuck")
 #: An evaluation's overrides that say which model and where, not how: left out of its method's name.

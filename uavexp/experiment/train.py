@@ -1,7 +1,7 @@
 """Training: config -> envs -> model -> learn (checkpoints, periodic evaluation) -> save -> evaluate.
 
 Everything is recorded in the active run through :mod:`uavexp.tracking`; the
-final evaluation is :func:`uavexp.protocol.evaluate_and_log` (on the job's cores). SIGINT and
+final evaluation is :func:`uavexp.experiment.protocol.evaluate_and_log` (on the job's cores). SIGINT and
 SIGTERM stop training with a final checkpoint (the caller marks the run
 KILLED); a run can be resumed from its last checkpoint to the planned number
 of steps.
@@ -22,13 +22,15 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Every
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from uavexp import figures, tracking
+from uavexp import tracking
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.mixture import MixtureVecEnv
 from uavexp.envs.sb3 import UAVNavVecEnv
-from uavexp.evaluate import OUTCOME_NAMES, run_episodes
-from uavexp.protocol import evaluate_and_log
+from uavexp.experiment.evaluate import run_episodes
+from uavexp.experiment.protocol import evaluate_and_log
+from uavexp.report import figures
+from uavexp.report.tables import OUTCOME_NAMES
 from uavexp.runtime import interrupts_as_keyboard_interrupt, set_threads
 from uavexp.tracking.sb3 import MLflowOutputFormat
 
@@ -77,7 +79,7 @@ class ValidationRates(BaseCallback):
     """On each call of its ``on_step``: the outcome rates of ``train.eval_episodes`` validation worlds (seeds
     after the test protocol's, apart from train and test) for each of ``eval.obstacles``, as
     ``val/obstacles_{N}/{outcome}_rate``, and at ``world.n_obstacles`` as ``val/{outcome}_rate``; the
-    learning curves of the report (:func:`uavexp.figures.learning_curves`) read them."""
+    learning curves of the report (:func:`uavexp.report.figures.learning_curves`) read them."""
 
     def __init__(self, cfg: ExperimentConfig) -> None:
         super().__init__()

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from runner_helpers import run_cli, uri_of
 
-from uavexp import benchmark
+from uavexp.report import benchmark
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
 pytestmark = pytest.mark.e2e

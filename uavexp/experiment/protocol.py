@@ -34,7 +34,8 @@ import pandas as pd
 
 from uavexp import tracking
 from uavexp.config import ExperimentConfig
-from uavexp.evaluate import Policy, evaluate, format_table, metrics, summarize
+from uavexp.experiment.evaluate import Policy, evaluate
+from uavexp.report.tables import format_table, metrics, summarize
 from uavexp.runtime import fork_map
 
 
@@ -56,7 +57,9 @@ def compute(model: Policy, cfg: ExperimentConfig, out_dir: Path, workers: int = 
     """The episodes of ``cfg.eval``, the tables, the trajectory figure and the replays, written under
     ``out_dir``; the episodes and the figures are spread over ``workers`` processes
     (:func:`uavexp.runtime.fork_map`), with the same results as one."""
-    from uavexp import figures, replays  # matplotlib: imported by the process that draws, not by log()'s
+    # matplotlib: imported by the process that draws, not by log()'s
+    from uavexp.experiment.flights import fly_many
+    from uavexp.report import figures, replays
 
     e = cfg.eval
     t0 = time.perf_counter()
@@ -90,7 +93,7 @@ def compute(model: Policy, cfg: ExperimentConfig, out_dir: Path, workers: int = 
     # One batch per obstacle count, the counts on the workers (the flights come back pickled: small).
     counts = sorted({n for n, _ in episodes}, reverse=True)
     groups = [[ep for ep in dict.fromkeys(episodes) if ep[0] == n] for n in counts]  # each episode flown once
-    flown = fork_map(lambda group: figures.fly_many(model, cfg.sim(), group, e.deterministic), groups, workers)
+    flown = fork_map(lambda group: fly_many(model, cfg.sim(), group, e.deterministic), groups, workers)
     by_episode = {(f.n_obstacles, f.seed): f for group in flown for f in group}
     flights = [by_episode[ep] for ep in episodes]
     traj_flights, replay_flights = flights[: len(traj)], flights[len(traj) :]

@@ -28,9 +28,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from uavexp import tracking
-from uavexp.aggregate import across_seeds, group_of, interval_of
-from uavexp.evaluate import PAPER_TABLE2, RATE_NAMES
-from uavexp.heldout import collect, heldout_markdown, heldout_table
+from uavexp.report.aggregate import across_seeds, group_of, interval_of
+from uavexp.report.heldout import collect, heldout_markdown, heldout_table
+from uavexp.report.tables import PAPER_TABLE2, RATE_NAMES
 
 _KEYS = ("experiment", "tracking.uri", "out", "figures")
 
@@ -244,9 +244,9 @@ REFERENCES = ("shaped_charge", "paper")
 
 
 def aggregate_section(runs: pd.DataFrame, out: Path) -> str:
-    """The aggregate statistics of the groups (:mod:`uavexp.aggregate`): ``aggregate.csv``,
+    """The aggregate statistics of the groups (:mod:`uavexp.report.aggregate`): ``aggregate.csv``,
     ``improvement.csv`` and ``profile.png`` in ``out``; their markdown."""
-    from uavexp import aggregate
+    from uavexp.report import aggregate
 
     grouped = with_groups(runs)
     scores = aggregate.score_matrices(grouped, obstacle_counts(runs), grouped["group"])
@@ -261,9 +261,9 @@ def aggregate_section(runs: pd.DataFrame, out: Path) -> str:
 
 
 def curves_section(runs: pd.DataFrame, out: Path, client: tracking.Client) -> str:
-    """Learning curves of the groups (:func:`uavexp.figures.learning_curves`): training return and validation
+    """Learning curves of the groups (:func:`uavexp.report.figures.learning_curves`): training return and validation
     completion per obstacle count against env steps, a band across seeds; ``curves.png`` in ``out``."""
-    from uavexp.figures import learning_curves
+    from uavexp.report.figures import learning_curves
 
     keys = {"episode return (training worlds)": "rollout/ep_rew_mean"}
     keys.update(
@@ -294,7 +294,7 @@ def write_report(
 ) -> str:
     """Write ``report.md``, ``report.csv``, ``runs.csv``, ``completion.png``, the aggregate statistics and the
     learning curves of ``runs`` into ``out``, and with ``heldout``, where the experiment has evaluations of
-    trained runs or of baselines, their held-out test table (:mod:`uavexp.heldout`: ``heldout.csv``,
+    trained runs or of baselines, their held-out test table (:mod:`uavexp.report.heldout`: ``heldout.csv``,
     ``heldout_runs.csv``); the markdown. With ``figures``, each group's figures are copied
     beside it from the runs' store ``uri``."""
     runs, shared = shared_overrides(runs)
@@ -324,7 +324,7 @@ def write_report(
 
 def spans_worlds(experiment: str, uri: str | None) -> bool:
     """Whether the finished training runs and baseline evaluations (``policy=...``) of ``experiment`` cover more
-    than one world family: a benchmark (:mod:`uavexp.benchmark`). A trained model tested in another world
+    than one world family: a benchmark (:mod:`uavexp.report.benchmark`). A trained model tested in another world
     (``run=ID world=NAME``) does not make one. False when there is no such experiment (the usual error follows)."""
     try:
         runs = tracking.search_runs(tracking.connect(uri), experiment, "attributes.status = 'FINISHED'")
@@ -340,10 +340,10 @@ def spans_worlds(experiment: str, uri: str | None) -> bool:
 
 
 def write_benchmark_report(experiment: str, out: Path, uri: str | None) -> str:
-    """The benchmark's report (:mod:`uavexp.benchmark`) of every finished run of ``experiment``: ``report.md``
+    """The benchmark's report (:mod:`uavexp.report.benchmark`) of every finished run of ``experiment``: ``report.md``
     (methods x families, the failure breakdown, the zero-shot table), ``heatmap.png``, ``zero_shot.png`` and
     ``runs.csv`` in ``out``; the markdown."""
-    from uavexp import benchmark
+    from uavexp.report import benchmark
 
     client = tracking.connect(uri)
     frame = benchmark.runs_frame(tracking.search_runs(client, experiment, "attributes.status = 'FINISHED'"))

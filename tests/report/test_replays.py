@@ -13,9 +13,9 @@ from uavexp import api
 from uavexp.agents import ClimbCruisePolicy
 from uavexp.cli import compose
 from uavexp.config import RenderConfig, to_typed
-from uavexp.evaluate import evaluate
-from uavexp.figures import fly
-from uavexp.replays import MAX_FRAMES, frame_steps, render_replays, select_episodes
+from uavexp.experiment.evaluate import evaluate
+from uavexp.experiment.flights import fly, render_replays
+from uavexp.report.replays import MAX_FRAMES, frame_steps, select_episodes
 
 torch.set_num_threads(1)
 

@@ -1,4 +1,4 @@
-"""The aggregate statistics (uavexp.aggregate): small synthetic sets of runs with known answers, and the recorded
+"""The aggregate statistics (uavexp.report.aggregate): small synthetic sets of runs with known answers, and the recorded
 studies' numbers (written with rliable 1.2 before uavexp computed them itself) recomputed from their runs."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uavexp import aggregate
+from uavexp.report import aggregate
 
 
 def test_the_iqm_is_the_mean_of_the_middle_half():
@@ -61,14 +61,14 @@ def test_the_performance_profile_is_a_figure_per_group():
 
 
 #: The recorded studies with aggregate statistics: their aggregate.csv and improvement.csv were written by
-#: ``uavexp-report`` with rliable 1.2 (seeded); uavexp.aggregate must give the same numbers from their runs.csv.
+#: ``uavexp-report`` with rliable 1.2 (seeded); uavexp.report.aggregate must give the same numbers from their runs.csv.
 STUDIES = ["reward_ablation", "reward_weights", "literal", "map_aware"]
-RESULTS = Path(__file__).resolve().parent.parent / "experiments" / "results"
+RESULTS = Path(__file__).resolve().parents[2] / "experiments" / "results"
 
 
 @pytest.mark.parametrize("study", STUDIES)
 def test_the_recorded_studies_aggregate_statistics_are_recomputed_from_their_runs(study):
-    from uavexp import report
+    from uavexp.report import study as report
 
     runs, _ = report.shared_overrides(pd.read_csv(RESULTS / study / "runs.csv"))
     grouped = report.with_groups(runs)

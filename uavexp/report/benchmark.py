@@ -1,6 +1,6 @@
 """The benchmark report: methods x world families, from the runs of one MLflow experiment.
 
-``uavexp-report`` writes it (:mod:`uavexp.report`) for an experiment whose training runs cover more than one
+``uavexp-report`` writes it (:mod:`uavexp.report.study`) for an experiment whose training runs cover more than one
 world family, such as ``+experiment=benchmark``. Each run is placed by its config choices: its ``world``
 (the row) and its method (the column): the ``algo`` of a training run, or the ``policy`` of an evaluation
 run (``policy=heuristic``, ``policy=oracle``). An evaluation of a trained run's model (``uavexp-eval
@@ -30,7 +30,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from uavexp.aggregate import interval_of
+from uavexp.report.aggregate import interval_of
 
 #: The rows, in this order; other families follow, sorted.
 WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "gusty", "multi_cs")

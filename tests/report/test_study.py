@@ -7,7 +7,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 from runner_helpers import QUICK, run_cli, runs_of, uri_of
 
-from uavexp.figures import learning_curves
+from uavexp.report.figures import learning_curves
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
 pytestmark = pytest.mark.e2e

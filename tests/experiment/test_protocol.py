@@ -11,10 +11,10 @@ import torch
 from uavexp import api
 from uavexp.agents import ClimbCruisePolicy, RandomPolicy
 from uavexp.config import EvalConfig, RenderConfig
-from uavexp.evaluate import evaluate
-from uavexp.figures import fly, fly_many
+from uavexp.experiment.evaluate import evaluate
+from uavexp.experiment.flights import fly, fly_many
+from uavexp.experiment.protocol import compute
 from uavexp.policies import load_policy
-from uavexp.protocol import compute
 from uavexp.runtime import can_fork
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.

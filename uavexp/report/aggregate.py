@@ -12,7 +12,7 @@ intervals (runs resampled within each task, :func:`stratified_bootstrap`):
 
 The methods are rliable's (archived by its authors in 2025, and pinning ``arch < 8``, which does not import
 with pandas 3); the draws are the ones rliable 1.2 made under the same seed, so the recorded reports keep
-their numbers (tests/test_aggregate.py recomputes them from their ``runs.csv``).
+their numbers (tests/report/test_aggregate.py recomputes them from their ``runs.csv``).
 
 Example:
     >>> import numpy as np

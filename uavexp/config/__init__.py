@@ -201,7 +201,7 @@ class TrackingConfig:
 
 @dataclass
 class RenderConfig:
-    """Episode replays of the evaluation (:mod:`uavexp.replays`): a GIF and a 3D PNG each, under ``replays/``."""
+    """Episode replays of the evaluation (:mod:`uavexp.report.replays`): a GIF and a 3D PNG each, under ``replays/``."""
 
     #: Episodes per obstacle count (0: none); the first success and each failure cause that occurred are included.
     episodes: int = 2

@@ -7,7 +7,7 @@ import pytest
 
 from uavexp.config import AlgoConfig, ExperimentConfig, TrainConfig
 from uavexp.envs.sb3 import UAVNavVecEnv
-from uavexp.train import make_train_env, new_model
+from uavexp.experiment.train import make_train_env, new_model
 
 
 @pytest.mark.parametrize("seed", [0, 1])

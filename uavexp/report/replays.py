@@ -4,9 +4,9 @@ Per obstacle count, :func:`select_episodes` picks ``k`` episodes of the records:
 the first success and the first episode of every failure cause that occurred,
 then more in seed order, alternating successes and failures, up to ``k`` (so at
 most ``k`` + the number of causes). Each is flown again alone
-(:func:`uavexp.figures.fly_many`; a seed fixes its world, and a deterministic
+(:func:`uavexp.experiment.flights.fly_many`; a seed fixes its world, and a deterministic
 policy its flight) and rendered by :func:`render_replays`, as files named
-``obstacles_{N}-seed_{S}-{outcome}.gif|png`` (:mod:`uavexp.protocol` logs them
+``obstacles_{N}-seed_{S}-{outcome}.gif|png`` (:mod:`uavexp.experiment.protocol` logs them
 under ``replays/`` of a run).
 
 Example:
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -32,10 +32,8 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from PIL import Image, ImageDraw, ImageFont
 
 from uavexp.envs.render import draw_top_view
-from uavexp.evaluate import OUTCOME_NAMES
-from uavexp.figures import Flight, _figure, fly_many
-from uavexp.runtime import fork_map
-from uavexp.sim.config import SimConfig
+from uavexp.report.figures import Flight, _figure
+from uavexp.report.tables import OUTCOME_NAMES
 
 #: Frames of a GIF at most (the path is subsampled; the last frame is always the end).
 MAX_FRAMES = 30
@@ -189,21 +187,3 @@ def write_replay(f: Flight, out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"obstacles_{f.n_obstacles}-seed_{f.seed}-{f.outcome}"
     return [write_gif(f, out_dir / f"{stem}.gif"), write_3d(f, out_dir / f"{stem}.png")]
-
-
-def render_replays(
-    policy: Any,
-    config: SimConfig,
-    records: pd.DataFrame,
-    k: int,
-    out_dir: Path,
-    deterministic: bool = True,
-    workers: int = 1,
-) -> list[Path]:
-    """Fly the episodes :func:`select_episodes` picks (one batch, :func:`uavexp.figures.fly_many`) and render
-    them on ``workers`` processes (:func:`uavexp.runtime.fork_map`); the files written (GIF and PNG for each,
-    in the order of the picks)."""
-    picks = select_episodes(records, k)
-    episodes = [(int(r.obstacles), int(r.episode_seed)) for r in picks.itertuples()]
-    flights = fly_many(policy, config, episodes, deterministic) if episodes else []
-    return [path for files in fork_map(lambda f: write_replay(f, out_dir), flights, workers) for path in files]

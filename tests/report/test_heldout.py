@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from uavexp.heldout import heldout_frame, heldout_markdown, heldout_table
+from uavexp.report.heldout import heldout_frame, heldout_markdown, heldout_table
 from uavexp.tracking import RunRecord
 
 
