@@ -274,13 +274,19 @@ class Tuner:
 
         cfg = api.config(self.base)
         node = OmegaConf.structured(cfg)
-        signature = inspect.signature(registry.spec(cfg.algo.name).load_class().__init__).parameters
+        algo = registry.spec(cfg.algo.name).load_class()
+        defaults = {  # the constructors' defaults: the algorithm's, and its policy's for policy_kwargs
+            f"algo.kwargs.{prefix}{name}": p.default
+            for prefix, cls in (("", algo), ("policy_kwargs.", algo.policy_aliases.get(cfg.algo.policy)))
+            if cls is not None
+            for name, p in inspect.signature(cls.__init__).parameters.items()
+            if p.default is not inspect.Parameter.empty
+        }
         values: dict[str, Any] = {}
         for p in self.space:
             value = OmegaConf.select(node, p.key, default=None)
-            leaf = p.key.removeprefix("algo.kwargs.")
-            if value is None and leaf in signature and signature[leaf].default is not inspect.Parameter.empty:
-                value = signature[leaf].default
+            if value is None:
+                value = defaults.get(p.key)
             inside = value in p.choices if p.choices else value is not None and p.low <= value <= p.high
             if not inside:
                 raise ValueError(f"invalid search space entry {p.key!r}: the preset's value {value!r} lies outside it")
