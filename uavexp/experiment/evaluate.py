@@ -17,6 +17,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import inspect
 import sys
@@ -27,6 +28,7 @@ import numpy as np
 import pandas as pd
 from gymnasium.utils import seeding
 
+from uavexp.report.flight import Flight
 from uavexp.sim.config import SimConfig
 from uavexp.sim.core import HOVER, OUTCOMES, BatchSim
 
@@ -99,6 +101,36 @@ def run_episodes(
     run through :func:`~uavexp.agents.learned.deterministic_actor` on the slots
     still flying only: the same actions as its ``predict``, cheaper.
     """
+    records, _ = _episodes(
+        policy, config, n_obstacles, seeds, batch_size, deterministic, max_batch_steps, shortest_paths, trace=False
+    )
+    return records
+
+
+def fly_episodes(
+    policy: Policy, config: SimConfig, n_obstacles: int, seeds: Sequence[int], deterministic: bool = True
+) -> list[Flight]:
+    """The episodes of ``seeds`` flown in one batch by :func:`run_episodes`' own loop, each traced step by step
+    (its positions, battery and task flag) and kept with its world in its final state; in the order of ``seeds``
+    (distinct). The same episodes as the evaluation's, whatever the batch: each world evolves on its own seed.
+    """
+    _, flights = _episodes(policy, config, n_obstacles, seeds, len(seeds), deterministic, None, False, trace=True)
+    by_seed = {f.seed: f for f in flights}
+    return [by_seed[int(s)] for s in seeds]
+
+
+def _episodes(
+    policy: Policy,
+    config: SimConfig,
+    n_obstacles: int,
+    seeds: Iterable[int],
+    batch_size: int,
+    deterministic: bool,
+    max_batch_steps: int | None,
+    shortest_paths: bool,
+    trace: bool,
+) -> tuple[pd.DataFrame, list[Flight]]:
+    """The one episode loop: records of every episode and, with ``trace``, its flight."""
     from uavexp.agents.oracle import plan_episode
 
     seeds = [int(s) for s in seeds]
@@ -114,7 +146,16 @@ def run_episodes(
     slot_seed = np.full(b, -1, dtype=np.int64)
     start: dict[str, np.ndarray] = {k: np.zeros(b) for k in ("battery", "d_start_target", "d_start_cs", "d_cs_target")}
     records: list[dict[str, Any]] = []
+    flights: list[Flight] = []
+    traces: dict[int, tuple[list, list, list]] = {}  # episode seed -> positions, battery, task flags
     shortest = np.full(b, np.nan)
+
+    def record_step(slots: Any) -> None:
+        for i in slots:
+            path, battery, task = traces[int(slot_seed[i])]
+            path.append(sim.pos[i].copy())
+            battery.append(float(sim.battery_j[i]))
+            task.append(bool(sim.task_target[i]))
 
     def fill(slots: np.ndarray) -> np.ndarray:
         take = [int(s) for s in slots[: len(queue)]]
@@ -122,6 +163,9 @@ def run_episodes(
             episode_seeds = [queue.pop() for _ in take]
             obs_rows = sim.reset_worlds(take, rngs=[seeding.np_random(s)[0] for s in episode_seeds])
             slot_seed[take] = episode_seeds
+            if trace:
+                traces.update({s: ([], [], []) for s in episode_seeds})
+                record_step(take)
             start["battery"][take] = sim.battery_j[take] / sim.energy.capacity_j
             start["d_start_target"][take] = np.linalg.norm(sim.target[take] - sim.pos[take], axis=1)
             start["d_start_cs"][take] = np.linalg.norm(sim.cs[take] - sim.pos[take], axis=1)
@@ -161,7 +205,24 @@ def run_episodes(
             res = sim.step(actions)
             obs = res.obs
             done = np.flatnonzero((res.terminated | res.truncated) & active)
+            if trace:
+                record_step(np.flatnonzero(active))
             for i in done:
+                if trace:
+                    alone = copy.deepcopy(sim)  # world i in its final state, alone, for the drawings
+                    alone.keep_worlds([int(i)])
+                    path, battery, task = traces.pop(int(slot_seed[i]))
+                    flights.append(
+                        Flight(
+                            alone,
+                            n_obstacles,
+                            int(slot_seed[i]),
+                            np.array(path),
+                            np.array(battery) / sim.energy.capacity_j,
+                            np.array(task),
+                            str(OUTCOMES[int(res.outcome[i])]),
+                        )
+                    )
                 records.append(
                     {
                         "episode_seed": int(slot_seed[i]),
@@ -192,7 +253,8 @@ def run_episodes(
                         start = {k: v[flying] for k, v in start.items()}
         else:
             raise RuntimeError("evaluation did not finish; an episode exceeded its step limit")
-    return pd.DataFrame.from_records(records).sort_values("episode_seed", kind="stable").reset_index(drop=True)
+    frame = pd.DataFrame.from_records(records).sort_values("episode_seed", kind="stable").reset_index(drop=True)
+    return frame, flights
 
 
 def evaluate(

@@ -1,8 +1,9 @@
 """Episodes flown again, traced step by step, for the trajectory figures and the replays.
 
-A flight is the episode of its seed flown alone (the same world and actions as in the batched evaluation,
-:func:`uavexp.experiment.evaluate.run_episodes`); :class:`uavexp.report.figures.Flight` holds its trace, and
-:mod:`uavexp.report.figures` and :mod:`uavexp.report.replays` draw it.
+A flight is the episode of its seed, flown by the evaluation's own loop (:func:`uavexp.experiment.evaluate.fly_episodes`:
+the same world and actions as :func:`~uavexp.experiment.evaluate.run_episodes` gives its record);
+:class:`uavexp.report.flight.Flight` holds its trace, :mod:`uavexp.report.figures` and :mod:`uavexp.report.replays`
+draw it.
 
 Example:
     >>> from uavexp.agents import ClimbCruisePolicy
@@ -15,23 +16,17 @@ Example:
 
 from __future__ import annotations
 
-import contextlib
-import copy
-import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
-from gymnasium.utils import seeding
 
-from uavexp.experiment.evaluate import Acting
-from uavexp.report.figures import Flight
+from uavexp.experiment.evaluate import fly_episodes
+from uavexp.report.flight import Flight
 from uavexp.report.replays import select_episodes, write_replay
 from uavexp.runtime import fork_map
 from uavexp.sim.config import SimConfig
-from uavexp.sim.core import HOVER, OUTCOMES, BatchSim
 
 
 def fly(policy: Any, config: SimConfig, n_obstacles: int, seed: int, deterministic: bool = True) -> Flight:
@@ -47,73 +42,15 @@ def fly(policy: Any, config: SimConfig, n_obstacles: int, seed: int, determinist
 def fly_many(
     policy: Any, config: SimConfig, episodes: Sequence[tuple[int, int]], deterministic: bool = True
 ) -> list[Flight]:
-    """Fly episodes ``(n_obstacles, seed)`` again, one batch of worlds per obstacle count, tracing each; the
-    flights in the order of ``episodes``.
-
-    Each world evolves as it would alone (its own generator; the actor's action of a world depends on its
-    observation only), as in the batched evaluation; a batch costs little more than its longest episode.
+    """Fly episodes ``(n_obstacles, seed)`` again, one batch of worlds per obstacle count, tracing each
+    (:func:`uavexp.experiment.evaluate.fly_episodes`, the evaluation's own loop); the flights in the order of
+    ``episodes``. A batch costs little more than its longest episode.
     """
-    from uavexp.agents.learned import deterministic_actor, torch_threads
-
-    actor = deterministic_actor(policy) if deterministic else None
-    flights: dict[int, Flight] = {}
-    with torch_threads(1) if actor is not None else contextlib.nullcontext():
-        for n in sorted({n for n, _ in episodes}):
-            idx = [k for k, (m, _) in enumerate(episodes) if m == n]
-            for k, f in zip(idx, _fly(policy, actor, config, n, [episodes[k][1] for k in idx], deterministic)):
-                flights[k] = f
-    return [flights[k] for k in range(len(episodes))]
-
-
-def _fly(
-    policy: Any, actor: Any, config: SimConfig, n_obstacles: int, seeds: Sequence[int], deterministic: bool
-) -> list[Flight]:
-    cfg = dataclasses.replace(
-        config,
-        world=dataclasses.replace(config.world, n_obstacles=n_obstacles),
-        reward=dataclasses.replace(config.reward, goal_distance="euclidean"),  # rewards do not change the flight
-    )
-    b = len(seeds)
-    sim = BatchSim(cfg, b)
-    rows = list(range(b))
-    obs = sim.reset_worlds(rows, rngs=[seeding.np_random(int(s))[0] for s in seeds])
-    if getattr(policy, "needs_world", False):
-        policy.start(sim, rows)
-    acting = Acting(policy, b)
-    path, battery, task = [sim.pos.copy()], [sim.battery_j.copy()], [sim.task_target.copy()]
-    active = np.ones(b, dtype=bool)
-    ends: dict[int, tuple[BatchSim, int, str]] = {}
-    while active.any():
-        if actor is not None:
-            actions = np.full(b, HOVER, dtype=np.int64)
-            actions[active] = actor(obs[active])
-        else:
-            actions = np.where(active, acting(obs, sim, deterministic).reshape(b), HOVER)
-        res = sim.step(actions)
-        obs = res.obs
-        path.append(sim.pos.copy())
-        battery.append(sim.battery_j.copy())
-        task.append(sim.task_target.copy())
-        for i in map(int, np.flatnonzero((res.terminated | res.truncated) & active)):
-            alone = copy.deepcopy(sim)  # world i in its final state, alone, for the drawings
-            alone.keep_worlds([i])
-            ends[i] = (alone, len(path), str(OUTCOMES[int(res.outcome[i])]))
-            active[i] = False
-    flights = []
-    for i, seed in enumerate(seeds):
-        alone, t, outcome = ends[i]
-        flights.append(
-            Flight(
-                alone,
-                n_obstacles,
-                int(seed),
-                np.array([p[i] for p in path[:t]]),
-                np.array([e[i] for e in battery[:t]]) / sim.energy.capacity_j,
-                np.array([bool(x[i]) for x in task[:t]]),
-                outcome,
-            )
-        )
-    return flights
+    flights: dict[tuple[int, int], Flight] = {}
+    for n in sorted({n for n, _ in episodes}):
+        seeds = list(dict.fromkeys(s for m, s in episodes if m == n))
+        flights.update({(n, f.seed): f for f in fly_episodes(policy, config, n, seeds, deterministic)})
+    return [flights[(n, int(s))] for n, s in episodes]
 
 
 def render_replays(

@@ -10,7 +10,6 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -58,31 +57,6 @@ def trajectories(episodes: Sequence[tuple[BatchSim, np.ndarray, str]]) -> Figure
         ax.set_visible(False)
     fig.tight_layout()
     return fig
-
-
-@dataclass
-class Flight:
-    """One episode flown alone: the world (``sim``, world 0, in its final state) and its per-step trace.
-
-    ``path`` is (T + 1, 3) positions, ``battery`` (T + 1,) fractions and ``task_target`` (T + 1,) the task
-    flag (True: target, False: charge), from the start to the end of a T-step episode.
-    """
-
-    sim: BatchSim
-    n_obstacles: int
-    seed: int
-    path: np.ndarray
-    battery: np.ndarray
-    task_target: np.ndarray
-    outcome: str
-
-    @property
-    def steps(self) -> int:
-        return len(self.path) - 1
-
-    @property
-    def title(self) -> str:
-        return f"{self.n_obstacles} obstacles, seed {self.seed}: {self.outcome}, {self.steps} steps"
 
 
 def learning_curves(curves: dict[str, dict[str, list[list[tuple[int, float]]]]]) -> Figure:

@@ -32,7 +32,8 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from PIL import Image, ImageDraw, ImageFont
 
 from uavexp.envs.render import draw_top_view
-from uavexp.report.figures import Flight, _figure
+from uavexp.report.figures import _figure
+from uavexp.report.flight import Flight
 from uavexp.report.tables import OUTCOME_NAMES
 
 #: Frames of a GIF at most (the path is subsampled; the last frame is always the end).
