@@ -1,9 +1,9 @@
 """Episodes flown again, traced step by step, for the trajectory figures and the replays.
 
-A flight is the episode of its seed, flown by the evaluation's own loop (:func:`uavexp.experiment.evaluate.fly_episodes`:
-the same world and actions as :func:`~uavexp.experiment.evaluate.run_episodes` gives its record);
-:class:`uavexp.report.flight.Flight` holds its trace, :mod:`uavexp.report.figures` and :mod:`uavexp.report.replays`
-draw it.
+A flight is the episode of its seed, flown by the evaluation's own loop
+(:func:`uavexp.experiment.evaluate.fly_episodes`: the same world and actions as
+:func:`~uavexp.experiment.evaluate.run_episodes` gives its record); :class:`uavexp.report.flight.Flight` holds its
+trace, :mod:`uavexp.report.figures` and :mod:`uavexp.report.replays` draw it.
 
 Example:
     >>> from uavexp.agents import ClimbCruisePolicy
