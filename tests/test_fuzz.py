@@ -11,10 +11,12 @@ nothing else.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import math
 import tempfile
 import time
+import typing
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -29,7 +31,10 @@ from omegaconf._utils import get_yaml_loader
 from runner_helpers import run_cli, runs_of, uri_of
 
 from uavexp import tracking
+from uavexp.agents import registry
 from uavexp.cli import check_command_line
+from uavexp.config import ExperimentConfig
+from uavexp.sim.fields import Spec, specs
 from uavexp.sim.world import ALL_SCENARIO_KEYS, SCENARIO_KEYS
 
 
@@ -44,79 +49,30 @@ def fuzz(examples: int) -> settings:
 
 
 # ------------------------------------------------------------------------------------ the config keys
+def declared() -> dict[str, Spec]:
+    """Every declared config field (:mod:`uavexp.sim.fields`) by its key: a new field is fuzzed as it is added."""
+    hints = typing.get_type_hints(ExperimentConfig)
+    out = dict(specs(ExperimentConfig))  # the top level: seed
+    for f in dataclasses.fields(ExperimentConfig):
+        if dataclasses.is_dataclass(hints[f.name]):
+            out.update({f"{f.name}.{k}": v for k, v in specs(hints[f.name]).items()})
+    return out
+
+
+SPECS = declared()
 #: Integer keys and their lowest valid value.
-INT_KEYS = {
-    "seed": 0,
-    "train.timesteps": 1,
-    "train.n_envs": 1,
-    "train.eval_freq": 0,
-    "train.eval_episodes": 1,
-    "train.checkpoint_freq": 0,
-    "train.torch_threads": 1,
-    "eval.episodes": 1,
-    "eval.seed": 0,
-    "eval.batch_size": 1,
-    "eval.trajectories": 0,
-    "world.n_obstacles": 0,
-    "world.n_rays": 1,
-    "world.max_steps": 1,
-}
-#: Numbers that must be > 0.
-POSITIVE_KEYS = [
-    *(
-        f"world.{k}"
-        for k in (
-            "size_m",
-            "h_max_m",
-            "obstacle_size_min_m",
-            "obstacle_size_max_m",
-            "obstacle_height_min_m",
-            "obstacle_height_max_m",
-            "goal_radius_m",
-            "speed_mps",
-            "dt_s",
-            "r_fov_m",
-            "near_field_m",
-        )
-    ),
-    *(
-        f"energy.{k}"
-        for k in (
-            "capacity_mah",
-            "p0_w",
-            "pi_w",
-            "u_tip_mps",
-            "v0_mps",
-            "d0",
-            "rho_kgpm3",
-            "solidity",
-            "rotor_area_m2",
-            "weight_n",
-            "voltage_v",
-            "charge_power_w",
-        )
-    ),
-]
-#: Numbers that must be >= 0.
-NONNEGATIVE_KEYS = ["world.h_min_m", "selector.delta", "selector.margin"]
-BOOL_KEYS = ["eval.deterministic", "train.progress_bar", "energy.climb_power", "selector.latch", "tracking.log_model"]
+INT_KEYS = {k: s.lowest for k, s in SPECS.items() if s.kind == "integer"}
+#: Number keys (their bounds in SPECS).
+NUMBER_KEYS = sorted(k for k, s in SPECS.items() if s.kind == "number")
+BOOL_KEYS = sorted(k for k, s in SPECS.items() if s.kind == "flag")
 CHOICE_KEYS = {
-    "world.observation": ("default", "paper", "extended"),
-    "energy.battery_preset": ("paper", "lipo4s", "literal"),
-    "selector.metric": ("euclidean", "manhattan", "planner"),
-    "algo.name": ("ppo", "a2c", "dqn"),
+    **{k: s.choices for k, s in SPECS.items() if s.kind == "choice"},
+    "algo.name": tuple(registry.ALGOS),
     "policy": ("random", "heuristic", "oracle"),
 }
 LIST_KEYS = ["eval.obstacles", "train.obstacles"]
 #: Keys where null is valid.
-OPTIONAL = {
-    "train.torch_threads",
-    "train.obstacles",
-    "world.max_steps",
-    "energy.voltage_v",
-    "energy.charge_power_w",
-    "policy",
-}
+OPTIONAL = {k for k, s in SPECS.items() if s.optional} | {"train.obstacles", "policy"}
 GROUPS = ("world", "energy", "reward", "selector", "algo", "train", "eval", "tracking")
 STRUCTURED = ("world", "energy", "selector", "train", "eval", "tracking")
 #: Words Hydra or OmegaConf read as something other than a string.
@@ -160,7 +116,7 @@ def wrong_types(draw: st.DrawFn) -> tuple[str, str]:
         key = draw(st.sampled_from(sorted(INT_KEYS)))
         value = draw(st.one_of(words, fractions.map(repr), st.sampled_from(["true", "false"]), containers))
     elif kind == "number":
-        key = draw(st.sampled_from(POSITIVE_KEYS + NONNEGATIVE_KEYS + ["reward.progress_gamma"]))
+        key = draw(st.sampled_from(NUMBER_KEYS))
         value = draw(st.one_of(words, st.sampled_from(["true", "false"]), containers))
     elif kind == "bool":
         key = draw(st.sampled_from(BOOL_KEYS))
@@ -187,19 +143,19 @@ def wrong_types(draw: st.DrawFn) -> tuple[str, str]:
 @st.composite
 def out_of_range(draw: st.DrawFn) -> tuple[str, str]:
     """(key, value): a value of the right type outside the valid range."""
-    kind = draw(st.sampled_from(["int", "positive", "nonnegative", "gamma", "choice", "list", "too_many"]))
+    kind = draw(st.sampled_from(["int", "number", "choice", "list", "too_many"]))
     if kind == "int":
         key = draw(st.sampled_from(sorted(INT_KEYS)))
         return key, str(draw(st.integers(min_value=-(10**30), max_value=INT_KEYS[key] - 1)))
-    if kind == "positive":
-        value = draw(st.one_of(st.floats(max_value=0.0, allow_nan=False).map(repr), nonfinite))
-        return draw(st.sampled_from(POSITIVE_KEYS)), value
-    if kind == "nonnegative":
-        value = draw(st.one_of(st.floats(max_value=-1e-9, allow_nan=False).map(repr), nonfinite))
-        return draw(st.sampled_from(NONNEGATIVE_KEYS)), value
-    if kind == "gamma":
-        value = draw(st.one_of(st.floats(max_value=0.0), st.floats(min_value=1.0, exclude_min=True)).map(repr))
-        return "reward.progress_gamma", value
+    if kind == "number":  # below its lower bound (at it, where that is excluded), above its upper one, or not finite
+        key = draw(st.sampled_from(NUMBER_KEYS))
+        spec, finite = SPECS[key], {"allow_nan": False, "allow_infinity": False}
+        outside = [nonfinite]
+        if spec.low is not None:
+            outside.append(st.floats(max_value=spec.low, exclude_max=not spec.open_low, **finite).map(repr))
+        if spec.high is not None:
+            outside.append(st.floats(min_value=spec.high, exclude_min=True, **finite).map(repr))
+        return key, draw(st.one_of(outside))
     if kind == "choice":
         key = draw(st.sampled_from(sorted(CHOICE_KEYS)))
         return key, draw(words.filter(lambda w: w not in CHOICE_KEYS[key]))
@@ -734,3 +690,34 @@ def test_garbage_scenarios_raise_value_error_or_nothing(env, fields, keep, extra
 def test_numbers_given_as_strings_or_booleans_are_rejected(env, field, value):
     with pytest.raises(ValueError, match=f"scenario.{field}"):
         env.reset(options={"scenario": scenario(**{field: value})})
+
+
+#: Text fields no declaration can bound: names, URIs, ids, free text; and the algorithm's (the registry checks it).
+FREE_TEXT = {
+    "tracking.uri",
+    "tracking.experiment",
+    "tracking.run_name",
+    "tracking.parent_run",
+    "tracking.description",
+    "algo.name",
+    "algo.policy",
+    "model",
+    "run",
+    "policy",
+    "resume",
+}
+
+
+def test_every_scalar_config_field_is_declared_and_so_fuzzed():
+    """A new number, integer, flag or choice field of any group is in SPECS, hence in the generated inputs above,
+    only by its declaration (:mod:`uavexp.sim.fields`); nothing here lists it."""
+    hints = typing.get_type_hints(ExperimentConfig)
+    scalars = {int, float, bool, str, int | None, float | None, str | None}
+    fields = {f.name: hints[f.name] for f in dataclasses.fields(ExperimentConfig)}
+    for name, cls in list(fields.items()):
+        if dataclasses.is_dataclass(cls):
+            del fields[name]
+            fields.update({f"{name}.{k}": t for k, t in typing.get_type_hints(cls).items()})
+    undeclared = {k for k, t in fields.items() if t in scalars and k not in SPECS and k not in FREE_TEXT}
+    assert undeclared == set()
+    assert {"world.wind_gust_time_s", "selector.margin", "resources.mem_gb", "seed"} <= set(SPECS)

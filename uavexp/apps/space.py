@@ -71,7 +71,7 @@ def load_space(path: str | Path | None, algo: str | None = None) -> list[Param]:
     >>> [p.key for p in load_space(None)][:2]
     ['algo.kwargs.learning_rate', 'algo.kwargs.n_epochs']
     >>> [p.key for p in load_space(None, "recurrent_ppo")][-1]
-    'algo.kwargs.policy_kwargs.lstm_hidden_size'
+    'algo.kwargs.policy_kwargs.enable_critic_lstm'
     """
     text = _space_text(path, algo)
     try:

@@ -41,6 +41,7 @@ from uavexp.sim.config import (
     WorldConfig,
     invalid,
 )
+from uavexp.sim.fields import check_fields, flag, integer, number
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:
@@ -87,38 +88,31 @@ class AlgoConfig:
 class TrainConfig:
     """Training budget, environments, periodic evaluation and checkpoints."""
 
-    timesteps: int = 300_000
-    n_envs: int = 16
+    timesteps: int = integer(300_000, ge=1)
+    n_envs: int = integer(16, ge=1)
     #: Obstacle counts of the training worlds, dealt round-robin over the n_envs worlds (None: world.n_obstacles).
     obstacles: list[int] | None = None
     #: A mixture of world families to train on, world preset -> weight: the n_envs worlds dealt among them by
     #: weight, each sensed as ``world`` senses (:mod:`uavexp.envs.mixture`). Empty: ``world`` alone.
     worlds: dict[str, float] = field(default_factory=dict)
     #: Env steps between periodic evaluations (0: none).
-    eval_freq: int = 50_000
-    eval_episodes: int = 200
+    eval_freq: int = integer(50_000, ge=0)
+    eval_episodes: int = integer(200, ge=1)
     #: Env steps between checkpoints (0: only the final one).
-    checkpoint_freq: int = 50_000
+    checkpoint_freq: int = integer(50_000, ge=0)
     #: None: the cores divided among the jobs that run in parallel.
-    torch_threads: int | None = None
-    progress_bar: bool = True
+    torch_threads: int | None = integer(None, ge=1, optional=True)
+    progress_bar: bool = flag(True)
     #: Without a progress bar (disabled, or no terminal): env steps between the one-line reports (0: none).
-    log_every: int = 50_000
+    log_every: int = integer(50_000, ge=0)
 
     def __post_init__(self) -> None:
-        _int_at_least("train.timesteps", self.timesteps, 1)
-        _int_at_least("train.n_envs", self.n_envs, 1)
-        _int_at_least("train.eval_freq", self.eval_freq, 0)
-        _int_at_least("train.eval_episodes", self.eval_episodes, 1)
-        _int_at_least("train.checkpoint_freq", self.checkpoint_freq, 0)
-        _int_at_least("train.log_every", self.log_every, 0)
+        check_fields(self, "train")
         if self.obstacles is not None:
             if not self.obstacles:
                 invalid("train.obstacles", self.obstacles, "list at least one obstacle count, or null")
             for n in self.obstacles:
                 _int_at_least("train.obstacles", n, 0)
-        if self.torch_threads is not None:
-            _int_at_least("train.torch_threads", self.torch_threads, 1)
         if self.worlds:
             _check_mixture(self)
 
@@ -142,26 +136,23 @@ class EvalConfig:
     """The evaluation protocol (Sec. IV): ``episodes`` random worlds for each obstacle count."""
 
     obstacles: list[int] = field(default_factory=lambda: [0, 5, 10])
-    episodes: int = 1000
+    episodes: int = integer(1000, ge=1)
     #: Episode k of every obstacle count is seeded ``seed + k``; training seeds stay below it.
-    seed: int = 1_000_000
-    deterministic: bool = True
+    seed: int = integer(1_000_000, ge=0)
+    deterministic: bool = flag(True)
     #: Worlds evaluated together in one batch.
-    batch_size: int = 500
+    batch_size: int = integer(500, ge=1)
     #: Episodes drawn as trajectory figures (Fig. 5).
-    trajectories: int = 4
+    trajectories: int = integer(4, ge=0)
     #: Also plan every episode with the oracle and report SPL (about 20 ms per episode).
-    spl: bool = False
+    spl: bool = flag(False)
 
     def __post_init__(self) -> None:
+        check_fields(self, "eval")
         if not self.obstacles:
             invalid("eval.obstacles", self.obstacles, "must list at least one obstacle count")
         for n in self.obstacles:
             _int_at_least("eval.obstacles", n, 0)
-        _int_at_least("eval.episodes", self.episodes, 1)
-        _int_at_least("eval.seed", self.seed, 0)
-        _int_at_least("eval.batch_size", self.batch_size, 1)
-        _int_at_least("eval.trajectories", self.trajectories, 0)
 
 
 @dataclass
@@ -172,19 +163,16 @@ class TrackingConfig:
     #: MLflow experiment (one per study).
     experiment: str = "uavexp"
     run_name: str | None = None
-    log_model: bool = True
+    log_model: bool = flag(True)
     #: Log the run as a child of this MLflow run (``uavexp-tune`` sets it; a ``-m`` sweep's jobs find theirs alone).
     parent_run: str | None = None
     #: The experiment's description in the MLflow UI (markdown), set when a run creates the experiment.
     description: str | None = None
     #: Seconds the end of a job waits for a tracking server that does not answer (its records kept on disk).
-    outage_limit_s: float = 300.0
+    outage_limit_s: float = number(300.0, gt=0, unit="s")
 
     def __post_init__(self) -> None:
-        if isinstance(self.outage_limit_s, bool) or not isinstance(self.outage_limit_s, (int, float)):
-            invalid("tracking.outage_limit_s", self.outage_limit_s, "expected seconds, a number > 0")
-        if not self.outage_limit_s > 0:
-            invalid("tracking.outage_limit_s", self.outage_limit_s, "expected seconds, a number > 0")
+        check_fields(self, "tracking")
         if self.uri is not None:
             schemes = ("sqlite:///", "http://", "https://", "file:", "postgresql", "mysql", "databricks")
             if not isinstance(self.uri, str) or not self.uri.startswith(schemes):
@@ -204,10 +192,10 @@ class RenderConfig:
     """Episode replays of the evaluation (:mod:`uavexp.report.replays`): a GIF and a 3D PNG each, under ``replays/``."""
 
     #: Episodes per obstacle count (0: none); the first success and each failure cause that occurred are included.
-    episodes: int = 2
+    episodes: int = integer(2, ge=0)
 
     def __post_init__(self) -> None:
-        _int_at_least("render.episodes", self.episodes, 0)
+        check_fields(self, "render")
 
 
 @dataclass
@@ -218,28 +206,24 @@ class ResourcesConfig:
     """
 
     #: CPUs reserved per job (Ray ``num_cpus``, SLURM ``cpus_per_task``).
-    cpus_per_job: int = 1
+    cpus_per_job: int = integer(1, ge=1)
     #: Torch threads of a job under the Ray or submitit launchers (null: ``cpus_per_job``).
     #: ``train.torch_threads``, when set, wins.
-    torch_threads: int | None = None
+    torch_threads: int | None = integer(None, ge=1, optional=True)
     #: Memory per job in GB (SLURM and submitit ``mem_gb``; Ray schedules by CPUs only here).
-    mem_gb: int = 4
+    mem_gb: int = integer(4, ge=1)
     #: Wall-clock limit per job in minutes (SLURM ``timeout_min``, submitit's local executor too).
-    timeout_min: int = 120
+    timeout_min: int = integer(120, ge=1)
 
     def __post_init__(self) -> None:
-        _int_at_least("resources.cpus_per_job", self.cpus_per_job, 1)
-        if self.torch_threads is not None:
-            _int_at_least("resources.torch_threads", self.torch_threads, 1)
-        _int_at_least("resources.mem_gb", self.mem_gb, 1)
-        _int_at_least("resources.timeout_min", self.timeout_min, 1)
+        check_fields(self, "resources")
 
 
 @dataclass
 class ExperimentConfig:
     """The whole experiment, as composed from ``conf/``."""
 
-    seed: int = 0
+    seed: int = integer(0, ge=0)
     world: WorldConfig = field(default_factory=WorldConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     #: No terms by default, so that a ``reward`` group file sets its terms rather than merging into eq. 10's.
@@ -259,7 +243,7 @@ class ExperimentConfig:
     resume: str | None = None
 
     def __post_init__(self) -> None:
-        _int_at_least("seed", self.seed, 0)
+        check_fields(self, "")
         if self.seed * 10_000 + self.train.n_envs >= self.eval.seed:
             invalid(
                 "seed", self.seed, f"training seeds (seed*10000 + env index) must stay below eval.seed={self.eval.seed}"

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from uavexp.sim import presets
+from uavexp.sim.fields import check_fields, choice, finite_number, flag, integer, invalid, number
 
 #: The largest share of the ground that ``n_obstacles`` boxes of the minimum
 #: footprint may cover; above it non-overlapping placement can jam.
@@ -35,33 +36,6 @@ GOAL_DISTANCES = ("euclidean", "geodesic")
 REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step", "charge")
 
 
-def invalid(name: str, value: Any, valid: str) -> None:
-    raise ValueError(f"invalid {name}={value!r}: {valid}")
-
-
-def _number(name: str, value: Any, *, integer: bool = False) -> float:
-    import numpy as np
-
-    if isinstance(value, np.integer if integer else (np.integer, np.floating)):
-        value = value.item()  # numpy scalars are accepted, then checked like Python numbers
-    kinds = (int,) if integer else (int, float)
-    if isinstance(value, bool) or not isinstance(value, kinds):
-        invalid(name, value, "expected an integer" if integer else "expected a number")
-    try:
-        finite = math.isfinite(value)
-    except OverflowError:
-        finite = False
-    if not finite:
-        invalid(name, value, "expected a finite number")
-    return value
-
-
-def _positive(name: str, value: Any, *, integer: bool = False, zero: bool = False) -> None:
-    v = _number(name, value, integer=integer)
-    if v < 0 or (v == 0 and not zero):
-        invalid(name, value, "must be >= 0" if zero else "must be > 0")
-
-
 def _choice(name: str, value: Any, options: tuple[str, ...]) -> None:
     if value not in options:
         invalid(name, value, f"valid values are {', '.join(options)}")
@@ -71,21 +45,21 @@ def _choice(name: str, value: Any, options: tuple[str, ...]) -> None:
 class WorldConfig:
     """Airspace, obstacles, UAV kinematics, sensors, episode length (paper Sec. II, Table I)."""
 
-    size_m: float = 1000.0
-    h_min_m: float = 0.0
-    h_max_m: float = 160.0
-    n_obstacles: int = 5
-    obstacle_size_min_m: float = 20.0
-    obstacle_size_max_m: float = 150.0
-    obstacle_height_min_m: float = 20.0
-    obstacle_height_max_m: float = 160.0
-    goal_radius_m: float = 10.0
-    speed_mps: float = 10.0
-    dt_s: float = 1.0
-    n_rays: int = 16
-    r_fov_m: float = 100.0
+    size_m: float = number(1000.0, gt=0, unit="m")
+    h_min_m: float = number(0.0, ge=0, unit="m")
+    h_max_m: float = number(160.0, gt=0, unit="m")
+    n_obstacles: int = integer(5, ge=0)
+    obstacle_size_min_m: float = number(20.0, gt=0, unit="m")
+    obstacle_size_max_m: float = number(150.0, gt=0, unit="m")
+    obstacle_height_min_m: float = number(20.0, gt=0, unit="m")
+    obstacle_height_max_m: float = number(160.0, gt=0, unit="m")
+    goal_radius_m: float = number(10.0, gt=0, unit="m")
+    speed_mps: float = number(10.0, gt=0, unit="m/s")
+    dt_s: float = number(1.0, gt=0, unit="s")
+    n_rays: int = integer(16, ge=1)
+    r_fov_m: float = number(100.0, gt=0, unit="m")
     #: None: enough steps for 3 world diagonals of flight.
-    max_steps: int | None = None
+    max_steps: int | None = integer(None, ge=1, optional=True)
     #: "default": sensors, relative target and CS, battery, task flag, altitude; "paper": the first three;
     #: "extended": default plus the current goal's offset at near-field scale (clipped at ``near_field_m``);
     #: "lookahead": extended plus, per move action, the distance it would end outside the goal sphere
@@ -93,71 +67,37 @@ class WorldConfig:
     #: "guided": lookahead plus, per move action, −1 / 0 / +1 as it shortens / keeps / lengthens the shortest
     #: lattice path to the current goal (it reads the map, as the planner does; the boxes as they were at the
     #: episode's start, the fewest moves, not the least energy under wind).
-    observation: str = "default"
-    near_field_m: float = 100.0
+    observation: str = choice("default", OBSERVATIONS)
+    near_field_m: float = number(100.0, gt=0, unit="m")
     #: "random": ``n_obstacles`` non-overlapping boxes anywhere (the paper's generator); "grid": a Manhattan
     #: grid of square blocks of ``block_size_m`` between streets ``street_min_m``-``street_max_m`` wide, with a
     #: building on ``n_obstacles`` of the blocks (all of them when there are fewer).
-    layout: str = "random"
-    block_size_m: float = 100.0
-    street_min_m: float = 30.0
-    street_max_m: float = 60.0
+    layout: str = choice("random", LAYOUTS)
+    block_size_m: float = number(100.0, gt=0, unit="m")
+    street_min_m: float = number(30.0, gt=0, unit="m")
+    street_max_m: float = number(60.0, gt=0, unit="m")
     #: Grid: the share of the buildings taller than the airspace (``h_max_m`` + one stride): no flying over them.
-    tall_share: float = 0.0
+    tall_share: float = number(0.0, ge=0, le=1)
     #: The share of the boxes that move horizontally at a constant velocity, reflecting off the airspace's
     #: sides; their speeds are uniform in [``obstacle_speed_min_mps``, ``obstacle_speed_max_mps``], their
     #: directions uniform.
-    moving_share: float = 0.0
-    obstacle_speed_min_mps: float = 1.0
-    obstacle_speed_max_mps: float = 5.0
+    moving_share: float = number(0.0, ge=0, le=1)
+    obstacle_speed_min_mps: float = number(1.0, ge=0, unit="m/s")
+    obstacle_speed_max_mps: float = number(5.0, ge=0, unit="m/s")
     #: A horizontal wind per episode: speed uniform in [``wind_speed_min_mps``, ``wind_speed_max_mps``]
     #: (0 and 0: no wind), direction uniform.
-    wind_speed_min_mps: float = 0.0
-    wind_speed_max_mps: float = 0.0
+    wind_speed_min_mps: float = number(0.0, ge=0, unit="m/s")
+    wind_speed_max_mps: float = number(0.0, ge=0, unit="m/s")
     #: Gusts on the wind (:mod:`uavexp.sim.wind`): per horizontal axis exponentially correlated noise of
     #: standard deviation ``wind_gust_std_mps`` (0: a steady wind) and correlation time ``wind_gust_time_s``.
-    wind_gust_std_mps: float = 0.0
-    wind_gust_time_s: float = 5.0
+    wind_gust_std_mps: float = number(0.0, ge=0, unit="m/s")
+    wind_gust_time_s: float = number(5.0, gt=0, unit="s")
     #: Charging stations per world; arriving at any of them charges.
-    n_charging_stations: int = 1
+    n_charging_stations: int = integer(1, ge=1)
 
     def __post_init__(self) -> None:
-        for name in (
-            "size_m",
-            "h_max_m",
-            "obstacle_size_min_m",
-            "obstacle_size_max_m",
-            "obstacle_height_min_m",
-            "obstacle_height_max_m",
-            "goal_radius_m",
-            "speed_mps",
-            "dt_s",
-            "r_fov_m",
-            "near_field_m",
-            "wind_gust_time_s",
-        ):
-            _positive(f"world.{name}", getattr(self, name))
-        _positive("world.h_min_m", self.h_min_m, zero=True)
-        _positive("world.n_obstacles", self.n_obstacles, integer=True, zero=True)
-        _positive("world.n_rays", self.n_rays, integer=True)
-        if self.max_steps is not None:
-            _positive("world.max_steps", self.max_steps, integer=True)
-        _choice("world.observation", self.observation, OBSERVATIONS)
-        _choice("world.layout", self.layout, LAYOUTS)
-        for name in ("block_size_m", "street_min_m", "street_max_m"):
-            _positive(f"world.{name}", getattr(self, name))
-        for name in (
-            "obstacle_speed_min_mps",
-            "obstacle_speed_max_mps",
-            "wind_speed_min_mps",
-            "wind_speed_max_mps",
-            "wind_gust_std_mps",
-        ):
-            _positive(f"world.{name}", getattr(self, name), zero=True)
-        for name in ("tall_share", "moving_share"):
-            if not 0.0 <= _number(f"world.{name}", getattr(self, name)) <= 1.0:
-                invalid(f"world.{name}", getattr(self, name), "must be a share in [0, 1]")
-        _positive("world.n_charging_stations", self.n_charging_stations, integer=True)
+        check_fields(self, "world")
+        # What ties fields together: ranges, and what fits in the world.
         for low, high in (
             ("street_min_m", "street_max_m"),
             ("obstacle_speed_min_mps", "obstacle_speed_max_mps"),
@@ -220,45 +160,26 @@ class EnergyConfig:
     """Zeng et al. (2019) rotary-wing power model and the battery (docs/model.md, 'Energy model')."""
 
     #: "paper": a full battery flies 3 km at V̄; "lipo4s": 14.8 V; "literal": mAh read as joules.
-    battery_preset: str = "paper"
-    capacity_mah: float = 4000.0
+    battery_preset: str = choice("paper", BATTERY_PRESETS)
+    capacity_mah: float = number(4000.0, gt=0, unit="mAh")
     #: Overrides the preset's voltage when set.
-    voltage_v: float | None = None
-    p0_w: float = 79.86
-    pi_w: float = 88.63
-    u_tip_mps: float = 120.0
-    v0_mps: float = 4.03
-    d0: float = 0.6
-    rho_kgpm3: float = 1.225
-    solidity: float = 0.05
-    rotor_area_m2: float = 0.503
+    voltage_v: float | None = number(None, gt=0, unit="V", optional=True)
+    p0_w: float = number(79.86, gt=0, unit="W")
+    pi_w: float = number(88.63, gt=0, unit="W")
+    u_tip_mps: float = number(120.0, gt=0, unit="m/s")
+    v0_mps: float = number(4.03, gt=0, unit="m/s")
+    d0: float = number(0.6, gt=0)
+    rho_kgpm3: float = number(1.225, gt=0, unit="kg/m^3")
+    solidity: float = number(0.05, gt=0)
+    rotor_area_m2: float = number(0.503, gt=0, unit="m^2")
     #: Add W·v_climb on up moves (nothing regained on descent).
-    climb_power: bool = False
-    weight_n: float = 20.0
+    climb_power: bool = flag(False)
+    weight_n: float = number(20.0, gt=0, unit="N")
     #: None: charging is instant; else the battery gains this power while at the CS.
-    charge_power_w: float | None = None
+    charge_power_w: float | None = number(None, gt=0, unit="W", optional=True)
 
     def __post_init__(self) -> None:
-        _choice("energy.battery_preset", self.battery_preset, BATTERY_PRESETS)
-        for name in (
-            "capacity_mah",
-            "p0_w",
-            "pi_w",
-            "u_tip_mps",
-            "v0_mps",
-            "d0",
-            "rho_kgpm3",
-            "solidity",
-            "rotor_area_m2",
-            "weight_n",
-        ):
-            _positive(f"energy.{name}", getattr(self, name))
-        if self.voltage_v is not None:
-            _positive("energy.voltage_v", self.voltage_v)
-        if self.charge_power_w is not None:
-            _positive("energy.charge_power_w", self.charge_power_w)
-        if not isinstance(self.climb_power, bool):
-            invalid("energy.climb_power", self.climb_power, "expected true or false")
+        check_fields(self, "energy")
 
 
 @dataclass(frozen=True)
@@ -269,22 +190,19 @@ class RewardConfig:
     terms: dict[str, float] = field(default_factory=lambda: presets.load("reward", "paper")["terms"])
     #: Discount γ of the potential-based progress term γΦ(s') − Φ(s). With Φ = −d_goal ≤ 0, a γ < 1
     #: pays (1 − γ)·d_goal per step for hovering, so the default 1 pays for progress only.
-    progress_gamma: float = 1.0
+    progress_gamma: float = number(1.0, gt=0, le=1)
     #: How d_goal is measured in the distance and progress terms: "euclidean" (eq. 10) or "geodesic", the
     #: shortest lattice path around and over the boxes (:class:`uavexp.sim.paths.GoalDistances`), whose
     #: progress term has no local optimum in front of a wall.
-    goal_distance: str = "euclidean"
+    goal_distance: str = choice("euclidean", GOAL_DISTANCES)
 
     def __post_init__(self) -> None:
-        _choice("reward.goal_distance", self.goal_distance, GOAL_DISTANCES)
+        check_fields(self, "reward")
         if not isinstance(self.terms, Mapping):
             invalid("reward.terms", self.terms, f"expected a mapping of {', '.join(REWARD_TERMS)}")
         for name, weight in self.terms.items():
             _choice("reward.terms", name, REWARD_TERMS)
-            _number(f"reward.terms.{name}", weight)
-        g = _number("reward.progress_gamma", self.progress_gamma)
-        if not 0 < g <= 1:
-            invalid("reward.progress_gamma", g, "must be in (0, 1]")
+            finite_number(f"reward.terms.{name}", weight)
         object.__setattr__(self, "terms", {k: float(v) for k, v in self.terms.items()})
 
     @classmethod
@@ -308,21 +226,17 @@ class SelectorConfig:
     eq. (9) only, ``margin`` to the planner and to ``reach``.
     """
 
-    delta: float = 0.5
+    delta: float = number(0.5, ge=0)
     #: "euclidean" (eq. 9, the paper), "manhattan" (eq. 9 with L1 distances), "planner" (path lengths, reads the
     #: map) or "reach" (the target iff its L1 path fits in the battery; no map).
-    metric: str = "euclidean"
+    metric: str = choice("euclidean", METRICS)
     #: Charge -> target only after charging (no flip-flop near the boundary); the planner always latches.
-    latch: bool = True
+    latch: bool = flag(True)
     #: The planner's (and ``reach``'s) safety margin on path length (0.1: the path is taken as 10% longer).
-    margin: float = 0.1
+    margin: float = number(0.1, ge=0)
 
     def __post_init__(self) -> None:
-        _positive("selector.delta", self.delta, zero=True)
-        _choice("selector.metric", self.metric, METRICS)
-        _positive("selector.margin", self.margin, zero=True)
-        if not isinstance(self.latch, bool):
-            invalid("selector.latch", self.latch, "expected true or false")
+        check_fields(self, "selector")
 
 
 @dataclass(frozen=True)
