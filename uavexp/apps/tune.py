@@ -352,7 +352,8 @@ class Tuner:
         self.study_run.log_metric("tune/best_objective", best.value)
         self.study_run.set_tag("uavexp.best_trial_run", best.user_attrs.get("mlflow_run_id", ""))
         header = (
-            f"# Written by uavexp-tune: study {study.study_name!r}, best trial {best.number} of {len(done)}, "
+            f"# Written by uavexp-tune: study {study.study_name!r}, best trial {best.number} of "
+            f"{len(study.trials)} ({len(done)} complete), "
             f"mean completion {best.value:.3f}\n# on seeds {list(self.args.seeds)}, tuning worlds from "
             f"eval.seed={self.args.eval_seed} ({self.args.eval_episodes} per {per}); MLflow run "
             f"{self.study_run.run_id}.\n# Train it: uavexp-train --config-dir {self.out} +experiment=tuned"
