@@ -44,7 +44,7 @@ import pandas as pd
 from omegaconf import DictConfig, open_dict, read_write
 
 from uavexp import cli, tracking
-from uavexp.cli.jobs import job_context
+from uavexp.cli.jobs import Job
 from uavexp.config import ExperimentConfig, to_typed
 
 __all__ = ["compose", "config", "evaluate", "overrides_of", "train"]
@@ -99,23 +99,25 @@ def config(overrides: Sequence[str] | None = None, **kw: Any) -> ExperimentConfi
     return to_typed(compose(overrides, **kw))
 
 
-def _run(job: Callable[[DictConfig], cli.JobResult], overrides: list[str], out_dir: str | Path | None) -> pd.DataFrame:
+def _run(
+    job: Callable[[DictConfig, Job], cli.JobResult], overrides: list[str], out_dir: str | Path | None
+) -> pd.DataFrame:
     full = cli.compose_checked(overrides, return_hydra_config=True)
     active = tracking.active_run_id()
     if active is not None:
         raise RuntimeError(f"an MLflow run ({active}) is active; end it first with mlflow.end_run()")
-    with job_context(full, out_dir) as task:
-        try:
-            result = job(task)
-        except KeyboardInterrupt:
-            tracking.end_run("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
-            raise
-        except tracking.TrackingUnavailable:
-            tracking.abandon_run("FAILED")  # the store is away: the end waits in the spool, for uavexp-sync
-            raise
-        except BaseException:
-            tracking.end_run("FAILED")
-            raise
+    context, task = Job.from_config(full, out_dir)  # the job's context as the command line's, without Hydra's
+    try:
+        result = job(task, context)
+    except KeyboardInterrupt:
+        tracking.end_run("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
+        raise
+    except tracking.TrackingUnavailable:
+        tracking.abandon_run("FAILED")  # the store is away: the end waits in the spool, for uavexp-sync
+        raise
+    except BaseException:
+        tracking.end_run("FAILED")
+        raise
     # round_trip: the floats as written (pandas 2's default parser can differ in the last bit)
     records = pd.read_csv(result.out_dir / "eval" / "episodes.csv", float_precision="round_trip")
     records.attrs.update(

@@ -2,7 +2,8 @@
 ``uavexp-sync``.
 
 - :mod:`~uavexp.cli.compose`: the schemas registered with Hydra, composition, the command line's pre-check.
-- :mod:`~uavexp.cli.jobs`: the train and eval jobs in a Hydra job context (also the Python API's).
+- :mod:`~uavexp.cli.jobs`: the train and eval jobs and their typed :class:`~uavexp.cli.jobs.Job` context (read
+  once from Hydra; the Python API builds it from its composed config).
 - :mod:`~uavexp.cli.sweep`: the sweep callback (one parent run per ``-m`` multirun).
 - :mod:`~uavexp.cli.experiment_file`: Hydra experiment files written from overrides (``uavexp-tune``'s best).
 
@@ -41,7 +42,7 @@ from uavexp.cli.compose import (
     one_line,
     split_argv,
 )
-from uavexp.cli.jobs import JobResult, UserError, guarded, run_eval_job, run_train_job
+from uavexp.cli.jobs import Job, JobResult, UserError, guarded, run_eval_job, run_train_job
 from uavexp.cli.sweep import SweepCallback, undelivered_line
 
 __all__ = [
@@ -95,12 +96,13 @@ def dashboard_hint(uri: str, exp_id: str) -> str:
     )
 
 
-def _entry(prog: str, job: Callable[[DictConfig], JobResult]) -> Callable[[], None]:
+def _entry(prog: str, job: Callable[[DictConfig, Job], JobResult]) -> Callable[[], None]:
     """A console script: check the command line, then run ``job`` as a Hydra app (each job of a ``-m`` sweep)."""
 
     @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name=CONFIG_NAME, version_base="1.3")
     def app(dcfg: DictConfig) -> float:
-        return float(guarded(prog, lambda: _print_result(job(dcfg))))
+        context = Job.from_hydra()  # Hydra's job context, read once: every layer below gets this object
+        return float(guarded(prog, lambda: _print_result(job(dcfg, context)), context))
 
     def main() -> None:
         check_command_line(prog, CONFIG_NAME, sys.argv[1:])

@@ -1,8 +1,9 @@
-"""The jobs of ``uavexp-train`` and ``uavexp-eval`` in a Hydra job context, and that context for the Python API.
+"""The jobs of ``uavexp-train`` and ``uavexp-eval``, and the typed job context they run in.
 
-A job reads its Hydra context (output directory, chosen groups, overrides, whether it is one job of a sweep
-and how many run beside it), starts its tagged run (:func:`uavexp.tracking.start_run`), and hands the typed
-config to the plain-Python layers: :func:`uavexp.experiment.train.train` or
+A job's Hydra context (output directory, chosen groups, overrides, whether it is one job of a sweep and how
+many run beside it) is read once into a :class:`Job`, by the command line from Hydra or by the Python API from
+its composed config, and passed down. The job starts its tagged run (:func:`uavexp.tracking.start_run`), and
+hands the typed config to the plain-Python layers: :func:`uavexp.experiment.train.train` or
 :func:`uavexp.experiment.protocol.evaluate_and_log`.
 :func:`guarded` turns what a job raises into the command's exit: user errors in one line (status 2),
 interruption as the run KILLED with its checkpoint kept (status 130), a store away past
@@ -19,8 +20,7 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Callable, Generator, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Generator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -57,46 +57,113 @@ class JobResult:
 
 
 # ------------------------------------------------------------------------------------- Hydra context
-def _multirun() -> bool:
-    """Whether this Hydra job is one job of a ``-m`` sweep."""
-    hc = HydraConfig.get()
-    return hc.mode is not None and hc.mode.name == "MULTIRUN"
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """What a job knows of its Hydra context, read once: where it writes, what its command line chose, and
+    whether it is one job of a ``-m`` sweep (on which launcher, how many at once). The command line reads it
+    from Hydra (:meth:`from_hydra`, inside ``hydra.main``); the Python API builds it from a composed config
+    (:meth:`from_config`), without a Hydra context.
+
+    Example:
+        >>> job = Job(output_dir=Path("out"), overrides=("seed=1",), choices={"world": "urban5"})
+        >>> job.parallel_jobs, job.sweep_parent, job.sweep_state
+        (1, None, None)
+    """
+
+    output_dir: Path
+    #: The task's overrides of the command line (``hydra.overrides.task``).
+    overrides: tuple[str, ...] = ()
+    #: The chosen option of each config group (``hydra.runtime.choices``, without Hydra's own).
+    choices: dict[str, str] = dataclasses.field(default_factory=dict)
+    multirun: bool = False
+    #: The job's number in its sweep.
+    num: int = 0
+    sweep_dir: Path | None = None
+    #: The sweep's launcher: its ``_target_`` and joblib's ``n_jobs`` (None: not set).
+    launcher: str = ""
+    n_jobs: int | None = None
+
+    @classmethod
+    def from_hydra(cls) -> Job:
+        """The context of the Hydra job this process runs (``HydraConfig``)."""
+        return cls._of(cast(DictConfig, HydraConfig.get()))
+
+    @classmethod
+    def _of(cls, hc: DictConfig) -> Job:
+        multirun = hc.mode is not None and str(getattr(hc.mode, "name", hc.mode)) == "MULTIRUN"
+        launcher = hc.get("launcher") or {}
+        n_jobs = launcher.get("n_jobs") if multirun else None
+        return cls(
+            output_dir=Path(hc.runtime.output_dir),
+            overrides=tuple(str(o) for o in hc.overrides.task),
+            choices={str(k): str(v) for k, v in hc.runtime.choices.items() if not str(k).startswith("hydra")},
+            multirun=multirun,
+            num=int(hc.job.get("num") or 0),
+            sweep_dir=Path(hc.sweep.dir).absolute() if multirun else None,
+            launcher=str(launcher.get("_target_", "")) if multirun else "",
+            n_jobs=None if n_jobs is None else int(n_jobs),
+        )
+
+    @classmethod
+    def from_config(cls, full: DictConfig, out_dir: str | Path | None) -> tuple[Job, DictConfig]:
+        """The API's job of a config composed with its ``hydra`` node, writing to ``out_dir`` (None: a fresh
+        folder of ``hydra.run.dir``, ending in ``-api``); and the task config, without that node."""
+        with read_write(full.hydra), open_dict(full.hydra):
+            full.hydra.mode = RunMode.RUN
+            if not any(o.lstrip("+~").startswith("hydra.job.name=") for o in full.hydra.overrides.hydra):
+                full.hydra.job.name = API_JOB_NAME
+        if out_dir is None:
+            path = _fresh(Path(str(OmegaConf.select(full, "hydra.run.dir"))).absolute())
+        else:
+            path = Path(out_dir).absolute()
+        path.mkdir(parents=True, exist_ok=True)
+        with read_write(full.hydra.runtime), open_dict(full.hydra.runtime):
+            full.hydra.runtime.output_dir = str(path)
+        task = copy.deepcopy(full)
+        with read_write(task), open_dict(task):
+            del task["hydra"]
+        return cls._of(full.hydra), task
+
+    @property
+    def parallel_jobs(self) -> int:
+        """How many jobs of this sweep run at once on this machine (joblib's ``n_jobs``; 1 outside a sweep)."""
+        if not self.multirun or self.n_jobs is None:
+            return 1
+        return os.cpu_count() or 1 if self.n_jobs < 0 else self.n_jobs
+
+    @property
+    def on_cluster(self) -> bool:
+        """Whether this job runs under a launcher that reserves CPUs per job (Ray, submitit)."""
+        return any(f"hydra_plugins.{dist.replace('-', '_')}." in self.launcher for dist in LAUNCHER_PLUGINS.values())
+
+    @property
+    def sweep_parent(self) -> str | None:
+        """The id of this job's sweep parent run (a ``-m`` multirun's job), else None."""
+        return os.environ.get(tracking.PARENT_ENV) if self.multirun else None
+
+    @property
+    def sweep_state(self) -> Path | None:
+        """This job's sweep's :func:`sweep_state` (None outside a sweep)."""
+        return sweep_state(self.sweep_dir) if self.sweep_dir is not None else None
 
 
-def parallel_jobs() -> int:
-    """How many jobs of this sweep run at once on this machine (joblib's ``n_jobs``; 1 outside a sweep)."""
-    if not _multirun():
-        return 1
-    hc = cast(DictConfig, HydraConfig.get())  # Hydra types it HydraConf; it is the DictConfig of the hydra node
-    n = hc.launcher.get("n_jobs") if "launcher" in hc else None
-    if n is None:
-        return 1
-    return os.cpu_count() or 1 if int(n) < 0 else int(n)
-
-
-def _on_cluster() -> bool:
-    """Whether this job runs under a launcher that reserves CPUs per job (Ray, submitit)."""
-    target = str(HydraConfig.get().launcher.get("_target_", "")) if _multirun() else ""
-    return any(f"hydra_plugins.{dist.replace('-', '_')}." in target for dist in LAUNCHER_PLUGINS.values())
-
-
-def with_job_threads(cfg: ExperimentConfig) -> ExperimentConfig:
+def with_job_threads(cfg: ExperimentConfig, job: Job) -> ExperimentConfig:
     """Under the Ray or submitit launchers, torch threads follow ``resources`` unless ``train.torch_threads`` is set.
 
     (Locally and under joblib, :func:`uavexp.runtime.set_threads` divides this machine's cores among parallel
     jobs.)
     """
-    if cfg.train.torch_threads is not None or not _on_cluster():
+    if cfg.train.torch_threads is not None or not job.on_cluster:
         return cfg
     threads = cfg.resources.torch_threads or cfg.resources.cpus_per_job
     return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, torch_threads=threads))
 
 
-def run_name(cfg: ExperimentConfig, prefix: str | None = None) -> str:
+def run_name(cfg: ExperimentConfig, job: Job, prefix: str | None = None) -> str:
     """``ppo-shaped-urban5-s0``: algorithm, reward, world and seed, from the chosen groups."""
     if cfg.tracking.run_name:
         return cfg.tracking.run_name
-    choices = HydraConfig.get().runtime.choices if HydraConfig.initialized() else {}
+    choices = job.choices
     parts = [
         prefix or cfg.algo.name,
         choices.get("reward") or "reward",
@@ -104,11 +171,6 @@ def run_name(cfg: ExperimentConfig, prefix: str | None = None) -> str:
         f"s{cfg.seed}",
     ]
     return "-".join(str(p) for p in parts)
-
-
-def sweep_parent() -> str | None:
-    """The id of this job's sweep parent run (a ``-m`` multirun's job), else None."""
-    return os.environ.get(tracking.PARENT_ENV) if _multirun() else None
 
 
 def job_key(overrides: list[str]) -> str:
@@ -133,12 +195,7 @@ def sweep_state(sweep_dir: str | Path) -> Path:
     return Path(sweep_dir).absolute() / ".tracking"
 
 
-def _sweep_state() -> Path | None:
-    """This job's sweep's :func:`sweep_state` (None outside a sweep)."""
-    return sweep_state(HydraConfig.get().sweep.dir) if HydraConfig.initialized() and _multirun() else None
-
-
-def job_connect(cfg: ExperimentConfig, reads: bool = False) -> Client:
+def job_connect(cfg: ExperimentConfig, job: Job, reads: bool = False) -> Client:
     """The job's store, and the rule for a tracking server that does not answer when the job starts.
 
     A sweep's job is in an outage (its driver opened the sweep's parent run on this store, so it answered
@@ -147,22 +204,21 @@ def job_connect(cfg: ExperimentConfig, reads: bool = False) -> Client:
     ``tracking.outage_limit_s`` instead. A single job fails at once on a URI that answers nothing (a wrong
     URI, not an outage).
     """
-    if sweep_parent() is None:
+    if job.sweep_parent is None:
         return tracking.connect(cfg.tracking.uri)
     if reads:
         return tracking.connect(cfg.tracking.uri, wait_s=cfg.tracking.outage_limit_s)
     return tracking.connect(cfg.tracking.uri, away_ok=True)
 
 
-def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind: str, name: str) -> str:
+def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, job: Job, kind: str, name: str) -> str:
     """The job's run, active: the Hydra context as tags, the config as params and ``config.yaml``."""
-    hc = HydraConfig.get()
-    parent = cfg.tracking.parent_run or sweep_parent()
+    parent = cfg.tracking.parent_run or job.sweep_parent
     tags = {
-        "uavexp.overrides": " ".join(hc.overrides.task),
-        "uavexp.job_key": job_key(list(hc.overrides.task)),
-        "uavexp.output_dir": hc.runtime.output_dir,
-        **{f"uavexp.choice.{k}": str(v) for k, v in hc.runtime.choices.items() if not k.startswith("hydra")},
+        "uavexp.overrides": " ".join(job.overrides),
+        "uavexp.job_key": job_key(list(job.overrides)),
+        "uavexp.output_dir": str(job.output_dir),
+        **{f"uavexp.choice.{k}": v for k, v in job.choices.items()},
     }
     run = tracking.start_run(
         client,
@@ -171,18 +227,18 @@ def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, kind:
         kind,
         tags=tags,
         params=tracking.flatten(dataclasses.asdict(cfg)),
-        texts={"config.yaml": to_yaml(dcfg), "overrides.txt": "\n".join(hc.overrides.task) + "\n"},
+        texts={"config.yaml": to_yaml(dcfg), "overrides.txt": "\n".join(job.overrides) + "\n"},
         parent=parent,
         activate=True,
         description=cfg.tracking.description,
-        spool_dir=spool_dir(hc.runtime.output_dir),
+        spool_dir=spool_dir(job.output_dir),
         outage_limit_s=cfg.tracking.outage_limit_s,
-        notes=_sweep_state(),
+        notes=job.sweep_state,
     )
     return run.run_id  # a placeholder while the store has not created it: end_run gives the store's
 
 
-def guarded(prog: str, body: Callable[[], Any]) -> Any:
+def guarded(prog: str, body: Callable[[], Any], job: Job | None = None) -> Any:
     """Run ``body``: user errors in one line (exit 2), interruption marks the run KILLED (exit 130), a store
     away past the limit in one line naming the run's spool (exit 1; in a sweep, NaN: the sweep goes on)."""
     try:
@@ -194,10 +250,11 @@ def guarded(prog: str, body: Callable[[], Any]) -> Any:
         if prog == "uavexp-train" and run_id and not tracking.is_local(run_id):
             then = f"; then continue it with: uavexp-train resume={run_id}"
         print(f"{prog}: {e}{then}", file=sys.stderr)
-        state = _sweep_state()
+        state = job.sweep_state if job is not None else None
         if state is None:
             sys.exit(1)
-        _note_undelivered(state, e)  # a SystemExit would end the sweep: its driver exits 1 at its end instead
+        # A SystemExit would end the sweep: its driver exits 1 at its end instead.
+        _note_undelivered(state, job.num if job is not None else 0, e)
         return math.nan
     except (UserError, ValueError) as e:
         _end(prog, "FAILED")
@@ -229,8 +286,7 @@ def _end(prog: str, status: str) -> str | None:
 UNDELIVERED = "undelivered-{job}.json"
 
 
-def _note_undelivered(state: Path, error: tracking.TrackingUnavailable) -> None:
-    job = HydraConfig.get().job.num
+def _note_undelivered(state: Path, job: int, error: tracking.TrackingUnavailable) -> None:
     state.mkdir(parents=True, exist_ok=True)
     record = {"job": job, "folder": str(error.directory), "uri": error.uri, "seconds": error.seconds}
     (state / UNDELIVERED.format(job=job)).write_text(json.dumps(record) + "\n")
@@ -246,10 +302,10 @@ def _stored_config(client: Client, run_id: str, key: str) -> ExperimentConfig:
         return load_typed(path)
 
 
-def _previous_job_run(client: Client, cfg: ExperimentConfig) -> tracking.RunRecord | None:
+def _previous_job_run(client: Client, cfg: ExperimentConfig, job: Job) -> tracking.RunRecord | None:
     """This job's latest run under sweep ``cfg.resume`` (same :func:`job_key`), its dead runs marked FAILED
     first; UserError if it is running in another process."""
-    key = job_key(list(HydraConfig.get().overrides.task))
+    key = job_key(list(job.overrides))
     runs = [
         r
         for r in tracking.search_runs(client, cfg.tracking.experiment, f"tags.uavexp.sweep_parent = '{cfg.resume}'")
@@ -280,15 +336,15 @@ def _stored_summary(client: Client, run_id: str) -> pd.DataFrame:
 
 
 # -------------------------------------------------------------------------------------------- train
-def run_train_job(dcfg: DictConfig) -> JobResult:
-    """The job of ``uavexp-train`` (in a Hydra job context): train, evaluate and log in one MLflow run."""
+def run_train_job(dcfg: DictConfig, job: Job) -> JobResult:
+    """The job of ``uavexp-train``: train, evaluate and log in one MLflow run."""
     from uavexp.experiment.train import train
 
-    cfg = with_job_threads(to_typed(dcfg))
-    client = job_connect(cfg, reads=bool(cfg.resume))
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
-    if cfg.resume and cfg.resume == sweep_parent():  # -m ... resume=<the sweep's parent>: this job's own run
-        previous = _previous_job_run(client, cfg)
+    cfg = with_job_threads(to_typed(dcfg), job)
+    client = job_connect(cfg, job, reads=bool(cfg.resume))
+    out_dir = job.output_dir
+    if cfg.resume and cfg.resume == job.sweep_parent:  # -m ... resume=<the sweep's parent>: this job's own run
+        previous = _previous_job_run(client, cfg, job)
         if previous is not None and previous.status == "FINISHED":
             print(f"uavexp-train: skipped, finished in run {previous.run_id} of sweep {cfg.resume}", file=sys.stderr)
             summary = _stored_summary(client, previous.run_id)
@@ -303,7 +359,8 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
         cfg = with_job_threads(
             dataclasses.replace(
                 stored, tracking=dataclasses.replace(stored.tracking, uri=cfg.tracking.uri), resume=cfg.resume
-            )
+            ),
+            job,
         )
         assert cfg.resume is not None  # kept by the replace above
         run_id = tracking.resume_run(
@@ -314,8 +371,8 @@ def run_train_job(dcfg: DictConfig) -> JobResult:
             outage_limit_s=cfg.tracking.outage_limit_s,
         ).run_id
     else:
-        run_id = start_job_run(client, cfg, dcfg, "train", run_name(cfg))
-    _, summary = train(cfg, out_dir, client, resume=cfg.resume, parallel_jobs=parallel_jobs())
+        run_id = start_job_run(client, cfg, dcfg, job, "train", run_name(cfg, job))
+    _, summary = train(cfg, out_dir, client, resume=cfg.resume, parallel_jobs=job.parallel_jobs)
     run_id = tracking.end_run("FINISHED") or run_id
     return JobResult(run_id, client.tracking_uri, out_dir, summary, tracking.get_run(client, run_id).experiment_id)
 
@@ -346,17 +403,17 @@ def _eval_policy(cfg: ExperimentConfig, model_path: str | None, algo: str) -> tu
     return shipped.model, cfg.in_env_of(shipped.config), "shipped"
 
 
-def _sim_groups_named(dcfg: DictConfig) -> set[str]:
+def _sim_groups_named(job: Job) -> set[str]:
     """The sim groups (``world``, ``energy``, ``reward``, ``selector``) that this job's command line sets, as a
     group (``world=grid_city``) or a key (``world.n_obstacles=10``): with ``run=``, they replace the run's."""
     from uavexp.sim.config import SIM_GROUPS
 
-    named = {str(o).lstrip("+~").split("=", 1)[0].split(".", 1)[0] for o in HydraConfig.get().overrides.task}
+    named = {str(o).lstrip("+~").split("=", 1)[0].split(".", 1)[0] for o in job.overrides}
     return named & set(SIM_GROUPS)
 
 
-def run_eval_job(dcfg: DictConfig) -> JobResult:
-    """The job of ``uavexp-eval`` (in a Hydra job context): evaluate a model, a run or a baseline in an MLflow run.
+def run_eval_job(dcfg: DictConfig, job: Job) -> JobResult:
+    """The job of ``uavexp-eval``: evaluate a model, a run or a baseline in an MLflow run.
 
     With two or more cores for the job (:func:`uavexp.runtime.threads_for`), the policy is loaded and
     evaluated in a forked process (:class:`uavexp.runtime.Ahead`) while this one imports MLflow; its
@@ -366,22 +423,22 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     from uavexp.experiment import protocol
     from uavexp.runtime import Ahead, set_threads, threads_for
 
-    cfg = with_job_threads(to_typed(dcfg))
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
-    workers = threads_for(cfg.train.torch_threads, parallel_jobs())  # the job's cores (its torch threads)
+    cfg = with_job_threads(to_typed(dcfg), job)
+    out_dir = job.output_dir
+    workers = threads_for(cfg.train.torch_threads, job.parallel_jobs)  # the job's cores (its torch threads)
     tmp = tempfile.TemporaryDirectory()
     client = None
     model_path: str | None = cfg.model
     algo = cfg.algo.name
     if cfg.policy is None and cfg.model is None and cfg.run is not None:
-        client = job_connect(cfg, reads=True)
+        client = job_connect(cfg, job, reads=True)
         try:
             tracking.get_run(client, cfg.run)
             model_path = str(tracking.download(client, cfg.run, "model/model.zip", tmp.name))
         except ValueError:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = _stored_config(client, cfg.run, "run")
-        cfg, algo = cfg.in_env_of(stored, keep=_sim_groups_named(dcfg)), stored.algo.name
+        cfg, algo = cfg.in_env_of(stored, keep=_sim_groups_named(job)), stored.algo.name
 
     asked = cfg
 
@@ -389,7 +446,7 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
         import uavexp.report.replays  # noqa: F401  (matplotlib, while this process's parent opens the store)
 
         # Forked, it runs torch on one thread (uavexp.runtime._child_setup): the job's cores are its workers.
-        set_threads(asked.train.torch_threads if workers <= 1 else 1, parallel_jobs())
+        set_threads(asked.train.torch_threads if workers <= 1 else 1, job.parallel_jobs)
         policy, env_cfg, source = _eval_policy(asked, model_path, algo)
         yield env_cfg, source
         return protocol.compute(policy, env_cfg, out_dir / "eval", workers)
@@ -397,13 +454,13 @@ def run_eval_job(dcfg: DictConfig) -> JobResult:
     ahead = Ahead(evaluation, fork=workers > 1)
     try:
         if client is None and ahead.forked and cfg.policy is None and model_path is None:
-            client = job_connect(cfg)  # the shipped policy: no input of the user's to refuse
+            client = job_connect(cfg, job)  # the shipped policy: no input of the user's to refuse
         elif client is None and ahead.forked:
             tracking.warm_up(cfg.tracking.uri)  # MLflow's imports while the policy loads; the store untouched
         cfg, source = ahead.next()
         if client is None:  # connected after a model file is checked, so a bad file leaves no trace in the store
-            client = job_connect(cfg)
-        run_id = start_job_run(client, cfg, dcfg, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
+            client = job_connect(cfg, job)
+        run_id = start_job_run(client, cfg, dcfg, job, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
         if cfg.run:
             tracking.set_tags({"uavexp.evaluated_run": cfg.run})
         result = ahead.result()
@@ -429,31 +486,3 @@ def _fresh(path: Path) -> Path:
         i += 1
         out = path.with_name(f"{path.name}-{i}")
     return out
-
-
-@contextmanager
-def job_context(full: DictConfig, out_dir: str | Path | None) -> Iterator[DictConfig]:
-    """Hydra's job context (``HydraConfig``, output directory) for a config composed with its ``hydra`` node, as
-    ``hydra.main`` sets it; yields the task config (without the ``hydra`` node)."""
-    with read_write(full.hydra), open_dict(full.hydra):
-        full.hydra.mode = RunMode.RUN
-        if not any(o.lstrip("+~").startswith("hydra.job.name=") for o in full.hydra.overrides.hydra):
-            full.hydra.job.name = API_JOB_NAME
-    hc = HydraConfig.instance()
-    previous = hc.cfg
-    try:
-        hc.set_config(full)  # resolves ${hydra.job.name} and friends in hydra.run.dir
-        if out_dir is None:
-            path = _fresh(Path(str(OmegaConf.select(full, "hydra.run.dir"))).absolute())
-        else:
-            path = Path(out_dir).absolute()
-        path.mkdir(parents=True, exist_ok=True)
-        with read_write(full.hydra.runtime), open_dict(full.hydra.runtime):
-            full.hydra.runtime.output_dir = str(path)
-        hc.set_config(full)
-        task = copy.deepcopy(full)
-        with read_write(task), open_dict(task):
-            del task["hydra"]
-        yield task
-    finally:
-        hc.cfg = previous

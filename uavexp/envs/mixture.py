@@ -25,13 +25,11 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from uavexp.envs.sb3 import UAVNavVecEnv
+from uavexp.envs.sb3 import BatchVecEnv, UAVNavVecEnv
 from uavexp.sim.config import SimConfig, family_world, invalid
 
 
@@ -53,7 +51,7 @@ def deal(num_envs: int, weights: Mapping[str, float]) -> list[int]:
     return counts
 
 
-class MixtureVecEnv(VecEnv):
+class MixtureVecEnv(BatchVecEnv):
     """``num_envs`` worlds of the families of ``weights`` (world preset -> weight), stepped family by family."""
 
     def __init__(self, num_envs: int, weights: Mapping[str, float], config: SimConfig, full_info: bool = False):
@@ -107,33 +105,6 @@ class MixtureVecEnv(VecEnv):
         for env in self.envs:
             env.close()
 
-    def _indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return indices
-
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self, attr_name) for _ in self._indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        setattr(self, attr_name, value)
-
     def action_masks(self) -> np.ndarray:
         """(num_envs, 7) each family's :meth:`UAVNavVecEnv.action_masks`, in the batch's order."""
         return np.concatenate([env.action_masks() for env in self.envs])
-
-    def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
-    ) -> list[Any]:
-        if method_name in UAVNavVecEnv._PER_WORLD:
-            rows = getattr(self, method_name)(*method_args, **method_kwargs)
-            return [rows[i] for i in self._indices(indices)]
-        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None] * self.num_envs

@@ -31,7 +31,42 @@ from uavexp.sim.config import SimConfig, make_config
 from uavexp.sim.core import BatchSim
 
 
-class UAVNavVecEnv(VecEnv):
+class BatchVecEnv(VecEnv):
+    """The VecEnv attribute interface of a batch stepped in one call: every world shares this object's
+    attributes, and a method whose result has a row per world (:attr:`_PER_WORLD`) gives each index its row."""
+
+    def _indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    #: Methods whose result has one row per world: ``env_method`` gives each index its row.
+    _PER_WORLD = frozenset({"action_masks"})
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
+        if method_name in self._PER_WORLD:
+            rows = getattr(self, method_name)(*method_args, **method_kwargs)
+            return [rows[i] for i in self._indices(indices)]
+        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None] * self.num_envs
+
+
+class UAVNavVecEnv(BatchVecEnv):
     """``num_envs`` worlds of one config, stepped in one call.
 
     ``obstacle_counts`` deals obstacle counts round-robin over the worlds (a
@@ -99,38 +134,7 @@ class UAVNavVecEnv(VecEnv):
     def close(self) -> None:
         pass
 
-    # The VecEnv attribute interface: every world shares this object's attributes.
-    def _indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return indices
-
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self, attr_name) for _ in self._indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        setattr(self, attr_name, value)
-
     def action_masks(self) -> np.ndarray:
         """(num_envs, 7) the actions allowed for MaskablePPO: those whose move touches no box (the lookahead's
         box-touch bits), hover always (:meth:`uavexp.sim.core.BatchSim.action_masks`)."""
         return self.sim.action_masks()
-
-    #: Methods whose result has one row per world: ``env_method`` gives each index its row.
-    _PER_WORLD = frozenset({"action_masks"})
-
-    def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
-    ) -> list[Any]:
-        if method_name in self._PER_WORLD:
-            rows = getattr(self, method_name)(*method_args, **method_kwargs)
-            return [rows[i] for i in self._indices(indices)]
-        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None] * self.num_envs
