@@ -34,7 +34,8 @@ def row(algo: str) -> str:
     pruned = int((t["state"] == "PRUNED").sum())
     return (
         f"| {algo} | {len(t)} ({len(done)} complete, {pruned} pruned) | {100 * start:.1f} | "
-        f"{100 * best['value']:.1f} (trial {int(best['number'])}) | {weakest} {100 * rates[weakest]:.1f} | {hours:.1f} |"
+        f"{100 * best['value']:.1f} (trial {int(best['number'])}) | {weakest} {100 * rates[weakest]:.1f} | "
+        f"{hours:.1f} |"
     )
 
 
