@@ -1,6 +1,6 @@
 """The tuning studies' table (experiments/results/tuning/README.md) from their trials.csv files.
 
-    python experiments/results/tuning/summarize.py
+python experiments/results/tuning/summarize.py
 """
 
 from __future__ import annotations
