@@ -32,8 +32,9 @@ def row(algo: str) -> str:
     rates = _family_rates(t, best)
     weakest = min(rates, key=rates.__getitem__)
     pruned = int((t["state"] == "PRUNED").sum())
+    running = " of 16 so far, in progress" if len(t) < 16 or (t["state"] == "RUNNING").any() else ""
     return (
-        f"| {algo} | {len(t)} ({len(done)} complete, {pruned} pruned) | {100 * start:.1f} | "
+        f"| {algo} | {len(t)}{running} ({len(done)} complete, {pruned} pruned) | {100 * start:.1f} | "
         f"{100 * best['value']:.1f} (trial {int(best['number'])}) | {weakest} {100 * rates[weakest]:.1f} | "
         f"{hours:.1f} |"
     )
