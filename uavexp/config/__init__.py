@@ -41,12 +41,12 @@ from uavexp.sim.config import (
     WorldConfig,
     invalid,
 )
-from uavexp.sim.fields import check_fields, flag, integer, number
+from uavexp.sim.fields import Spec, check_fields, flag, integer, number
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        invalid(name, value, f"must be an integer >= {low}")
+    """The check of an ``integer(..., ge=low)`` field, for the values of lists and of ``algo.kwargs``."""
+    Spec("integer", low=low).check(name, value)
 
 
 @dataclass

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from uavexp.sim import presets
-from uavexp.sim.fields import check_fields, choice, finite_number, flag, integer, invalid, number
+from uavexp.sim.fields import Spec, check_fields, choice, finite_number, flag, integer, invalid, number
 
 #: The largest share of the ground that ``n_obstacles`` boxes of the minimum
 #: footprint may cover; above it non-overlapping placement can jam.
@@ -34,11 +34,6 @@ BATTERY_PRESETS = ("paper", "lipo4s", "literal")
 METRICS = ("euclidean", "manhattan", "planner", "reach")
 GOAL_DISTANCES = ("euclidean", "geodesic")
 REWARD_TERMS = ("distance", "proximity", "collision", "success", "progress", "empty_battery", "step", "charge")
-
-
-def _choice(name: str, value: Any, options: tuple[str, ...]) -> None:
-    if value not in options:
-        invalid(name, value, f"valid values are {', '.join(options)}")
 
 
 @dataclass(frozen=True)
@@ -201,7 +196,7 @@ class RewardConfig:
         if not isinstance(self.terms, Mapping):
             invalid("reward.terms", self.terms, f"expected a mapping of {', '.join(REWARD_TERMS)}")
         for name, weight in self.terms.items():
-            _choice("reward.terms", name, REWARD_TERMS)
+            Spec("choice", choices=REWARD_TERMS).check("reward.terms", name)
             finite_number(f"reward.terms.{name}", weight)
         object.__setattr__(self, "terms", {k: float(v) for k, v in self.terms.items()})
 
