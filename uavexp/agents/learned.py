@@ -329,20 +329,24 @@ def fast_rollouts(model: BaseAlgorithm) -> bool:
 
 
 def sequence_lstm(model: BaseAlgorithm) -> bool:
-    """Give a RecurrentPPO model's policy :class:`uavexp.agents.recurrent.SequenceLstmPolicy`'s update (the
-    same forward passes, 6x faster); False (nothing changed) unless the policy is exactly sb3-contrib's
-    ``RecurrentActorCriticPolicy`` (``MlpLstmPolicy``)."""
+    """Give a RecurrentPPO model's policy and rollout buffer :mod:`uavexp.agents.recurrent`'s update (the same
+    forward passes on whole sequences, no work on padding); False (nothing changed) unless the policy is
+    exactly sb3-contrib's ``RecurrentActorCriticPolicy`` (``MlpLstmPolicy``)."""
     import sys
 
     if "sb3_contrib" not in sys.modules:  # the model is not sb3-contrib's: nothing to import for it
         return False
+    from sb3_contrib.common.recurrent.buffers import RecurrentRolloutBuffer
     from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
-    from uavexp.agents.recurrent import SequenceLstmPolicy
+    from uavexp.agents.recurrent import PackedRolloutBuffer, SequenceLstmPolicy
 
     if type(model.policy) is not RecurrentActorCriticPolicy:
         return type(model.policy) is SequenceLstmPolicy
     model.policy.__class__ = SequenceLstmPolicy
+    buffer = getattr(model, "rollout_buffer", None)
+    if type(buffer) is RecurrentRolloutBuffer:
+        buffer.__class__ = PackedRolloutBuffer
     return True
 
 
