@@ -197,6 +197,33 @@ def test_every_shipped_search_space_composes_with_its_algorithm_on_the_tuning_pr
     assert {"grid_city", "dynamic"} <= set(cfg.train.worlds) and cfg.eval.seed == tune.TUNE_EVAL_SEED
 
 
+def test_a_study_continued_in_a_new_process_draws_new_values_not_its_first_ones_again(tmp_path):
+    """A continued study's sampler is seeded by the trials it holds: a new process seeded as the first one drew the
+    first process's startup samples again (RecurrentPPO's study, continued in another session, repeated its
+    trials 1-3), and two processes continuing the same stored state draw the same values."""
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+
+    def tuner():  # what each new uavexp-tune process builds for this study
+        out = str(tmp_path / "out")
+        argv = ["--algo", "ppo", "--study", "s", "--storage", storage, "--out", out, "+experiment=tuning"]
+        args = tune.parser().parse_intermixed_args(argv)
+        return tune.Tuner(args, ["algo=ppo_tuned", "+experiment=tuning"], load_space(None, "ppo"))
+
+    def draw(study, n):
+        values = []
+        for _ in range(n):
+            trial = study.ask()
+            values.append({p.key: p.suggest(trial) for p in tuner().space})
+            study.tell(trial, 0.5)
+        return values
+
+    first = draw(tuner()._study(), 3)
+    later = draw(tuner()._study(), 3)  # the same command again, as a new session runs it
+    assert not any(v in first for v in later)
+    again = tuner()._study()  # another process continuing from the same 6 stored trials draws the same
+    assert again.sampler._rng.rng.random() == tuner()._study().sampler._rng.rng.random()
+
+
 def test_a_space_extends_a_shipped_one_and_its_own_keys_win(tmp_path):
     space = tmp_path / "space.yaml"
     space.write_text(

@@ -96,6 +96,18 @@ def _differences(a: ExperimentConfig, b: ExperimentConfig) -> list[str]:
     return [name for name in _TRAINED if getattr(a, name) != getattr(b, name)]
 
 
+def continued_seed(seed: int, trials: int) -> int:
+    """The TPE sampler's seed for a study continued with ``trials`` trials stored (any state): ``seed + trials``
+    (mod 2**32). A new process seeded as the first one would draw the first process's startup samples again,
+    so a study continued in another session repeated its first trials; seeded by what it holds, a continuation
+    draws new values, and the same ones again from the same stored state.
+
+    >>> continued_seed(0, 7), continued_seed(2**32 - 1, 1)
+    (7, 0)
+    """
+    return (seed + trials) % 2**32
+
+
 class Tuner:
     """One study: samples trials, trains and scores them, logs each to MLflow."""
 
@@ -262,6 +274,8 @@ class Tuner:
                 f"invalid --study {self.args.study!r}: it was started with other {', '.join(changed)}; "
                 "continue it with the same command, or start a new study"
             )
+        if study.trials:  # a continued study: draw on, rather than replay the first process's draws
+            study.sampler = optuna.samplers.TPESampler(seed=continued_seed(self.args.sampler_seed, len(study.trials)))
         return study
 
     def incumbent(self) -> dict[str, Any]:
