@@ -1,10 +1,13 @@
 # @package _global_
-# The benchmark beyond the paper: every method trained and tested on every world family, 3 training seeds,
-# the same step budget (train.timesteps, 600k), hyperparameters as decided before any test (the recipe's PPO
-# from uavexp-tune on the tuning worlds, also for MaskablePPO and RecurrentPPO; A2C and DQN with SB3's defaults).
-# Tested once on 1000 worlds of the family itself, from a fresh test range (6,000,000+) that no decision has seen.
+# The benchmark beyond the paper: every method trained and tested on every world family, in both information
+# settings (conf/setting: map_free, the paper's inputs; map_aware, the shipped default's), 3 training seeds,
+# the same step budget (train.timesteps, 600k). Every learned method runs with the best trial of its study
+# under the one tuning protocol (experiments/tuning.yaml, on tuning worlds only: conf/algo/<algo>_tuned.yaml,
+# PPO's conf/algo/ppo_protocol.yaml), the same values in both settings and on every family; PPO (recipe),
+# the main job's values, runs beside them as a reference. Tested once on 1000 worlds of the family itself,
+# from the test range 6,000,000+, which no decision has seen.
 #   uavexp-train -m +experiment=benchmark hydra/launcher=joblib hydra.launcher.n_jobs=2 train.torch_threads=1
-#   uavexp-train -m +experiment=benchmark algo=a2c ...        (one method: override the sweep's algo list)
+#   uavexp-train -m +experiment=benchmark setting=map_free algo=a2c_tuned ...   (a part: override a sweep list)
 #   uavexp-eval -m +experiment=benchmark_baselines                        (the heuristic and the oracle)
 #   uavexp-report experiment=benchmark out=experiments/results/benchmark
 eval:
@@ -13,11 +16,17 @@ eval:
 tracking:
   experiment: benchmark
   description: >-
-    The benchmark beyond the paper: PPO (the recipe), A2C, DQN, MaskablePPO and RecurrentPPO trained on each world family (urban5, urban10, grid_city, dense30, dynamic, windy, gusty, multi_cs) with 3 seeds and the same 600k-step budget, the heuristic and the oracle beside them, each tested once on 1000 worlds of its family from seeds 6,000,000+.
+    The benchmark beyond the paper, in the map-free and the map-aware setting: PPO, A2C, DQN, MaskablePPO and
+    RecurrentPPO with their tuned values (and PPO with the recipe's) trained on each world family (urban5,
+    urban10, grid_city, dense30, dynamic, windy, gusty, multi_cs) with 3 seeds and the same 600k-step budget,
+    the heuristic and the oracle beside them, each tested once on 1000 worlds of its family from seeds
+    6,000,000+.
 
 hydra:
   sweeper:
     params:
+      setting: map_free,map_aware
       world: urban5,urban10,grid_city,dense30,dynamic,windy,gusty,multi_cs
-      algo: ppo_tuned,a2c,dqn,maskable_ppo,recurrent_ppo
+      # recurrent_ppo_tuned joins the list when its study is done (experiments/results/tuning/README.md)
+      algo: ppo_protocol,a2c_tuned,dqn_tuned,maskable_ppo_tuned,ppo_tuned
       seed: 0,1,2

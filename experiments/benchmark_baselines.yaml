@@ -1,6 +1,8 @@
 # @package _global_
-# The benchmark's baselines: the heuristic and the oracle on every world family, tested on the benchmark's
-# worlds (conf/experiment/benchmark.yaml); deterministic, so one run each, with its Wilson interval.
+# The benchmark's baselines: the heuristic and the oracle on every world family in both settings, tested on
+# the benchmark's worlds (experiments/benchmark.yaml); deterministic, so one run each, with its Wilson
+# interval. The heuristic's task flag comes from the setting's charge decision; the oracle reads the map in
+# both and is the ceiling of each.
 #   uavexp-eval -m +experiment=benchmark_baselines
 defaults:
   - benchmark

@@ -79,7 +79,8 @@ def test_zero_shot_runs_are_labelled_by_the_run_they_evaluated():
 @pytest.mark.slow
 def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     uri = uri_of(tmp_path)
-    args = ["-m", "+experiment=benchmark_baselines", "policy=heuristic", "world=urban5,windy", "eval.episodes=8"]
+    args = ["-m", "+experiment=benchmark_baselines", "policy=heuristic", "world=urban5,windy", "setting=map_free"]
+    args.append("eval.episodes=8")
     proc = run_cli("uavexp-eval", [*args, "render.episodes=0", "eval.trajectories=0", f"tracking.uri={uri}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = tmp_path / "report"
@@ -92,5 +93,5 @@ def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     assert "(1) |" in rows["urban5"] and "(1) |" in rows["windy"] and "not run yet" in rows["grid_city"]
     runs = pd.read_csv(out / "runs.csv")
     assert sorted(runs["world"]) == ["urban5", "windy"] and set(runs["obstacles"]) == {5}
-    assert (out / "heatmap_recipe.png").stat().st_size > 1000  # the default setting's table
-    assert "## Setting `recipe`" in lines
+    assert (out / "heatmap_map_free.png").stat().st_size > 1000  # the setting's table
+    assert "## Setting `map_free`" in lines

@@ -34,9 +34,11 @@ from uavexp.report.aggregate import interval_of
 
 #: The rows, in this order; other families follow, sorted.
 WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "gusty", "multi_cs")
-#: ``algo`` choice or ``policy`` -> the column's name, in the columns' order. ``*_tuned``: the values of
-#: ``uavexp-tune --algo NAME +experiment=tuning`` (experiments/results/tuning/).
+#: ``algo`` choice or ``policy`` -> the column's name, in the columns' order. "(tuned)": the best trial of
+#: ``uavexp-tune --algo NAME +experiment=tuning`` (experiments/results/tuning/); "PPO (recipe)": the main
+#: job's ``ppo_tuned`` (trial 0 of PPO's study).
 METHODS = {
+    "ppo_protocol": "PPO (tuned)",
     "ppo_tuned": "PPO (recipe)",
     "ppo": "PPO (SB3 defaults)",
     "a2c_tuned": "A2C (tuned)",

@@ -27,14 +27,17 @@ def row(algo: str) -> str:
     t = pd.read_csv(path, parse_dates=["datetime_start", "datetime_complete"])
     done = t[t["state"] == "COMPLETE"]
     best = done.loc[done["value"].idxmax()]
-    hours = (t["datetime_complete"].max() - t["datetime_start"].min()).total_seconds() / 3600
+    hours = (t["datetime_complete"] - t["datetime_start"]).dt.total_seconds().sum() / 3600
     start = t.loc[t["number"] == 0, "value"].iloc[0]
     rates = _family_rates(t, best)
     weakest = min(rates, key=rates.__getitem__)
     pruned = int((t["state"] == "PRUNED").sum())
-    running = " of 16 so far, in progress" if len(t) < 16 or (t["state"] == "RUNNING").any() else ""
+    counted = len(done) + pruned  # a trial killed with its session (FAIL) is not one of the 16
+    failed = int((t["state"] == "FAIL").sum())
+    note = f", {failed} killed with its session and run again" if failed else ""
+    running = " of 16 so far, in progress" if counted < 16 or (t["state"] == "RUNNING").any() else ""
     return (
-        f"| {algo} | {len(t)}{running} ({len(done)} complete, {pruned} pruned) | {100 * start:.1f} | "
+        f"| {algo} | {counted}{running} ({len(done)} complete, {pruned} pruned{note}) | {100 * start:.1f} | "
         f"{100 * best['value']:.1f} (trial {int(best['number'])}) | {weakest} {100 * rates[weakest]:.1f} | "
         f"{hours:.1f} |"
     )
@@ -42,7 +45,7 @@ def row(algo: str) -> str:
 
 def main() -> None:
     lines = [
-        "| method | trials | trial 0, the preset (%) | best (%) | its weakest family (%) | study wall time (h) |",
+        "| method | trials | trial 0, the preset (%) | best (%) | its weakest family (%) | trials' time (job-hours) |",
         "|---|---|---:|---:|---|---:|",
         *(row(a) for a in ALGOS),
     ]
