@@ -16,6 +16,7 @@ from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, pro
 
 from uavexp import tracking
 from uavexp.tracking.dead import alive
+from uavexp.tracking.ops import ArtifactOp, BatchOp, CreateOp, Operation, TerminateOp
 from uavexp.tracking.spool import JOURNAL, read_journal
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
@@ -67,7 +68,7 @@ def _wait_for(what: str, check, timeout: float = 180.0, proc: subprocess.Popen |
         time.sleep(0.2)
 
 
-def _kept(folder: Path) -> list[dict]:
+def _kept(folder: Path) -> list[Operation]:
     return read_journal(folder) if folder.is_dir() else []
 
 
@@ -103,7 +104,7 @@ def test_a_sweep_goes_on_through_a_server_outage_longer_than_mlflows_retries(tmp
         # A record kept: a call gave up after MLflow's own retries (2), and the job went on without it.
         sweep = _wait_for("the sweep's directory", lambda: _sweep_dir(work), proc=proc)
         spooled = _wait_for("a record kept", lambda: _kept(sweep / "0" / "tracking-spool"), proc=proc)
-        assert spooled[0]["kind"] != "create" and proc.poll() is None  # the sweep waits the outage out
+        assert not isinstance(spooled[0], CreateOp) and proc.poll() is None  # the sweep waits the outage out
         server.start()
         server.wait_healthy()
         up = time.time()
@@ -145,11 +146,11 @@ def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_rec
         assert "Traceback" not in err
         folder = Path(lines[0].rsplit("uavexp-sync ", 1)[1].split(";")[0].strip())
         kept = read_journal(folder)
-        assert kept[-1] == {"kind": "terminate", "status": "FINISHED"}  # it completed: the sync ends it so
+        assert kept[-1] == TerminateOp("FINISHED")  # it completed: the sync ends it so
         # The job did not stop for the store: it trained to its end, checkpointed and evaluated, all kept.
-        metrics = {m[0] for op in kept for m in op.get("metrics", [])}
+        metrics = {m[0] for op in kept if isinstance(op, BatchOp) for m in op.metrics or []}
         assert {"train/wall_time_s", "eval/mean_completion_rate"} <= metrics, sorted(metrics)
-        assert any(op["kind"] == "artifact" and op["path"].endswith("last.zip") for op in kept)
+        assert any(isinstance(op, ArtifactOp) and op.path.endswith("last.zip") for op in kept)
         assert next(work.rglob("last.zip")).is_file()  # the local checkpoint too
         # The server back: uavexp-sync delivers the records, the run's end included.
         server.start()
@@ -269,7 +270,7 @@ def test_a_sweep_goes_on_past_a_job_whose_server_stays_away_and_a_job_started_in
         note = sweep / ".tracking" / "undelivered-0.json"
         _wait_for("job 0 to give up", note.is_file, timeout=120, proc=proc)
         creation = _wait_for("job 1's kept creation", lambda: _kept(sweep / "1" / "tracking-spool"), proc=proc)[0]
-        assert creation["kind"] == "create" and creation["tags"]["mlflow.parentRunId"], creation
+        assert isinstance(creation, CreateOp) and creation.tags["mlflow.parentRunId"], creation
         server.start()
         server.wait_healthy()
         up = time.time()

@@ -44,7 +44,7 @@ import pandas as pd
 from omegaconf import DictConfig, open_dict, read_write
 
 from uavexp import cli, tracking
-from uavexp.cli.jobs import Job
+from uavexp.cli.jobs import Job, JobRun
 from uavexp.config import ExperimentConfig, to_typed
 
 __all__ = ["compose", "config", "evaluate", "overrides_of", "train"]
@@ -100,23 +100,24 @@ def config(overrides: Sequence[str] | None = None, **kw: Any) -> ExperimentConfi
 
 
 def _run(
-    job: Callable[[DictConfig, Job], cli.JobResult], overrides: list[str], out_dir: str | Path | None
+    job: Callable[[DictConfig, Job, JobRun], cli.JobResult], overrides: list[str], out_dir: str | Path | None
 ) -> pd.DataFrame:
     full = cli.compose_checked(overrides, return_hydra_config=True)
-    active = tracking.active_run_id()
+    active = tracking.fluent_run_id()  # the user's own MLflow run (mlflow.start_run()), if any
     if active is not None:
         raise RuntimeError(f"an MLflow run ({active}) is active; end it first with mlflow.end_run()")
     context, task = Job.from_config(full, out_dir)  # the job's context as the command line's, without Hydra's
+    run = JobRun()  # the job's run once it starts, ended here if the job fails
     try:
-        result = job(task, context)
+        result = job(task, context, run)
     except KeyboardInterrupt:
-        tracking.end_run("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
+        run.end("KILLED")  # a train job's checkpoint is kept: continue with resume=<run id>
         raise
     except tracking.TrackingUnavailable:
-        tracking.abandon_run("FAILED")  # the store is away: the end waits in the spool, for uavexp-sync
+        run.abandon("FAILED")  # the store is away: the end waits in the spool, for uavexp-sync
         raise
     except BaseException:
-        tracking.end_run("FAILED")
+        run.end("FAILED")
         raise
     # round_trip: the floats as written (pandas 2's default parser can differ in the last bit)
     records = pd.read_csv(result.out_dir / "eval" / "episodes.csv", float_precision="round_trip")

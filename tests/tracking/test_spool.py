@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import pickle
 import subprocess
 import time
 from pathlib import Path
@@ -14,17 +16,20 @@ from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, artifact_paths, env, proxied_server
 
 from uavexp import tracking
-from uavexp.tracking.runs import HANDLERS
-from uavexp.tracking.spool import (
-    JOURNAL,
-    Spool,
-    TrackingUnavailable,
+from uavexp.cli.jobs import JobRun
+from uavexp.tracking.ops import (
+    ArtifactOp,
+    BatchOp,
+    CreateOp,
+    ModelOp,
+    Operation,
+    TerminateOp,
+    ViewOp,
     batch_op,
-    local_id,
     metrics_op,
-    read_journal,
-    transient,
 )
+from uavexp.tracking.runs import HANDLERS
+from uavexp.tracking.spool import JOURNAL, Spool, TrackingUnavailable, local_id, read_journal, transient
 
 
 def _history(client: MlflowClient, run_id: str, key: str) -> list[tuple[int, float]]:
@@ -58,7 +63,7 @@ def test_a_store_that_answers_gets_each_record_at_once(tmp_path):
     spool.submit(metrics_op({"loss": 1.0}, step=1))
     spool.submit(batch_op(params={"seed": 3}, tags={"t": "x"}))
     (tmp_path / "a.txt").write_text("hello")
-    spool.submit({"kind": "artifact", "path": str(tmp_path / "a.txt"), "artifact_path": "files"})
+    spool.submit(ArtifactOp(str(tmp_path / "a.txt"), "files"))
     assert spool.pending == [] and not (tmp_path / "spool" / JOURNAL).exists()
     run = client.get_run(run_id)
     assert run.data.metrics["loss"] == 1.0 and run.data.params["seed"] == "3" and run.data.tags["t"] == "x"
@@ -71,9 +76,11 @@ def test_a_batch_that_may_have_arrived_is_not_logged_twice(tmp_path):
     client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
     run_id = client.create_run(client.create_experiment("s", (tmp_path / "art").as_uri())).info.run_id
     op = metrics_op({"a": 1.0, "b": 2.0}, step=7)
-    client.log_batch(run_id, metrics=[Metric("a", 1.0, op["metrics"][0][2], 7)])  # the first try got "a" in
+    assert op.metrics is not None
+    client.log_batch(run_id, metrics=[Metric("a", 1.0, op.metrics[0][2], 7)])  # the first try got "a" in
     spool = Spool(client, run_id, tmp_path / "spool", limit_s=5)
-    spool.pending = [{**op, "uncertain": True}]
+    op.uncertain = True
+    spool.pending = [op]
     spool.flush()
     assert _history(client, run_id, "a") == [(7, 1.0)] and _history(client, run_id, "b") == [(7, 2.0)]
 
@@ -95,7 +102,7 @@ def test_an_outage_longer_than_mlflows_retries_loses_and_duplicates_nothing(tmp_
         for step in (1, 2, 3):
             ckpt.write_text(f"checkpoint {step}")  # overwritten, as the trainer's checkpoint is
             spool.submit(metrics_op({"step_metric": float(step)}, step=step))
-            spool.submit({"kind": "artifact", "path": str(ckpt), "artifact_path": "checkpoints"})
+            spool.submit(ArtifactOp(str(ckpt), "checkpoints"))
         spool.submit(batch_op(tags={"after": "outage"}))
         # Tries go on, each one giving up after MLflow's own retries (2, backoff 1 s), and nothing is lost.
         while spool._backoff < 8:  # three tries failed (the backoff doubles on each)
@@ -103,7 +110,8 @@ def test_an_outage_longer_than_mlflows_retries_loses_and_duplicates_nothing(tmp_
             spool.flush(wait=False)
             time.sleep(0.1)
         kept = read_journal(tmp_path / "spool")
-        assert len(kept) == len(spool.pending) >= 7 and kept[0]["metrics"][0][3] == 1
+        assert len(kept) == len(spool.pending) >= 7 and isinstance(kept[0], BatchOp) and kept[0].metrics
+        assert kept[0].metrics[0][3] == 1
         server.start()
         server.wait_healthy()
         spool.close()
@@ -131,18 +139,18 @@ def test_a_server_that_stays_away_fails_in_one_line_and_sync_delivers_later_a_ru
         spool = Spool(client, run_id, tmp_path / "spool", limit_s=3)
         server.stop()
         spool.submit(metrics_op({"m": 1.0}, step=1))
-        spool.submit({"kind": "terminate", "status": "FAILED"})
+        spool.submit(TerminateOp("FAILED"))
         with pytest.raises(TrackingUnavailable) as caught:
             spool.close()
         message = str(caught.value)
         assert str(tmp_path / "spool") in message and f"uavexp-sync {tmp_path / 'spool'}" in message
         assert "\n" not in message
-        assert [op["kind"] for op in read_journal(tmp_path / "spool")] == ["batch", "terminate"]
+        assert [type(op) for op in read_journal(tmp_path / "spool")] == [BatchOp, TerminateOp]
         meta = json.loads((tmp_path / "spool" / "spool.json").read_text())
         assert meta == {"run_id": run_id, "tracking_uri": server.url}
         # A run that starts while the store is away: its creation is kept first, under a placeholder id.
         started = time.time()
-        job = tracking.start_run(
+        job = tracking.open_run(
             client,
             "away",
             "never-created",
@@ -150,17 +158,17 @@ def test_a_server_that_stays_away_fails_in_one_line_and_sync_delivers_later_a_ru
             params={"seed": 3},
             texts={"config.yaml": "seed: 3\n"},
             parent=run_id,
-            activate=True,
             spool_dir=tmp_path / "job-spool",
             outage_limit_s=1,
         )
-        assert tracking.is_local(job.run_id) and tracking.active_run_id() == job.run_id
-        tracking.log_metrics({"loss": 0.5}, step=7)
-        tracking.log_completion({0: 1.0})
+        assert tracking.is_local(job.run_id)
+        job.log_metrics({"loss": 0.5}, step=7)
+        job.log_completion({0: 1.0})
         with pytest.raises(TrackingUnavailable):
-            tracking.end_run("FINISHED")
+            job.end("FINISHED")
+        assert job.ended
         kept = read_journal(tmp_path / "job-spool")
-        assert kept[0]["kind"] == "create" and kept[-1] == {"kind": "terminate", "status": "FINISHED"}
+        assert isinstance(kept[0], CreateOp) and kept[-1] == TerminateOp("FINISHED")
         assert json.loads((tmp_path / "job-spool" / "spool.json").read_text())["run_id"] == job.run_id
         server.start()
         server.wait_healthy()
@@ -186,7 +194,6 @@ def test_a_server_that_stays_away_fails_in_one_line_and_sync_delivers_later_a_ru
         again = subprocess.run([str(BIN / "uavexp-sync"), folders[1]], env=env(), capture_output=True)
         assert again.returncode == 2 and b"not a run's kept records" in again.stderr  # delivered: gone
     finally:
-        tracking.abandon_run("FAILED")  # nothing active left for the next test, whatever failed above
         server.stop()
 
 
@@ -195,11 +202,12 @@ def test_a_kept_creation_that_may_have_arrived_is_not_made_twice(tmp_path):
     the run by its placeholder id rather than creating another."""
     client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
     placeholder = local_id()
-    create = {"kind": "create", "experiment": "e", "run_name": "r", "tags": {"t": "x"}, "start_time": 1_000}
+    create = CreateOp("e", "r", {"t": "x"}, start_time=1_000)
     spool = Spool(client, placeholder, tmp_path / "spool", limit_s=5, handlers=HANDLERS)
-    spool.pending = [dict(create), metrics_op({"m": 2.0}, step=4)]
+    spool.pending = [create, metrics_op({"m": 2.0}, step=4)]
     spool.keep()
-    first = HANDLERS["create"](client, placeholder, dict(create))  # it arrived; the journal was not rewritten
+    assert HANDLERS.create is not None
+    first = HANDLERS.create(client, placeholder, create)  # it arrived; the journal was not rewritten
     assert tracking.sync(tmp_path / "spool") == (first, 2)
     exp_id = client.get_experiment_by_name("e").experiment_id
     runs = client.search_runs([exp_id])
@@ -279,9 +287,9 @@ def test_the_outage_limit_is_a_checked_key(bad):
     assert compose_typed([]).tracking.outage_limit_s == 300
 
 
-def test_a_refused_creation_leaves_no_active_run(tmp_path, monkeypatch):
+def test_a_refused_creation_leaves_no_run(tmp_path, monkeypatch):
     """A store that answers and refuses the run (a read-only account): the error is the caller's, and no run is
-    left active to end (an end would be sent for a run that does not exist)."""
+    left to end (an end would be sent for a run that does not exist)."""
     from uavexp.tracking import runs
 
     def refuse(*args):
@@ -290,7 +298,133 @@ def test_a_refused_creation_leaves_no_active_run(tmp_path, monkeypatch):
     monkeypatch.setattr(runs, "_experiment_of_new_run", refuse)
     monkeypatch.setattr(runs, "provenance_tags", dict)  # its git call: a process, which the fast tier has none of
     client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    into = JobRun()
     with pytest.raises(ValueError, match="lacks the permission"):
-        tracking.start_run(client, "e", "r", "train", activate=True, spool_dir=tmp_path / "spool")
-    assert tracking.active_run_id() is None and tracking.end_run("FAILED") is None
+        into.started(tracking.open_run(client, "e", "r", "train", spool_dir=tmp_path / "spool"))
+    assert into.logger is None and into.end("FAILED") is None
     assert read_journal(tmp_path / "spool") == []  # nothing kept for a later sync either
+
+
+# ------------------------------------------------------------------------------------------ typed operations
+#: Journal lines as spools of earlier versions wrote them (operations as dicts keyed by "kind"), one per kind.
+OLD_LINES = [
+    '{"kind": "create", "experiment": "e", "description": null, "run_name": "r", "tags": {"t": "x"}, '
+    '"start_time": 1000, "uncertain": true}',
+    '{"kind": "batch", "metrics": [["loss", 0.5, 1700000000000, 7]]}',
+    '{"kind": "batch", "params": [["seed", "3"]], "tags": [["t", "y"]]}',
+    '{"kind": "artifact", "path": "/spool/files/00001-1/a.txt", "artifact_path": "files", "kept": true}',
+    '{"kind": "view", "counts": [0, 5]}',
+    '{"kind": "model", "zip": "/spool/files/00003-2/model.zip", "observations": "/spool/files/00003-2/input_example'
+    '.npy", "files": ["zip", "observations"], "kept": true, "uncertain": true}',
+    '{"kind": "terminate", "status": "FINISHED"}',
+]
+
+
+def test_every_operation_reads_and_writes_the_journal_lines_of_earlier_versions():
+    ops = [Operation.from_json(line) for line in OLD_LINES]
+    assert [type(op) for op in ops] == [CreateOp, BatchOp, BatchOp, ArtifactOp, ViewOp, ModelOp, TerminateOp]
+    create, metrics, params, artifact, view, model, end = ops
+    assert create == CreateOp("e", "r", {"t": "x"}, start_time=1000, uncertain=True)
+    assert metrics.metrics == [("loss", 0.5, 1700000000000, 7)] and metrics.params is None
+    assert params.params == [("seed", "3")] and params.tags == [("t", "y")] and params.metrics is None
+    assert artifact.kept and artifact.files() == {"path": "/spool/files/00001-1/a.txt"}
+    assert view.counts == [0, 5] and view.experiment_id is None
+    assert model.uncertain and set(model.files()) == {"zip", "observations"}
+    assert end == TerminateOp("FINISHED")
+    # Written back: the same objects, key for key (a spool of either version reads the other's journal).
+    assert [json.loads(op.to_json()) for op in ops] == [json.loads(line) for line in OLD_LINES]
+    assert metrics_op({"x": 1.0}).to_dict().keys() == {"kind", "metrics"}
+    with pytest.raises(ValueError, match="unknown tracking operation 'rename'"):
+        Operation.from_json('{"kind": "rename"}')
+
+
+def test_a_journal_kept_by_an_earlier_version_is_delivered_by_sync(tmp_path):
+    """A spool folder as an earlier version kept it (dict operations, written by hand here): uavexp-sync's
+    function delivers it, a creation, params and tags, metrics, a file, the view and the end."""
+    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    folder, placeholder = tmp_path / "spool", local_id()
+    (folder / "files" / "00003-1").mkdir(parents=True)
+    (folder / "files" / "00003-1" / "note.txt").write_text("kept")
+    lines = [
+        {"kind": "create", "experiment": "old", "description": None, "run_name": "r", "tags": {"t": "x"},
+         "start_time": 2_000},
+        {"kind": "batch", "params": [["seed", "3"]], "tags": [["t2", "y"]]},
+        {"kind": "batch", "metrics": [["loss", 0.25, 1_700_000_000_000, 4]]},
+        {"kind": "artifact", "path": str(folder / "files" / "00003-1" / "note.txt"), "artifact_path": "notes",
+         "kept": True},
+        {"kind": "view", "counts": [0, 20]},
+        {"kind": "terminate", "status": "FINISHED"},
+    ]  # fmt: skip
+    (folder / JOURNAL).write_text("".join(json.dumps(line) + "\n" for line in lines))
+    (folder / "spool.json").write_text(json.dumps({"run_id": placeholder, "tracking_uri": client.tracking_uri}))
+    run_id, n = tracking.sync(folder)
+    assert n == 6 and not tracking.is_local(run_id)
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED" and run.info.start_time == 2_000 and run.info.run_name == "r"
+    assert run.data.params == {"seed": "3"} and run.data.tags["t2"] == "y" and run.data.tags["t"] == "x"
+    assert _history(client, run_id, "loss") == [(4, 0.25)] and artifact_paths(client, run_id) == {"notes/note.txt"}
+    assert not (folder / JOURNAL).exists()
+
+
+def test_a_kept_file_is_copied_into_the_spool_and_its_op_points_there(tmp_path):
+    store = _Flaky("http://127.0.0.1:1/flaky")
+    spool = Spool(store, "r", tmp_path / "spool", limit_s=5)
+    spool.submit(metrics_op({"x": 1.0}))  # the store is away: kept, and what follows too
+    (tmp_path / "model.zip").write_text("zip")
+    (tmp_path / "obs.npy").write_text("obs")
+    spool.submit(ModelOp(str(tmp_path / "model.zip"), str(tmp_path / "obs.npy")))
+    (tmp_path / "model.zip").unlink()  # the job may remove its files once they are submitted
+    kept = read_journal(tmp_path / "spool")
+    assert isinstance(kept[1], ModelOp) and kept[1].kept
+    assert all(Path(p).is_file() and Path(p).is_relative_to(tmp_path / "spool") for p in kept[1].files().values())
+    assert Path(kept[1].zip).read_text() == "zip"
+    assert ViewOp([0], experiment_id="3").to_dict() == {"kind": "view", "counts": [0], "experiment_id": "3"}
+
+
+# ------------------------------------------------------------------------------------------ the run logger
+def _logger(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tracking.RunLogger:
+    from uavexp.tracking import runs
+
+    monkeypatch.setattr(runs, "provenance_tags", dict)  # its git call: a process, which the fast tier has none of
+    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    return tracking.open_run(client, "logger", "r", "eval", spool_dir=tmp_path / "spool")
+
+
+def test_a_forked_worker_cannot_write_to_its_parents_run(tmp_path, monkeypatch):
+    run = _logger(tmp_path, monkeypatch)
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: every use is refused, and nothing reaches the store
+        try:
+            said = []
+            for use in (lambda: run.log_metrics({"child": 1.0}), lambda: run.end("FAILED"), lambda: run.run_id):
+                try:
+                    use()
+                    said.append("allowed")
+                except RuntimeError as e:
+                    said.append(str(e))
+            os.write(write, json.dumps(said).encode())
+        finally:
+            os._exit(0)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        said = json.loads(pipe.read())
+    os.waitpid(pid, 0)
+    assert len(said) == 3 and all(
+        m.startswith(f"run {run.run_id} belongs to process {os.getpid()}: process ") and "forked" in m for m in said
+    ), said
+    run.log_metrics({"parent": 1.0})  # the parent's own use goes on
+    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    assert run.end("FINISHED") == run.run_id and client.get_run(run.run_id).data.metrics == {"parent": 1.0}
+
+
+def test_a_run_logger_cannot_be_pickled_for_a_spawned_worker(tmp_path, monkeypatch):
+    run = _logger(tmp_path, monkeypatch)
+    with pytest.raises(TypeError, match=rf"run {run.run_id} is logged to by process {os.getpid()} only"):
+        pickle.dumps(run)
+    run.end("FINISHED")
+    with pytest.raises(RuntimeError, match="has ended"):
+        run.log_metrics({"late": 1.0})
+    into = JobRun()
+    into.started(run)
+    assert into.end("FAILED") is None and into.abandon("FAILED") is None  # ended already: nothing more

@@ -44,8 +44,8 @@ def test_other_obstacle_counts_join_the_view_and_an_older_experiment_is_set_up(t
 @pytest.mark.e2e
 def test_a_job_logs_the_completion_columns(tmp_path):
     client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
-    run = tracking.start_run(client, "study", "r", "eval", activate=True)
-    tracking.log_completion({0: 1.0, 20: 0.5})
-    tracking.end_run()
+    run = tracking.open_run(client, "study", "r", "eval")
+    run.log_completion({0: 1.0, 20: 0.5})
+    run.end()
     assert tracking.get_run(client, run.run_id).metrics == {"completion_0": 1.0, "completion_20": 0.5}
     assert "metrics.`completion_20`" in view_columns(client, tracking.get_run(client, run.run_id).experiment_id)

@@ -4,6 +4,7 @@
 - :mod:`~uavexp.cli.compose`: the schemas registered with Hydra, composition, the command line's pre-check.
 - :mod:`~uavexp.cli.jobs`: the train and eval jobs and their typed :class:`~uavexp.cli.jobs.Job` context (read
   once from Hydra; the Python API builds it from its composed config).
+- :mod:`~uavexp.cli.guard`: a job's failures as the command's exit, its run ended.
 - :mod:`~uavexp.cli.sweep`: the sweep callback (one parent run per ``-m`` multirun).
 - :mod:`~uavexp.cli.experiment_file`: Hydra experiment files written from overrides (``uavexp-tune``'s best).
 
@@ -42,12 +43,14 @@ from uavexp.cli.compose import (
     one_line,
     split_argv,
 )
-from uavexp.cli.jobs import Job, JobResult, UserError, guarded, run_eval_job, run_train_job
+from uavexp.cli.guard import guarded
+from uavexp.cli.jobs import Job, JobResult, JobRun, UserError, run_eval_job, run_train_job
 from uavexp.cli.sweep import SweepCallback, undelivered_line
 
 __all__ = [
     "CONFIG_MODULE",
     "JobResult",
+    "JobRun",
     "SweepCallback",
     "UserError",
     "check_command_line",
@@ -96,13 +99,14 @@ def dashboard_hint(uri: str, exp_id: str) -> str:
     )
 
 
-def _entry(prog: str, job: Callable[[DictConfig, Job], JobResult]) -> Callable[[], None]:
+def _entry(prog: str, job: Callable[[DictConfig, Job, JobRun], JobResult]) -> Callable[[], None]:
     """A console script: check the command line, then run ``job`` as a Hydra app (each job of a ``-m`` sweep)."""
 
     @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name=CONFIG_NAME, version_base="1.3")
     def app(dcfg: DictConfig) -> float:
         context = Job.from_hydra()  # Hydra's job context, read once: every layer below gets this object
-        return float(guarded(prog, lambda: _print_result(job(dcfg, context)), context))
+        run = JobRun()  # the job's run once it starts: guarded ends it if the job fails
+        return float(guarded(prog, lambda: _print_result(job(dcfg, context, run)), context, run))
 
     def main() -> None:
         check_command_line(prog, CONFIG_NAME, sys.argv[1:])

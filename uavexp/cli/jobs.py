@@ -2,25 +2,22 @@
 
 A job's Hydra context (output directory, chosen groups, overrides, whether it is one job of a sweep and how
 many run beside it) is read once into a :class:`Job`, by the command line from Hydra or by the Python API from
-its composed config, and passed down. The job starts its tagged run (:func:`uavexp.tracking.start_run`), and
-hands the typed config to the plain-Python layers: :func:`uavexp.experiment.train.train` or
-:func:`uavexp.experiment.protocol.evaluate_and_log`.
-:func:`guarded` turns what a job raises into the command's exit: user errors in one line (status 2),
-interruption as the run KILLED with its checkpoint kept (status 130), a store away past
-``tracking.outage_limit_s`` in one line naming the run's spool (status 1; in a sweep, the sweep goes on to its
-next jobs and its driver exits 1 at the end, :mod:`uavexp.cli.sweep`).
+its composed config, and passed down. The job opens its tagged run (:func:`uavexp.tracking.open_run`) into the
+:class:`JobRun` its entry point gave it, and hands the typed config and the run's
+:class:`~uavexp.tracking.RunLogger` to the plain-Python layers: :func:`uavexp.experiment.train.train` or
+:func:`uavexp.experiment.protocol.log`.
+:func:`uavexp.cli.guard.guarded` turns what a job raises into the command's exit, ending the job's run through
+the same :class:`JobRun`.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import json
-import math
 import os
 import sys
 import tempfile
-from collections.abc import Callable, Generator
+from collections.abc import Generator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -29,7 +26,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from uavexp import tracking
-from uavexp.cli.compose import LAUNCHER_PLUGINS, die, one_line, to_yaml
+from uavexp.cli.compose import LAUNCHER_PLUGINS, to_yaml
 from uavexp.config import ExperimentConfig, load_typed, to_typed
 
 if TYPE_CHECKING:
@@ -211,8 +208,50 @@ def job_connect(cfg: ExperimentConfig, job: Job, reads: bool = False) -> Client:
     return tracking.connect(cfg.tracking.uri, away_ok=True)
 
 
-def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, job: Job, kind: str, name: str) -> str:
-    """The job's run, active: the Hydra context as tags, the config as params and ``config.yaml``."""
+@dataclasses.dataclass
+class JobRun:
+    """The run of one job invocation, once started: made empty by the entry point (the command line's
+    ``_entry``, the API's ``_run``), given to the job (which opens the run into it) and to :func:`guarded`,
+    which ends the run through it when the job fails.
+
+    Example:
+        >>> run = JobRun()
+        >>> run.end("FAILED") is None  # the job failed before its run started: nothing to end
+        True
+    """
+
+    logger: tracking.RunLogger | None = None
+
+    def started(self, logger: tracking.RunLogger) -> tracking.RunLogger:
+        """Hold ``logger``, the job's run just opened; returns it."""
+        if self.logger is not None and not self.logger.ended:
+            raise RuntimeError(f"this job's run {self.logger.run_id} is open; a job has one run")
+        self.logger = logger
+        return logger
+
+    @property
+    def open(self) -> tracking.RunLogger | None:
+        """The job's run if it started and has not ended."""
+        return self.logger if self.logger is not None and not self.logger.ended else None
+
+    def end(self, status: str) -> str | None:
+        """End the job's run with ``status`` (:meth:`~uavexp.tracking.RunLogger.end`); its id, or None if it had
+        not started or has ended."""
+        run = self.open
+        return None if run is None else run.end(status)
+
+    def abandon(self, status: str) -> str | None:
+        """End the job's run without waiting for the store (:meth:`~uavexp.tracking.RunLogger.abandon`); its id,
+        or None if it had not started or has ended."""
+        run = self.open
+        return None if run is None else run.abandon(status)
+
+
+def start_job_run(
+    client: Client, cfg: ExperimentConfig, dcfg: DictConfig, job: Job, kind: str, name: str, into: JobRun
+) -> tracking.RunLogger:
+    """Open the job's run into ``into`` (before its params, so that a failure to log them ends it): the Hydra
+    context as tags, the config as params and ``config.yaml``."""
     parent = cfg.tracking.parent_run or job.sweep_parent
     tags = {
         "uavexp.overrides": " ".join(job.overrides),
@@ -220,76 +259,29 @@ def start_job_run(client: Client, cfg: ExperimentConfig, dcfg: DictConfig, job: 
         "uavexp.output_dir": str(job.output_dir),
         **{f"uavexp.choice.{k}": v for k, v in job.choices.items()},
     }
-    run = tracking.start_run(
-        client,
-        cfg.tracking.experiment,
-        name,
-        kind,
-        tags=tags,
-        params=tracking.flatten(dataclasses.asdict(cfg)),
-        texts={"config.yaml": to_yaml(dcfg), "overrides.txt": "\n".join(job.overrides) + "\n"},
-        parent=parent,
-        activate=True,
-        description=cfg.tracking.description,
-        spool_dir=spool_dir(job.output_dir),
-        outage_limit_s=cfg.tracking.outage_limit_s,
-        notes=job.sweep_state,
+    run = into.started(
+        tracking.open_run(
+            client,
+            cfg.tracking.experiment,
+            name,
+            kind,
+            tags=tags,
+            parent=parent,
+            description=cfg.tracking.description,
+            spool_dir=spool_dir(job.output_dir),
+            outage_limit_s=cfg.tracking.outage_limit_s,
+            notes=job.sweep_state,
+        )
     )
-    return run.run_id  # a placeholder while the store has not created it: end_run gives the store's
+    run.log_params(tracking.flatten(dataclasses.asdict(cfg)))
+    run.log_text(to_yaml(dcfg), "config.yaml")
+    run.log_text("\n".join(job.overrides) + "\n", "overrides.txt")
+    return run  # its run_id a placeholder while the store has not created it: its end gives the store's
 
 
-def guarded(prog: str, body: Callable[[], Any], job: Job | None = None) -> Any:
-    """Run ``body``: user errors in one line (exit 2), interruption marks the run KILLED (exit 130), a store
-    away past the limit in one line naming the run's spool (exit 1; in a sweep, NaN: the sweep goes on)."""
-    try:
-        return body()
-    except tracking.TrackingUnavailable as e:
-        # The store is away: the run's end waits in its spool with the rest, for uavexp-sync.
-        run_id = tracking.abandon_run("FAILED")
-        then = ""
-        if prog == "uavexp-train" and run_id and not tracking.is_local(run_id):
-            then = f"; then continue it with: uavexp-train resume={run_id}"
-        print(f"{prog}: {e}{then}", file=sys.stderr)
-        state = job.sweep_state if job is not None else None
-        if state is None:
-            sys.exit(1)
-        # A SystemExit would end the sweep: its driver exits 1 at its end instead.
-        _note_undelivered(state, job.num if job is not None else 0, e)
-        return math.nan
-    except (UserError, ValueError) as e:
-        _end(prog, "FAILED")
-        die(prog, one_line(e))
-    except KeyboardInterrupt:
-        run_id = _end(prog, "KILLED")
-        if run_id is not None:
-            print(
-                f"{prog}: interrupted; run {run_id} marked KILLED, checkpoint kept; "
-                f"continue with: uavexp-train resume={run_id}",
-                file=sys.stderr,
-            )
-        sys.exit(130)
-    except BaseException:
-        _end(prog, "FAILED")
-        raise
-
-
-def _end(prog: str, status: str) -> str | None:
-    """End the active run with ``status``; if the store stays away, its end is kept in the spool (one line)."""
-    try:
-        return tracking.end_run(status)
-    except tracking.TrackingUnavailable as e:
-        print(f"{prog}: {e}", file=sys.stderr)
-        return None
-
-
-#: The file a sweep's job leaves in :func:`sweep_state` when the store did not receive its records.
+#: The file a sweep's job leaves in :func:`sweep_state` when the store did not receive its records
+#: (:mod:`uavexp.cli.guard`).
 UNDELIVERED = "undelivered-{job}.json"
-
-
-def _note_undelivered(state: Path, job: int, error: tracking.TrackingUnavailable) -> None:
-    state.mkdir(parents=True, exist_ok=True)
-    record = {"job": job, "folder": str(error.directory), "uri": error.uri, "seconds": error.seconds}
-    (state / UNDELIVERED.format(job=job)).write_text(json.dumps(record) + "\n")
 
 
 def _stored_config(client: Client, run_id: str, key: str) -> ExperimentConfig:
@@ -336,8 +328,8 @@ def _stored_summary(client: Client, run_id: str) -> pd.DataFrame:
 
 
 # -------------------------------------------------------------------------------------------- train
-def run_train_job(dcfg: DictConfig, job: Job) -> JobResult:
-    """The job of ``uavexp-train``: train, evaluate and log in one MLflow run."""
+def run_train_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
+    """The job of ``uavexp-train``: train, evaluate and log in one MLflow run, opened into ``into``."""
     from uavexp.experiment.train import train
 
     cfg = with_job_threads(to_typed(dcfg), job)
@@ -363,17 +355,19 @@ def run_train_job(dcfg: DictConfig, job: Job) -> JobResult:
             job,
         )
         assert cfg.resume is not None  # kept by the replace above
-        run_id = tracking.resume_run(
-            client,
-            cfg.resume,
-            {"uavexp.resumed_in": str(out_dir)},
-            spool_dir=spool_dir(out_dir),
-            outage_limit_s=cfg.tracking.outage_limit_s,
-        ).run_id
+        run = into.started(
+            tracking.resume_run(
+                client,
+                cfg.resume,
+                {"uavexp.resumed_in": str(out_dir)},
+                spool_dir=spool_dir(out_dir),
+                outage_limit_s=cfg.tracking.outage_limit_s,
+            )
+        )
     else:
-        run_id = start_job_run(client, cfg, dcfg, job, "train", run_name(cfg, job))
-    _, summary = train(cfg, out_dir, client, resume=cfg.resume, parallel_jobs=job.parallel_jobs)
-    run_id = tracking.end_run("FINISHED") or run_id
+        run = start_job_run(client, cfg, dcfg, job, "train", run_name(cfg, job), into)
+    _, summary = train(cfg, out_dir, client, run, resume=cfg.resume, parallel_jobs=job.parallel_jobs)
+    run_id = run.end("FINISHED")
     return JobResult(run_id, client.tracking_uri, out_dir, summary, tracking.get_run(client, run_id).experiment_id)
 
 
@@ -412,8 +406,8 @@ def _sim_groups_named(job: Job) -> set[str]:
     return named & set(SIM_GROUPS)
 
 
-def run_eval_job(dcfg: DictConfig, job: Job) -> JobResult:
-    """The job of ``uavexp-eval``: evaluate a model, a run or a baseline in an MLflow run.
+def run_eval_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
+    """The job of ``uavexp-eval``: evaluate a model, a run or a baseline in an MLflow run, opened into ``into``.
 
     With two or more cores for the job (:func:`uavexp.runtime.threads_for`), the policy is loaded and
     evaluated in a forked process (:class:`uavexp.runtime.Ahead`) while this one imports MLflow; its
@@ -460,14 +454,15 @@ def run_eval_job(dcfg: DictConfig, job: Job) -> JobResult:
         cfg, source = ahead.next()
         if client is None:  # connected after a model file is checked, so a bad file leaves no trace in the store
             client = job_connect(cfg, job)
-        run_id = start_job_run(client, cfg, dcfg, job, "eval", cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}")
+        name = cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}"
+        run = start_job_run(client, cfg, dcfg, job, "eval", name, into)
         if cfg.run:
-            tracking.set_tags({"uavexp.evaluated_run": cfg.run})
+            run.set_tags({"uavexp.evaluated_run": cfg.run})
         result = ahead.result()
     finally:
         ahead.close()
-    protocol.log(result)
-    run_id = tracking.end_run("FINISHED") or run_id
+    protocol.log(run, result)
+    run_id = run.end("FINISHED")
     tmp.cleanup()
     return JobResult(
         run_id, client.tracking_uri, out_dir, result.summary, tracking.get_run(client, run_id).experiment_id

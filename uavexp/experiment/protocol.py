@@ -1,4 +1,4 @@
-"""The evaluation protocol of a run: every episode, its breakdown and figures, logged to the active run.
+"""The evaluation protocol of a run: every episode, its breakdown and figures, logged to the job's run.
 
 :func:`evaluate_and_log` is the last step of ``uavexp-train`` and the whole of
 ``uavexp-eval``: ``eval.episodes`` worlds for each of ``eval.obstacles`` (seeded
@@ -7,8 +7,8 @@ breakdown with Wilson intervals (``eval/breakdown.csv`` and ``.md``, also the
 run's description in the MLflow UI), the ``eval/...`` metrics, trajectory
 figures and replays. It is two steps: :func:`compute` (episodes, tables and
 files on local disk; no MLflow, so that it can run in a process of its own
-while the parent opens the store) and :func:`log` (the results to the active
-run, through :mod:`uavexp.tracking` only).
+while the parent opens the store) and :func:`log` (the results to the job's
+run, through the :class:`~uavexp.tracking.RunLogger` it is given).
 
 Example (evaluated on 2 processes, the files under ``out``; nothing logged):
     >>> import tempfile
@@ -29,14 +29,17 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from uavexp import tracking
 from uavexp.config import ExperimentConfig
 from uavexp.experiment.evaluate import Policy, evaluate
 from uavexp.report.tables import format_table, metrics, summarize
 from uavexp.runtime import fork_map
+
+if TYPE_CHECKING:
+    from uavexp.tracking import RunLogger
 
 
 @dataclass
@@ -113,25 +116,25 @@ def compute(model: Policy, cfg: ExperimentConfig, out_dir: Path, workers: int = 
     return result
 
 
-def log(result: Evaluation, step: int | None = None) -> None:
-    """Log ``result`` to the active run: the ``eval/...`` metrics, the completion chart's values, the
+def log(run: RunLogger, result: Evaluation, step: int | None = None) -> None:
+    """Log ``result`` to the job's run ``run``: the ``eval/...`` metrics, the completion chart's values, the
     breakdown as the run's description, and every file under its folder."""
     extra = {"eval/wall_time_s": result.wall_time_s}
-    tracking.log_metrics({**metrics(result.summary), **extra}, step=step)
-    tracking.log_completion({int(r.obstacles): float(r.completion_rate) for r in result.summary.itertuples()})
+    run.log_metrics({**metrics(result.summary), **extra}, step=step)
+    run.log_completion({int(r.obstacles): float(r.completion_rate) for r in result.summary.itertuples()})
     # The run page of the MLflow UI shows the description: the result without opening a file.
-    tracking.set_note(f"Evaluation ({result.episodes} episodes per obstacle count, Wilson 95%):\n\n{result.table}\n")
+    run.set_note(f"Evaluation ({result.episodes} episodes per obstacle count, Wilson 95%):\n\n{result.table}\n")
     for folder, paths in result.files.items():
         for path in paths:
-            tracking.log_artifact(path, artifact_path=folder)
+            run.log_artifact(path, artifact_path=folder)
     if result.replays_wall_time_s is not None:
-        tracking.log_metrics({"eval/replays_wall_time_s": result.replays_wall_time_s})
+        run.log_metrics({"eval/replays_wall_time_s": result.replays_wall_time_s})
 
 
 def evaluate_and_log(
-    model: Policy, cfg: ExperimentConfig, out_dir: Path, step: int | None = None, workers: int = 1
+    run: RunLogger, model: Policy, cfg: ExperimentConfig, out_dir: Path, step: int | None = None, workers: int = 1
 ) -> pd.DataFrame:
-    """The full evaluation (:func:`compute`), logged (:func:`log`). Returns the summary."""
+    """The full evaluation (:func:`compute`), logged to ``run`` (:func:`log`). Returns the summary."""
     result = compute(model, cfg, out_dir, workers)
-    log(result, step)
+    log(run, result, step)
     return result.summary

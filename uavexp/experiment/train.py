@@ -1,6 +1,7 @@
 """Training: config -> envs -> model -> learn (checkpoints, periodic evaluation) -> save -> evaluate.
 
-Everything is recorded in the active run through :mod:`uavexp.tracking`; the
+Everything is recorded in the job's run through its :class:`~uavexp.tracking.RunLogger`, passed in (to
+:func:`train`, its callbacks and SB3's logger output); the
 final evaluation is :func:`uavexp.experiment.protocol.evaluate_and_log` (on the job's cores). SIGINT and
 SIGTERM stop training with a final checkpoint (the caller marks the run
 KILLED); a run can be resumed from its last checkpoint to the planned number
@@ -35,7 +36,7 @@ from uavexp.runtime import interrupts_as_keyboard_interrupt, set_threads
 from uavexp.tracking.sb3 import MLflowOutputFormat
 
 if TYPE_CHECKING:
-    from uavexp.tracking import Client
+    from uavexp.tracking import Client, RunLogger
 
 CHECKPOINT = "last.zip"
 
@@ -56,18 +57,18 @@ def save_atomic(model: BaseAlgorithm, path: Path) -> None:
 
 
 class Checkpoint(BaseCallback):
-    """Saves ``checkpoints/last.zip`` atomically and logs it to the run, on each call of its ``on_step``
+    """Saves ``checkpoints/last.zip`` atomically and logs it to ``run``, on each call of its ``on_step``
     (:func:`every` calls it every ``train.checkpoint_freq`` env steps), and by :meth:`save`."""
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, run: RunLogger) -> None:
         super().__init__()
-        self.directory = directory
+        self.directory, self.run = directory, run
 
     def save(self) -> Path:
         path = self.directory / CHECKPOINT
         save_atomic(self.model, path)
-        tracking.set_tags({"uavexp.checkpoint_steps": str(self.model.num_timesteps)})
-        tracking.log_artifact(path, artifact_path="checkpoints")
+        self.run.set_tags({"uavexp.checkpoint_steps": str(self.model.num_timesteps)})
+        self.run.log_artifact(path, artifact_path="checkpoints")
         return path
 
     def _on_step(self) -> bool:
@@ -79,11 +80,11 @@ class ValidationRates(BaseCallback):
     """On each call of its ``on_step``: the outcome rates of ``train.eval_episodes`` validation worlds (seeds
     after the test protocol's, apart from train and test) for each of ``eval.obstacles``, as
     ``val/obstacles_{N}/{outcome}_rate``, and at ``world.n_obstacles`` as ``val/{outcome}_rate``; the
-    learning curves of the report (:func:`uavexp.report.figures.learning_curves`) read them."""
+    learning curves of the report (:func:`uavexp.report.figures.learning_curves`) read them; logged to ``run``."""
 
-    def __init__(self, cfg: ExperimentConfig) -> None:
+    def __init__(self, cfg: ExperimentConfig, run: RunLogger) -> None:
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.run = cfg, run
         e = cfg.eval
         self.seeds = range(e.seed + e.episodes, e.seed + e.episodes + cfg.train.eval_episodes)
         self.counts = sorted({*e.obstacles, cfg.world.n_obstacles})
@@ -97,7 +98,7 @@ class ValidationRates(BaseCallback):
                 rates.update({f"val/obstacles_{n}/{o}_rate": r for o, r in of_n.items()})
             if n == self.cfg.world.n_obstacles:
                 rates.update({f"val/{o}_rate": r for o, r in of_n.items()})
-        tracking.log_metrics(rates, step=self.model.num_timesteps)
+        self.run.log_metrics(rates, step=self.model.num_timesteps)
         return True
 
 
@@ -174,34 +175,37 @@ def train(
     cfg: ExperimentConfig,
     out_dir: Path,
     client: Client,
+    run: RunLogger,
     resume: str | None = None,
     parallel_jobs: int = 1,
 ) -> tuple[BaseAlgorithm, pd.DataFrame]:
-    """Train in the active run, then evaluate it with the protocol; the model and the evaluation summary.
+    """Train in the job's run ``run``, then evaluate it with the protocol; the model and the evaluation summary.
 
     :param client: the run's store (:func:`uavexp.tracking.connect`).
-    :param resume: the active run's id when it continues from its last checkpoint (if it has one).
+    :param run: what logs to the job's run (:func:`uavexp.tracking.open_run`, :func:`uavexp.tracking.resume_run`);
+        the caller ends it.
+    :param resume: the run's id when it continues from its last checkpoint (if it has one).
     :param parallel_jobs: jobs sharing this machine's cores (torch threads: ``train.torch_threads`` or a share).
     """
     threads = set_threads(cfg.train.torch_threads, parallel_jobs)
-    tracking.log_params({"train.torch_threads_used": threads})
+    run.log_params({"train.torch_threads_used": threads})
     env = make_train_env(cfg)
     ckpt_dir = out_dir / "checkpoints"
     resumed_from = _fetch_checkpoint(client, resume, ckpt_dir) if resume is not None else None
-    tracking.set_tags({"uavexp.checkpoint_dir": str(ckpt_dir)})
+    run.set_tags({"uavexp.checkpoint_dir": str(ckpt_dir)})
     if resumed_from is not None:
         model = load_model(resumed_from, env=env, algo=cfg.algo.name)
         print(f"resuming from {resumed_from} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         model = new_model(cfg, env)
-    out = MLflowOutputFormat()
+    out = MLflowOutputFormat(run)
     bar = cfg.train.progress_bar and _has_progress_bar()
     # Without a progress bar (disabled, or no terminal): a line every train.log_every steps.
     lines = [] if bar or not cfg.train.log_every else [ProgressLines(cfg.train.log_every, cfg.train.timesteps)]
     model.set_logger(Logger(folder=None, output_formats=[out, *lines]))
-    checkpoint = Checkpoint(ckpt_dir)
+    checkpoint = Checkpoint(ckpt_dir, run)
     callbacks = CallbackList(
-        [*every(cfg.train.checkpoint_freq, checkpoint), *every(cfg.train.eval_freq, ValidationRates(cfg))]
+        [*every(cfg.train.checkpoint_freq, checkpoint), *every(cfg.train.eval_freq, ValidationRates(cfg, run))]
     )
     remaining = cfg.train.timesteps - model.num_timesteps
     t0 = time.perf_counter()
@@ -221,27 +225,27 @@ def train(
     wall = time.perf_counter() - t0
     checkpoint.init_callback(model)
     checkpoint.save()
-    tracking.log_metrics({"train/wall_time_s": wall, "train/steps_per_s": max(remaining, 0) / max(wall, 1e-9)})
+    run.log_metrics({"train/wall_time_s": wall, "train/steps_per_s": max(remaining, 0) / max(wall, 1e-9)})
     if out.history["rollout/ep_rew_mean"]:
-        tracking.log_figure(figures.training_curves(out.history), "figures/training_curves.png")
+        run.log_figure(figures.training_curves(out.history), "figures/training_curves.png")
     model_path = out_dir / "model.zip"
     save_atomic(model, model_path)
     if cfg.tracking.log_model:
-        tracking.log_artifact(model_path, artifact_path="model")
-        _log_policy_model(cfg, model_path)
-    summary = evaluate_and_log(model, cfg, out_dir / "eval", workers=threads)  # a process per core of the job
+        run.log_artifact(model_path, artifact_path="model")
+        _log_policy_model(run, cfg, model_path)
+    summary = evaluate_and_log(run, model, cfg, out_dir / "eval", workers=threads)  # a process per core of the job
     env.close()
     return model, summary
 
 
-def _log_policy_model(cfg: ExperimentConfig, model_path: Path) -> None:
-    """The trained policy as the run's MLflow model ``policy`` (:mod:`uavexp.tracking.models`), with a few
+def _log_policy_model(run: RunLogger, cfg: ExperimentConfig, model_path: Path) -> None:
+    """The trained policy as ``run``'s MLflow model ``policy`` (:mod:`uavexp.tracking.models`), with a few
     observations of the test protocol's first worlds as its input example."""
     env = UAVNavVecEnv(4, config=cfg.sim())
     env.seed(cfg.eval.seed)
     observations = env.reset()
     env.close()
-    tracking.log_policy_model(model_path, observations)
+    run.log_policy_model(model_path, observations)
 
 
 def _has_progress_bar() -> bool:

@@ -2,13 +2,14 @@
 
 - :mod:`~uavexp.tracking.store`: the tracking URI (default: SQLite under ``outputs/``), checked before use;
   experiments.
-- :mod:`~uavexp.tracking.runs`: the one "start a tagged run"; logging to the active run; reading runs and
-  artifacts back.
+- :mod:`~uavexp.tracking.runs`: the one "start a tagged run"; a job's run and the :class:`RunLogger` passed to
+  what logs to it.
+- :mod:`~uavexp.tracking.records`: reading runs and artifacts back.
 - :mod:`~uavexp.tracking.provenance`: versions, machine, commit, host and pid of a run; config flattening.
 - :mod:`~uavexp.tracking.dead`: runs left RUNNING by a dead process become FAILED.
-- :mod:`~uavexp.tracking.spool`, :mod:`~uavexp.tracking.outage`: a job's records kept on local disk while the
-  store is away, and the outage said once.
-- :mod:`~uavexp.tracking.sb3`: SB3's logger into the active run.
+- :mod:`~uavexp.tracking.spool`, :mod:`~uavexp.tracking.ops`, :mod:`~uavexp.tracking.outage`: a job's records
+  (typed operations) kept on local disk while the store is away, and the outage said once.
+- :mod:`~uavexp.tracking.sb3`: SB3's logger into a job's run.
 
 Every other module records through these functions and never imports MLflow. MLflow itself is imported when a
 store is opened or a run is logged to, so that checking a command line does not pay for it.
@@ -23,25 +24,13 @@ from typing import TYPE_CHECKING
 
 from uavexp.tracking.dead import mark_dead_runs_failed
 from uavexp.tracking.provenance import flatten, git_commit, machine, process_tags, provenance_tags, versions
+from uavexp.tracking.records import RunRecord, download, get_run, metric_history, search_runs
 from uavexp.tracking.runs import (
     Run,
-    RunRecord,
-    abandon_run,
-    active_run_id,
-    download,
-    end_run,
-    get_run,
-    log_artifact,
-    log_completion,
-    log_figure,
-    log_metrics,
-    log_params,
-    log_policy_model,
-    metric_history,
+    RunLogger,
+    fluent_run_id,
+    open_run,
     resume_run,
-    search_runs,
-    set_note,
-    set_tags,
     start_run,
     sync,
     wait_for_store,
@@ -69,39 +58,31 @@ __all__ = [
     "PARENT_ENV",
     "Client",
     "Run",
+    "RunLogger",
     "RunRecord",
     "TrackingUnavailable",
-    "abandon_run",
-    "active_run_id",
     "check_uri",
     "completion_metric",
     "connect",
     "dashboard_url",
     "default_uri",
     "download",
-    "end_run",
     "experiment_id",
     "flatten",
+    "fluent_run_id",
     "get_run",
     "git_commit",
     "is_local",
-    "log_artifact",
-    "log_completion",
-    "log_figure",
-    "log_metrics",
-    "log_params",
-    "log_policy_model",
     "machine",
     "mark_dead_runs_failed",
     "metric_history",
+    "open_run",
     "process_tags",
     "project_root",
     "provenance_tags",
     "resolve_uri",
     "resume_run",
     "search_runs",
-    "set_note",
-    "set_tags",
     "start_run",
     "sync",
     "versions",

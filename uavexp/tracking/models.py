@@ -1,6 +1,6 @@
 """A trained policy as an MLflow model: a pyfunc that maps a batch of observations to actions.
 
-Every training run logs its policy this way (``tracking.log_policy_model``), beside the SB3 zip
+Every training run logs its policy this way (:meth:`uavexp.tracking.RunLogger.log_policy_model`), beside the SB3 zip
 ``model/model.zip``. The model then appears under the experiment's Models in the MLflow UI, can be
 registered, and loads without knowing SB3::
 
@@ -23,11 +23,14 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mlflow.pyfunc
 import numpy as np
 from mlflow.pyfunc import PythonModel
+
+if TYPE_CHECKING:
+    from uavexp.tracking.spool import ModelOp
 
 #: The artifact path of the pyfunc model in a run (``runs:/<run id>/policy``).
 MODEL_NAME = "policy"
@@ -59,7 +62,7 @@ set_model(PolicyModel())
 """
 
 
-def deliver_model(client: Any, run_id: str, op: dict[str, Any]) -> None:
+def deliver_model(client: Any, run_id: str, op: ModelOp) -> None:
     """Log the model of operation ``op`` to run ``run_id`` (the spool's handler of ``model`` operations); not
     again if an earlier try may have reached the store and the run has its model already."""
     import logging
@@ -69,7 +72,7 @@ def deliver_model(client: Any, run_id: str, op: dict[str, Any]) -> None:
     from mlflow.models import Model
 
     exp_id = client.get_run(run_id).info.experiment_id
-    if op.get("uncertain"):
+    if op.uncertain:
         found = client.search_logged_models(experiment_ids=[exp_id], filter_string=f"source_run_id = '{run_id}'")
         if any(m.name == MODEL_NAME for m in found):
             return
@@ -87,8 +90,8 @@ def deliver_model(client: Any, run_id: str, op: dict[str, Any]) -> None:
                     flavor=mlflow.pyfunc,
                     run_id=run_id,
                     python_model=str(code),
-                    artifacts={"sb3_zip": op["zip"]},
-                    input_example=np.load(op["observations"]),
+                    artifacts={"sb3_zip": op.zip},
+                    input_example=np.load(op.observations),
                     # The package (and through it SB3 and torch) is what loading needs; nothing is inferred.
                     pip_requirements=[f"uavexp=={metadata.version('uavexp')}"],
                 )

@@ -2,13 +2,13 @@
 away, and delivered in order when it answers again.
 
 Every record a job's run gets (metrics, params, tags, files, the model, the final status) is an *operation*
-submitted to the run's :class:`Spool`. While the store answers, an operation is sent at once, as a plain MLflow
-call would be. When a call fails because the store is unreachable (connection refused or reset, a timeout, a
-502/503/504, a locked SQLite file), the operation and every later one are kept, in order, in the spool's
-folder (``pending.jsonl``, the files they log copied beside it), and the job goes on; each later submission
-retries the oldest one, with a backoff from 1 to 30 s (every 2 s while the end of the run waits). When the
-store answers again, everything kept is delivered, oldest first. The end of the run (:meth:`Spool.close`)
-waits for the last delivery.
+(:class:`~uavexp.tracking.ops.Operation`: a dataclass per kind, :mod:`uavexp.tracking.ops`) submitted to the run's
+:class:`Spool`. While the store answers, an operation is sent at once, as a plain MLflow call would be. When a
+call fails because the store is unreachable (connection refused or reset, a timeout, a 502/503/504, a locked
+SQLite file), the operation and every later one are kept, in order, in the spool's folder (``pending.jsonl``, the
+files they log copied beside it), and the job goes on; each later submission retries the oldest one, with a
+backoff from 1 to 30 s (every 2 s while the end of the run waits). When the store answers again, everything kept
+is delivered, oldest first. The end of the run (:meth:`Spool.close`) waits for the last delivery.
 
 The job never waits on the store while it works: however long the store is away, submitting keeps what it
 cannot send and returns. Only the end of the run (:meth:`Spool.close`) waits for the delivery of everything
@@ -33,6 +33,7 @@ history lacks them, and a model only if the run has none of that name.
 Example (a store that answers: each operation is delivered at once, nothing is kept):
     >>> import tempfile
     >>> from pathlib import Path
+    >>> from uavexp.tracking.ops import metrics_op
     >>> from uavexp.tracking.store import connect
     >>> client = connect(f"sqlite:///{tempfile.mkdtemp()}/mlflow.db")
     >>> from uavexp.tracking.store import experiment_id
@@ -51,10 +52,12 @@ import re
 import shutil
 import time
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypeVar
 
+from uavexp.tracking.ops import ArtifactOp, BatchOp, CreateOp, ModelOp, Operation, TerminateOp, ViewOp
 from uavexp.tracking.outage import known_away, outage_began, outage_ended, transient
 
 if TYPE_CHECKING:
@@ -115,26 +118,24 @@ class TrackingUnavailable(RuntimeError):
         )
 
 
-def metrics_op(metrics: Mapping[str, float], step: int | None = None) -> dict[str, Any]:
-    """The operation of logging ``metrics`` at ``step``, stamped now (as MLflow stamps them)."""
-    now = int(time.time() * 1000)
-    return {"kind": "batch", "metrics": [[k, float(v), now, int(step or 0)] for k, v in metrics.items()]}
+_H = TypeVar("_H")
 
 
-def batch_op(params: Mapping[str, Any] | None = None, tags: Mapping[str, str] | None = None) -> dict[str, Any]:
-    """The operation of logging ``params`` and setting ``tags``."""
-    return {
-        "kind": "batch",
-        "params": [[k, str(v)] for k, v in (params or {}).items()],
-        "tags": [[k, str(v)] for k, v in (tags or {}).items()],
-    }
+@dataclass(frozen=True)
+class Handlers:
+    """How a spool delivers the operations that are not plain MLflow calls (:mod:`uavexp.tracking.runs` gives
+    them): ``create`` returns the created run's id; a spool without one refuses such an operation."""
+
+    create: Callable[[MlflowClient, str, CreateOp], str] | None = None
+    view: Callable[[MlflowClient, str, ViewOp], None] | None = None
+    model: Callable[[MlflowClient, str, ModelOp], None] | None = None
 
 
 class Spool:
     """The operations of run ``run_id`` on their way to ``client``'s store, kept in ``directory`` while it is away.
 
-    ``handlers`` deliver operation kinds of other modules (``{"model": fn(client, run_id, op)}``; the handler
-    of ``create`` returns the created run's id); ``notes`` is a folder shared with other processes' spools
+    ``handlers`` deliver the operations of other modules (:class:`Handlers`: creating the run, its view, its
+    model); ``notes`` is a folder shared with other processes' spools
     (one warning per outage between them); ``clock`` and ``sleep`` are the time source (tests pass their own).
     """
 
@@ -144,24 +145,24 @@ class Spool:
         run_id: str,
         directory: Path,
         limit_s: float = DEFAULT_LIMIT_S,
-        handlers: Mapping[str, Callable[[MlflowClient, str, dict[str, Any]], Any]] | None = None,
+        handlers: Handlers | None = None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
         notes: Path | None = None,
     ) -> None:
         self.client, self.run_id, self.directory, self.limit_s = client, run_id, Path(directory), float(limit_s)
-        self.handlers = dict(handlers or {})
+        self.handlers = handlers or Handlers()
         self.clock, self.sleep, self.notes = clock, sleep, notes
-        self.pending: list[dict[str, Any]] = read_journal(self.directory)
+        self.pending: list[Operation] = read_journal(self.directory)
         if self.pending:  # the process that kept it may have ended right after delivering the first one
-            self.pending[0]["uncertain"] = True
+            self.pending[0].uncertain = True
         self.offline_since: float | None = clock() if self.pending else None
         self._next_try = 0.0
         self._backoff = _BACKOFF_S[0]
         self._files = 0
 
     # ------------------------------------------------------------------------------------------ submitting
-    def submit(self, op: dict[str, Any]) -> None:
+    def submit(self, op: Operation) -> None:
         """Deliver ``op`` now, or keep it (after the ones kept before it) if the store is away."""
         if not self.pending:
             try:
@@ -229,7 +230,7 @@ class Spool:
             uri = self.client.tracking_uri
             log.warning("the tracking store %s answers again after %.0f s: what was kept is delivered", uri, away)
 
-    def _offline(self, error: BaseException, op: dict[str, Any]) -> None:
+    def _offline(self, error: BaseException, op: Operation) -> None:
         now = self.clock()
         if self.offline_since is None:
             self.offline_since = now
@@ -242,7 +243,7 @@ class Spool:
                     self.directory,
                 )
         if not _NOT_SENT.search(str(error)):
-            op["uncertain"] = True  # it may have arrived: check before sending it again
+            op.uncertain = True  # it may have arrived: check before sending it again
         self._next_try = now + self._backoff
         self._backoff = min(2 * self._backoff, _BACKOFF_S[1])
 
@@ -252,18 +253,20 @@ class Spool:
             away = now - (self.offline_since if self.offline_since is not None else now)
             raise TrackingUnavailable(self.client.tracking_uri, away, self.directory)
 
-    def _kept(self, op: dict[str, Any]) -> dict[str, Any]:
+    def _kept(self, op: Operation) -> Operation:
         """``op`` as it is kept: the files it logs copied into the spool (the job may change or remove them)."""
-        if op["kind"] in ("artifact", "model") and not op.get("kept"):
+        if op.FILES and not op.kept:
             self._files += 1
             folder = self.directory / "files" / f"{len(self.pending):05d}-{self._files}"
             folder.mkdir(parents=True, exist_ok=True)
-            for key in op.get("files", ["path"]):
-                src = Path(op[key])
+            copies = {}
+            for name, path in op.files().items():
+                src = Path(path)
                 dst = folder / src.name
                 shutil.copy2(src, dst)
-                op[key] = str(dst)
-            op["kept"] = True
+                copies[name] = str(dst)
+            op.carry(copies)
+            op.kept = True
         return op
 
     def _write_journal(self) -> None:
@@ -271,36 +274,43 @@ class Spool:
         meta = {"run_id": self.run_id, "tracking_uri": self.client.tracking_uri}
         (self.directory / META).write_text(json.dumps(meta) + "\n")
         tmp = self.directory / (JOURNAL + ".tmp")
-        tmp.write_text("".join(json.dumps(op) + "\n" for op in self.pending))
+        tmp.write_text("".join(op.to_json() + "\n" for op in self.pending))
         tmp.replace(self.directory / JOURNAL)
 
-    def _deliver(self, op: dict[str, Any]) -> None:
+    def _deliver(self, op: Operation) -> None:
         """Send ``op``, an interrupt held until it is sent (:func:`uavexp.runtime.signals_held`)."""
         from uavexp.runtime import signals_held
 
         with signals_held():
             self._send(op)
 
-    def _send(self, op: dict[str, Any]) -> None:
-        kind = op["kind"]
-        if kind == "create":  # the run itself: from now on, its id is the store's
-            self.run_id = str(self.handlers[kind](self.client, self.run_id, op))
-        elif kind in self.handlers:
-            self.handlers[kind](self.client, self.run_id, op)
-        elif kind == "batch":
+    def _send(self, op: Operation) -> None:
+        if isinstance(op, CreateOp):  # the run itself: from now on, its id is the store's
+            self.run_id = str(self._handler(self.handlers.create, op)(self.client, self.run_id, op))
+        elif isinstance(op, ViewOp):
+            self._handler(self.handlers.view, op)(self.client, self.run_id, op)
+        elif isinstance(op, ModelOp):
+            self._handler(self.handlers.model, op)(self.client, self.run_id, op)
+        elif isinstance(op, BatchOp):
             self._deliver_batch(op)
-        elif kind == "artifact":
-            self.client.log_artifact(self.run_id, op["path"], op.get("artifact_path"))
-        elif kind == "terminate":
-            self.client.set_terminated(self.run_id, op["status"])
+        elif isinstance(op, ArtifactOp):
+            self.client.log_artifact(self.run_id, op.path, op.artifact_path)
+        elif isinstance(op, TerminateOp):
+            self.client.set_terminated(self.run_id, op.status)
         else:
-            raise ValueError(f"unknown tracking operation {kind!r}")
+            raise ValueError(f"unknown tracking operation {op.KIND!r}")
 
-    def _deliver_batch(self, op: dict[str, Any]) -> None:
+    @staticmethod
+    def _handler(handler: _H | None, op: Operation) -> _H:
+        if handler is None:
+            raise ValueError(f"this spool has no handler of {op.KIND!r} operations (pass Handlers)")
+        return handler
+
+    def _deliver_batch(self, op: BatchOp) -> None:
         from mlflow.entities import Metric, Param, RunTag
 
-        metrics = op.get("metrics", [])
-        if op.get("uncertain") and metrics:  # drop what the store received the first time
+        metrics = op.metrics or []
+        if op.uncertain and metrics:  # drop what the store received the first time
             have = {
                 key: {(m.timestamp, m.step, m.value) for m in self.client.get_metric_history(self.run_id, key)}
                 for key in {m[0] for m in metrics}
@@ -309,17 +319,17 @@ class Spool:
         self.client.log_batch(
             self.run_id,
             metrics=[Metric(k, v, ts, step) for k, v, ts, step in metrics],
-            params=[Param(k, v) for k, v in op.get("params", [])],
-            tags=[RunTag(k, v) for k, v in op.get("tags", [])],
+            params=[Param(k, v) for k, v in op.params or []],
+            tags=[RunTag(k, v) for k, v in op.tags or []],
         )
 
 
-def read_journal(directory: Path) -> list[dict[str, Any]]:
+def read_journal(directory: Path) -> list[Operation]:
     """The operations kept in spool folder ``directory`` (none if it has no journal)."""
     path = Path(directory) / JOURNAL
     if not path.is_file():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [Operation.from_json(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def read_meta(directory: Path) -> dict[str, str]:
