@@ -54,12 +54,15 @@ PAD = -1.0
 """``episode_starts`` of a padded step in :class:`PackedRolloutBuffer`'s minibatches (sb3-contrib pads with 0,
 which reads as "no start"); any value below 0 marks padding."""
 
+
 class PackedRolloutBuffer(RecurrentRolloutBuffer):
     """sb3-contrib's ``RecurrentRolloutBuffer`` whose minibatches are built by one vectorised copy per field
     (sb3-contrib's ``pad`` makes a tensor per sequence) and whose padded steps have ``episode_starts`` =
     :data:`PAD`: every other field is the same as sb3-contrib's, value for value."""
 
-    def _get_samples(self, batch_inds: np.ndarray, env_change: np.ndarray, env: Any = None) -> Any:
+    def _get_samples(  # type: ignore[override]  # sb3-contrib's signature, not SB3's
+        self, batch_inds: np.ndarray, env_change: np.ndarray, env: Any = None
+    ) -> Any:
         if env is not None:
             return super()._get_samples(batch_inds, env_change, env)
         first = np.logical_or(self.episode_starts[batch_inds], env_change[batch_inds]).reshape(-1)
@@ -69,7 +72,7 @@ class PackedRolloutBuffer(RecurrentRolloutBuffer):
         n_seq, longest = len(starts), int(lengths.max())
         seq = np.cumsum(first) - 1
         where = seq * longest + (np.arange(len(batch_inds)) - starts[seq])  # each step's place in the padding
-        self.seq_start_indices = starts
+        self.seq_start_indices = starts  # type: ignore[assignment]  # sb3-contrib declares it None
 
         def padded(array: np.ndarray, fill: float = 0.0) -> th.Tensor:
             part = array[batch_inds]
@@ -118,7 +121,7 @@ class SequenceLstmPolicy(RecurrentActorCriticPolicy):
             episode_starts = th.zeros_like(episode_starts)
         return RecurrentActorCriticPolicy._process_sequence(features, lstm_states, episode_starts, lstm)
 
-    def evaluate_actions(
+    def evaluate_actions(  # type: ignore[override]  # sb3-contrib's signature, not SB3's
         self, obs: th.Tensor, actions: th.Tensor, lstm_states: RNNStates, episode_starts: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """sb3-contrib's values, log-probabilities and entropies, 0 at the padded steps (which the loss masks)."""
@@ -129,10 +132,10 @@ class SequenceLstmPolicy(RecurrentActorCriticPolicy):
             return super().evaluate_actions(obs, actions, lstm_states, episode_starts.clamp(min=0.0))
         starts = by_seq.clamp(min=0.0).reshape(-1)
 
-        def run(features: th.Tensor, states: tuple[th.Tensor, th.Tensor], lstm: th.nn.LSTM) -> th.Tensor:
-            return self._process_sequence(features, states, starts, lstm)[0][real]
+        def run(features: th.Tensor, states: tuple[th.Tensor, ...], lstm: th.nn.LSTM) -> th.Tensor:
+            return self._process_sequence(features, (states[0], states[1]), starts, lstm)[0][real]
 
-        features = self.extract_features(obs)
+        features: Any = self.extract_features(obs)
         pi_features, vf_features = (features, features) if self.share_features_extractor else features
         latent_pi = run(pi_features, lstm_states.pi, self.lstm_actor)
         if self.lstm_critic is not None:
@@ -140,6 +143,7 @@ class SequenceLstmPolicy(RecurrentActorCriticPolicy):
         elif self.shared_lstm:
             latent_vf = latent_pi.detach()
         else:
+            assert self.critic is not None  # sb3-contrib's critic network when the critic has no LSTM
             latent_vf = self.critic(vf_features[real])
         distribution = self._get_action_dist_from_latent(self.mlp_extractor.forward_actor(latent_pi))
         values = self.value_net(self.mlp_extractor.forward_critic(latent_vf))
