@@ -27,6 +27,5 @@ hydra:
     params:
       setting: map_free,map_aware
       world: urban5,urban10,grid_city,dense30,dynamic,windy,gusty,multi_cs
-      # recurrent_ppo_tuned joins the list when its study is done (experiments/results/tuning/README.md)
-      algo: ppo_protocol,a2c_tuned,dqn_tuned,maskable_ppo_tuned,ppo_tuned
+      algo: ppo_protocol,a2c_tuned,dqn_tuned,maskable_ppo_tuned,recurrent_ppo_tuned,ppo_tuned
       seed: 0,1,2

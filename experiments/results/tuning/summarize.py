@@ -34,7 +34,7 @@ def row(algo: str) -> str:
     pruned = int((t["state"] == "PRUNED").sum())
     counted = len(done) + pruned  # a trial killed with its session (FAIL) is not one of the 16
     failed = int((t["state"] == "FAIL").sum())
-    note = f", {failed} killed with its session and run again" if failed else ""
+    note = f", {failed} killed with its session, not counted" if failed else ""
     running = " of 16 so far, in progress" if counted < 16 or (t["state"] == "RUNNING").any() else ""
     return (
         f"| {algo} | {counted}{running} ({len(done)} complete, {pruned} pruned{note}) | {100 * start:.1f} | "
