@@ -78,7 +78,7 @@ class PackedRolloutBuffer(RecurrentRolloutBuffer):
             part = array[batch_inds]
             out = np.full((n_seq * longest, *part.shape[1:]), fill, dtype=part.dtype)
             out[where] = part
-            return th.as_tensor(out.reshape(-1) if out.ndim == 2 and out.shape[1] == 1 else out, device=self.device)
+            return th.as_tensor(out, device=self.device)
 
         def states(hidden: np.ndarray, cell: np.ndarray) -> tuple[th.Tensor, th.Tensor]:
             return tuple(  # type: ignore[return-value]
