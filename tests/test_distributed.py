@@ -273,7 +273,9 @@ def ray_cluster(tmp_path_factory):
     One cluster serves both Ray tests (they run on one worker, ``ONE_RAY_CLUSTER``), as a team's cluster serves
     many sweeps: starting one takes half a minute on two busy cores. Ray 2.61 and later refuse to start a cluster
     without an authentication token: the cluster and every process that joins it (the sweeps' drivers here,
-    through the environment) share one, as on a real cluster.
+    through the environment) share one, as on a real cluster. Ray starts its workers at niceness 15, which on
+    two cores shared with the suite's other workers (niceness 0) leaves the jobs almost no CPU (a 20 s sweep took
+    300 s); the cluster runs them at 0 (``RAY_worker_niceness``, as a dedicated machine's cluster may).
     """
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
@@ -292,7 +294,9 @@ def ray_cluster(tmp_path_factory):
             f"--temp-dir={temp}",
         ]
         cwd = tmp_path_factory.mktemp("ray")
-        started = subprocess.run(cmd, env=env(), capture_output=True, text=True, timeout=180, cwd=cwd)
+        started = subprocess.run(
+            cmd, env={**env(), "RAY_worker_niceness": "0"}, capture_output=True, text=True, timeout=180, cwd=cwd
+        )
         try:
             assert started.returncode == 0, started.stdout[-2000:] + started.stderr[-2000:]
             yield f"127.0.0.1:{port}"
