@@ -15,7 +15,6 @@ from uavexp.experiment.evaluate import evaluate
 from uavexp.experiment.flights import fly, fly_many
 from uavexp.experiment.protocol import compute
 from uavexp.policies import load_policy
-from uavexp.runtime import can_fork
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out.
 pytestmark = pytest.mark.e2e
@@ -56,21 +55,24 @@ def test_batched_flights_are_the_flights_alone(shipped):
         assert (f.sim.pos[0] == f.path[-1]).all() and f.sim.num_worlds == 1  # its world, alone, at its end
 
 
-@pytest.mark.skipif(not can_fork(), reason="forked workers are Linux-only")
-def test_compute_on_two_processes_writes_what_one_does(tmp_path):
+@pytest.mark.parametrize("learned", [False, True], ids=["heuristic", "shipped"])
+def test_compute_on_two_and_three_processes_writes_what_one_does(tmp_path, shipped, learned):
     cfg = dataclasses.replace(
-        api.config([]),
+        shipped.config if learned else api.config([]),
         eval=EvalConfig(obstacles=[0, 10], episodes=12, trajectories=2),
         render=RenderConfig(episodes=1),
     )
-    policy = ClimbCruisePolicy(cfg.sim())
+    policy = shipped.model if learned else ClimbCruisePolicy(cfg.sim())
     one = compute(policy, cfg, tmp_path / "one", workers=1)
-    two = compute(policy, cfg, tmp_path / "two", workers=2)
-    pd.testing.assert_frame_equal(one.records, two.records)
-    assert one.table == two.table
     names = {k: [p.name for p in v] for k, v in one.files.items()}
-    assert names == {k: [p.name for p in v] for k, v in two.files.items()}
     assert names["figures"] == ["trajectories.png"] and len(names["replays"]) >= 4
-    for folder, paths in two.files.items():
-        for p in paths:
-            assert p.is_file() and p.stat().st_size > 0 and p.parent.name in (folder, "two")
+    for n in (2, 3):
+        more = compute(policy, cfg, tmp_path / str(n), workers=n)
+        pd.testing.assert_frame_equal(one.records, more.records)
+        assert one.table == more.table
+        assert names == {k: [p.name for p in v] for k, v in more.files.items()}
+        for folder, paths in more.files.items():
+            for p in paths:
+                assert p.is_file() and p.stat().st_size > 0 and p.parent.name in (folder, str(n))
+        trajectories = (tmp_path / str(n) / "figures" / "trajectories.png").read_bytes()
+        assert trajectories == (tmp_path / "one" / "figures" / "trajectories.png").read_bytes()  # the same figure

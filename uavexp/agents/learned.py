@@ -6,6 +6,7 @@ SB3 model zips contain pickles: load them only from sources you trust.
 from __future__ import annotations
 
 import inspect
+import io
 import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -113,7 +114,29 @@ class _NoOptimizer:
     step = zero_grad = state_dict = load_state_dict = _refuse
 
 
-def _load_weights(cls: type[BaseAlgorithm], path: Path, device: str) -> BaseAlgorithm:
+def inference_zip(model: BaseAlgorithm) -> bytes:
+    """``model`` as an SB3 zip in memory with what predictions need: its saved data and its policy's weights,
+    no optimizer state (a model loaded with ``inference=True`` has none). :func:`load_inference_zip` reads it
+    back; the two models predict the same actions."""
+    from stable_baselines3.common.save_util import save_to_zip_file
+
+    data = model.__dict__.copy()
+    excluded = set(model._excluded_save_params())
+    state_dicts, torch_variables = model._get_torch_save_params()
+    excluded |= {name.split(".")[0] for name in state_dicts + torch_variables}
+    for name in excluded:
+        data.pop(name, None)
+    buffer = io.BytesIO()
+    save_to_zip_file(buffer, data=data, params={"policy": model.policy.state_dict()})
+    return buffer.getvalue()
+
+
+def load_inference_zip(cls: type[BaseAlgorithm], data: bytes, device: str = "cpu") -> BaseAlgorithm:
+    """The model of :func:`inference_zip`'s bytes, of class ``cls``, for predictions only."""
+    return _load_weights(cls, io.BytesIO(data), device)
+
+
+def _load_weights(cls: type[BaseAlgorithm], path: Path | io.BytesIO, device: str) -> BaseAlgorithm:
     """``cls.load(path)`` for inference: SB3's own steps (read the zip, build the model from its saved data, set
     up its networks) without an optimizer (:class:`_NoOptimizer`), then the policy's weights, matched exactly."""
     from stable_baselines3.common.save_util import load_from_zip_file

@@ -17,9 +17,8 @@ import dataclasses
 import os
 import sys
 import tempfile
-from collections.abc import Generator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
@@ -372,31 +371,6 @@ def run_train_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
 
 
 # --------------------------------------------------------------------------------------------- eval
-def _eval_policy(cfg: ExperimentConfig, model_path: str | None, algo: str) -> tuple[Any, ExperimentConfig, str]:
-    """The policy that ``uavexp-eval`` evaluates, the config of the env it runs in, and its name in the run's
-    name: a baseline, a model file (``model_path``, of algorithm ``algo``), or the shipped policy."""
-    from uavexp.agents import ClimbCruisePolicy, RandomPolicy
-    from uavexp.agents.learned import load_model
-    from uavexp.agents.oracle import OraclePolicy
-    from uavexp.envs.sb3 import UAVNavVecEnv
-
-    if cfg.policy == "random":
-        return RandomPolicy(cfg.seed), cfg, "random"
-    if cfg.policy == "heuristic":
-        return ClimbCruisePolicy(cfg.sim()), cfg, "heuristic"
-    if cfg.policy == "oracle":
-        return OraclePolicy(), cfg, "oracle"
-    if model_path is not None:
-        space = UAVNavVecEnv(1, config=cfg.sim()).observation_space  # what the model must fit
-        source = f"run-{cfg.run[:8]}" if cfg.run else Path(model_path).stem
-        return load_model(model_path, algo=algo, observation_space=space, inference=True), cfg, source
-    # Nothing named: the policy shipped in the package, in the env it was trained for.
-    from uavexp.policies import load_policy
-
-    shipped = load_policy()
-    return shipped.model, cfg.in_env_of(shipped.config), "shipped"
-
-
 def _sim_groups_named(job: Job) -> set[str]:
     """The sim groups (``world``, ``energy``, ``reward``, ``selector``) that this job's command line sets, as a
     group (``world=grid_city``) or a key (``world.n_obstacles=10``): with ``run=``, they replace the run's."""
@@ -409,17 +383,20 @@ def _sim_groups_named(job: Job) -> set[str]:
 def run_eval_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
     """The job of ``uavexp-eval``: evaluate a model, a run or a baseline in an MLflow run, opened into ``into``.
 
-    With two or more cores for the job (:func:`uavexp.runtime.threads_for`), the policy is loaded and
-    evaluated in a forked process (:class:`uavexp.runtime.Ahead`) while this one imports MLflow; its
-    episodes and figures are spread over the job's cores. The run starts once the policy has loaded: a file
-    that is no model leaves no run.
+    With two or more cores for the job (:func:`uavexp.runtime.threads_for`), a worker process
+    (:class:`uavexp.runtime.Workers`, one per core) loads and checks the policy while this one imports
+    MLflow; then the episodes and figures are spread over the workers. The run starts once the policy has
+    loaded: a file that is no model leaves no run.
     """
+    from uavexp.cli.eval_policy import EVAL_WORKER_MODULES, EvalPolicy, load_eval_policy
     from uavexp.experiment import protocol
-    from uavexp.runtime import Ahead, set_threads, threads_for
+    from uavexp.runtime import Workers, prestart, threads_for
 
     cfg = with_job_threads(to_typed(dcfg), job)
     out_dir = job.output_dir
     workers = threads_for(cfg.train.torch_threads, job.parallel_jobs)  # the job's cores (its torch threads)
+    if workers > 1:
+        prestart(EVAL_WORKER_MODULES)  # the workers' imports, beside this process's (at the start of the command)
     tmp = tempfile.TemporaryDirectory()
     client = None
     model_path: str | None = cfg.model
@@ -433,34 +410,24 @@ def run_eval_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
             raise UserError(f"invalid run={cfg.run!r}: no run with a model in {client.tracking_uri}") from None
         stored = _stored_config(client, cfg.run, "run")
         cfg, algo = cfg.in_env_of(stored, keep=_sim_groups_named(job)), stored.algo.name
-
-    asked = cfg
-
-    def evaluation() -> Generator[tuple[ExperimentConfig, str], None, protocol.Evaluation]:
-        import uavexp.report.replays  # noqa: F401  (matplotlib, while this process's parent opens the store)
-
-        # Forked, it runs torch on one thread (uavexp.runtime._child_setup): the job's cores are its workers.
-        set_threads(asked.train.torch_threads if workers <= 1 else 1, job.parallel_jobs)
-        policy, env_cfg, source = _eval_policy(asked, model_path, algo)
-        yield env_cfg, source
-        return protocol.compute(policy, env_cfg, out_dir / "eval", workers)
-
-    ahead = Ahead(evaluation, fork=workers > 1)
-    try:
-        if client is None and ahead.forked and cfg.policy is None and model_path is None:
+    # Each process runs torch on one thread when the job's cores are its processes.
+    policy = EvalPolicy(cfg, model_path, algo, cfg.train.torch_threads if workers <= 1 else 1, job.parallel_jobs)
+    # The workers load torch, SB3 and the policy; this process only imports MLflow and hands out the work.
+    with Workers(workers, EVAL_WORKER_MODULES, here=False) as pool:
+        if client is None and pool.n > 1:
+            tracking.warm_up(cfg.tracking.uri)  # MLflow's imports while the forkserver imports; the store untouched
+        loading = pool.submit(load_eval_policy, policy)  # returns once the forkserver has forked the worker
+        if client is None and pool.n > 1 and cfg.policy is None and model_path is None:
             client = job_connect(cfg, job)  # the shipped policy: no input of the user's to refuse
-        elif client is None and ahead.forked:
-            tracking.warm_up(cfg.tracking.uri)  # MLflow's imports while the policy loads; the store untouched
-        cfg, source = ahead.next()
+        env_cfg, source = loading.result()
         if client is None:  # connected after a model file is checked, so a bad file leaves no trace in the store
-            client = job_connect(cfg, job)
-        name = cfg.tracking.run_name or f"eval-{source}-s{cfg.seed}"
-        run = start_job_run(client, cfg, dcfg, job, "eval", name, into)
-        if cfg.run:
-            run.set_tags({"uavexp.evaluated_run": cfg.run})
-        result = ahead.result()
-    finally:
-        ahead.close()
+            client = job_connect(env_cfg, job)
+        name = env_cfg.tracking.run_name or f"eval-{source}-s{env_cfg.seed}"
+        run = start_job_run(client, env_cfg, dcfg, job, "eval", name, into)
+        if env_cfg.run:
+            run.set_tags({"uavexp.evaluated_run": env_cfg.run})
+        result = protocol.compute(policy, env_cfg, out_dir / "eval", pool)
+    policy.forget()
     protocol.log(run, result)
     run_id = run.end("FINISHED")
     tmp.cleanup()

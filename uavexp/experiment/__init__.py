@@ -8,3 +8,12 @@
 
 It reads no Hydra (``uavexp.cli`` composes the config) and writes MLflow only through ``uavexp.tracking``.
 """
+
+#: The modules a forkserver imports once for an evaluation's workers (:func:`uavexp.runtime.prestart`): torch and
+#: SB3, the episode loop and the figures, and the compiled searches loaded (:mod:`uavexp.experiment.warm`).
+WORKER_MODULES = (
+    "uavexp.agents.learned",
+    "uavexp.experiment.flights",
+    "uavexp.report.figures",
+    "uavexp.experiment.warm",
+)

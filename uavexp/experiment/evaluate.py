@@ -19,10 +19,11 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import functools
 import inspect
 import sys
 from collections.abc import Iterable, Sequence
-from typing import Any, Protocol, TypeGuard
+from typing import TYPE_CHECKING, Any, Protocol, TypeGuard
 
 import numpy as np
 import pandas as pd
@@ -31,6 +32,10 @@ from gymnasium.utils import seeding
 from uavexp.report.flight import Flight
 from uavexp.sim.config import SimConfig
 from uavexp.sim.core import HOVER, OUTCOMES, BatchSim
+
+if TYPE_CHECKING:
+    from uavexp.agents.portable import PolicyRef
+    from uavexp.runtime import Workers
 
 
 class Policy(Protocol):
@@ -258,7 +263,7 @@ def _episodes(
 
 
 def evaluate(
-    policy: Policy,
+    policy: Policy | PolicyRef,
     config: SimConfig,
     obstacles: Sequence[int],
     episodes: int,
@@ -266,29 +271,56 @@ def evaluate(
     batch_size: int = 500,
     deterministic: bool = True,
     shortest_paths: bool = False,
-    workers: int = 1,
+    workers: int | Workers = 1,
 ) -> pd.DataFrame:
     """The paper's protocol: ``episodes`` episodes (seeds ``seed + k``) for each obstacle count.
 
-    With ``workers`` > 1 the episodes of each count are split into ``workers`` shards of consecutive seeds,
-    run on that many processes (:func:`uavexp.runtime.fork_map`): the same records, as each episode depends
-    on its seed only. A policy whose actions draw random numbers (``deterministic=False``, or a policy with
-    ``stochastic = True`` such as the random one) runs in one process: its draws depend on the batching.
+    With ``workers`` > 1 processes (a number, or a :class:`uavexp.runtime.Workers` the caller holds) the
+    episodes of each count are split into that many shards of consecutive seeds, spread over the processes
+    (the policy sent as :func:`uavexp.agents.portable.portable` makes it): the same records, as each episode
+    depends on its seed only. A policy whose actions draw random numbers (``deterministic=False``, or a
+    policy with ``stochastic = True`` such as the random one) runs in this process: its draws depend on the
+    batching.
     """
-    from uavexp.runtime import fork_map
+    from uavexp.agents.portable import PolicyRef, portable
+    from uavexp.runtime import workers_of
 
-    parts = workers if deterministic and not getattr(policy, "stochastic", False) else 1
-    seeds = range(seed, seed + episodes)
-    size = max(1, -(-episodes // parts))  # ceil: at most `parts` shards per count
-    shards = [(n, seeds[i : i + size]) for n in obstacles for i in range(0, episodes, size)]
-    # The workers take the shards with more obstacles (longer episodes) first, so that they finish together.
-    order = sorted(range(len(shards)), key=lambda k: -shards[k][0])
-    frames = fork_map(
-        lambda shard: run_episodes(
-            policy, config, shard[0], shard[1], batch_size, deterministic, shortest_paths=shortest_paths
-        ),
-        [shards[k] for k in order],
-        parts,
-    )
-    by_shard = dict(zip(order, frames))
+    stochastic = not deterministic or getattr(policy, "stochastic", False)
+    with workers_of(1 if stochastic else workers) as pool:
+        seeds = range(seed, seed + episodes)
+        size = max(1, -(-episodes // pool.n))  # ceil: at most one shard per process and count
+        shards = [(n, seeds[i : i + size]) for n in obstacles for i in range(0, episodes, size)]
+        if pool.n <= 1:
+            here = policy.load() if isinstance(policy, PolicyRef) else policy
+            frames = [_records(here, config, n, s, batch_size, deterministic, shortest_paths) for n, s in shards]
+            return pd.concat(frames, ignore_index=True)
+        # The processes take the shards with more obstacles (longer episodes) first, so that they finish together.
+        order = sorted(range(len(shards)), key=lambda k: -shards[k][0])
+        ref = portable(policy)
+        run = functools.partial(_shard_records, ref, config, batch_size, deterministic, shortest_paths)
+        by_shard = dict(zip(order, pool.map(run, [shards[k] for k in order])))
     return pd.concat([by_shard[k] for k in range(len(shards))], ignore_index=True)
+
+
+def _records(
+    policy: Policy,
+    config: SimConfig,
+    n_obstacles: int,
+    seeds: Sequence[int],
+    batch_size: int,
+    deterministic: bool,
+    shortest_paths: bool,
+) -> pd.DataFrame:
+    return run_episodes(policy, config, n_obstacles, seeds, batch_size, deterministic, shortest_paths=shortest_paths)
+
+
+def _shard_records(
+    policy: PolicyRef,
+    config: SimConfig,
+    batch_size: int,
+    deterministic: bool,
+    shortest_paths: bool,
+    shard: tuple[int, Sequence[int]],
+) -> pd.DataFrame:
+    """One shard's records, in whichever process runs it (a worker builds the policy once)."""
+    return _records(policy.load(), config, shard[0], shard[1], batch_size, deterministic, shortest_paths)

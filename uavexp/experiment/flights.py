@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ import pandas as pd
 from uavexp.experiment.evaluate import fly_episodes
 from uavexp.report.flight import Flight
 from uavexp.report.replays import select_episodes, write_replay
-from uavexp.runtime import fork_map
+from uavexp.runtime import Workers, workers_of
 from uavexp.sim.config import SimConfig
 
 
@@ -60,12 +61,14 @@ def render_replays(
     k: int,
     out_dir: Path,
     deterministic: bool = True,
-    workers: int = 1,
+    workers: int | Workers = 1,
 ) -> list[Path]:
     """Fly the episodes :func:`select_episodes` picks (one batch, :func:`uavexp.experiment.flights.fly_many`) and render
-    them on ``workers`` processes (:func:`uavexp.runtime.fork_map`); the files written (GIF and PNG for each,
+    them on ``workers`` processes (:class:`uavexp.runtime.Workers`); the files written (GIF and PNG for each,
     in the order of the picks)."""
     picks = select_episodes(records, k)
     episodes = [(int(r.obstacles), int(r.episode_seed)) for r in picks.itertuples()]
     flights = fly_many(policy, config, episodes, deterministic) if episodes else []
-    return [path for files in fork_map(lambda f: write_replay(f, out_dir), flights, workers) for path in files]
+    with workers_of(workers) as pool:
+        written = pool.map(functools.partial(write_replay, out_dir=out_dir), flights)
+    return [path for files in written for path in files]

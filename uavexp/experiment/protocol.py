@@ -29,16 +29,20 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
 from uavexp.config import ExperimentConfig
+from uavexp.experiment import WORKER_MODULES
 from uavexp.experiment.evaluate import Policy, evaluate
 from uavexp.report.tables import format_table, metrics, summarize
-from uavexp.runtime import fork_map
 
 if TYPE_CHECKING:
+    from uavexp.agents.portable import PolicyRef
+    from uavexp.report.flight import Flight
+    from uavexp.runtime import Workers
+    from uavexp.sim.config import SimConfig
     from uavexp.tracking import RunLogger
 
 
@@ -56,64 +60,84 @@ class Evaluation:
     files: dict[str, list[Path]] = field(default_factory=dict)
 
 
-def compute(model: Policy, cfg: ExperimentConfig, out_dir: Path, workers: int = 1) -> Evaluation:
+def compute(model: Policy | PolicyRef, cfg: ExperimentConfig, out_dir: Path, workers: int | Workers = 1) -> Evaluation:
     """The episodes of ``cfg.eval``, the tables, the trajectory figure and the replays, written under
-    ``out_dir``; the episodes and the figures are spread over ``workers`` processes
-    (:func:`uavexp.runtime.fork_map`), with the same results as one."""
+    ``out_dir``; the episodes and the figures are spread over ``workers`` processes (a number, or a
+    :class:`uavexp.runtime.Workers` the caller holds), with the same results as one."""
     # matplotlib: imported by the process that draws, not by log()'s
-    from uavexp.experiment.flights import fly_many
-    from uavexp.report import figures, replays
+    from uavexp.agents.portable import PolicyRef, portable
+    from uavexp.report import replays
+    from uavexp.runtime import workers_of
 
     e = cfg.eval
-    t0 = time.perf_counter()
-    records = evaluate(
-        model,
-        cfg.sim(),
-        e.obstacles,
-        e.episodes,
-        e.seed,
-        e.batch_size,
-        e.deterministic,
-        shortest_paths=e.spl,
-        workers=workers,
-    )
-    wall = time.perf_counter() - t0
-    summary = summarize(records)
-    table = format_table(summary)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    records.to_csv(out_dir / "episodes.csv", index=False)
-    summary.to_csv(out_dir / "breakdown.csv", index=False)
-    (out_dir / "breakdown.md").write_text(table + "\n")
-    result = Evaluation(records, summary, table, e.episodes, wall)
-    result.files["eval"] = [out_dir / name for name in ("episodes.csv", "breakdown.csv", "breakdown.md")]
-    # The figures: the episodes flown again in one batch, then one job for the trajectories and one per
-    # replay, balanced over the workers.
-    t0 = time.perf_counter()
-    traj = records.groupby("obstacles", sort=True).head(max(1, e.trajectories // len(e.obstacles) + 1))
-    traj = traj.head(e.trajectories)
-    picks = replays.select_episodes(records, cfg.render.episodes)
-    episodes = [(int(r.obstacles), int(r.episode_seed)) for frame in (traj, picks) for r in frame.itertuples()]
-    # One batch per obstacle count, the counts on the workers (the flights come back pickled: small).
-    counts = sorted({n for n, _ in episodes}, reverse=True)
-    groups = [[ep for ep in dict.fromkeys(episodes) if ep[0] == n] for n in counts]  # each episode flown once
-    flown = fork_map(lambda group: fly_many(model, cfg.sim(), group, e.deterministic), groups, workers)
-    by_episode = {(f.n_obstacles, f.seed): f for group in flown for f in group}
-    flights = [by_episode[ep] for ep in episodes]
-    traj_flights, replay_flights = flights[: len(traj)], flights[len(traj) :]
-
-    def trajectories() -> list[Path]:
+    with workers_of(workers, WORKER_MODULES) as pool:
+        policy = portable(model) if pool.n > 1 else model  # what the workers receive
+        t0 = time.perf_counter()
+        records = evaluate(
+            policy,
+            cfg.sim(),
+            e.obstacles,
+            e.episodes,
+            e.seed,
+            e.batch_size,
+            e.deterministic,
+            shortest_paths=e.spl,
+            workers=pool,
+        )
+        wall = time.perf_counter() - t0
+        summary = summarize(records)
+        table = format_table(summary)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        records.to_csv(out_dir / "episodes.csv", index=False)
+        summary.to_csv(out_dir / "breakdown.csv", index=False)
+        (out_dir / "breakdown.md").write_text(table + "\n")
+        result = Evaluation(records, summary, table, e.episodes, wall)
+        result.files["eval"] = [out_dir / name for name in ("episodes.csv", "breakdown.csv", "breakdown.md")]
+        # The figures: the episodes flown again in one batch, then one job for the trajectories and one per
+        # replay, balanced over the processes.
+        t0 = time.perf_counter()
+        traj = records.groupby("obstacles", sort=True).head(max(1, e.trajectories // len(e.obstacles) + 1))
+        traj = traj.head(e.trajectories)
+        picks = replays.select_episodes(records, cfg.render.episodes)
+        episodes = [(int(r.obstacles), int(r.episode_seed)) for frame in (traj, picks) for r in frame.itertuples()]
+        # One batch per obstacle count, the counts on the processes (the flights come back pickled: small).
+        counts = sorted({n for n, _ in episodes}, reverse=True)
+        groups = [[ep for ep in dict.fromkeys(episodes) if ep[0] == n] for n in counts]  # each episode flown once
+        flown = pool.map(functools.partial(_fly_group, policy, cfg.sim(), e.deterministic), groups)
+        by_episode = {(f.n_obstacles, f.seed): f for group in flown for f in group}
+        flights = [by_episode[ep] for ep in episodes]
+        traj_flights, replay_flights = flights[: len(traj)], flights[len(traj) :]
         path = out_dir / "figures" / "trajectories.png"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        figures.trajectories([(f.sim, f.path, f.title) for f in traj_flights]).savefig(path)
-        return [path]
-
-    jobs: list[tuple[str, Callable[[], list[Path]]]] = [("figures", trajectories)] if traj_flights else []
-    jobs += [("replays", functools.partial(replays.write_replay, f, out_dir / "replays")) for f in replay_flights]
-    for (folder, _), paths in zip(jobs, fork_map(lambda job: job[1](), jobs, workers)):
-        result.files.setdefault(folder, []).extend(paths)
-    if replay_flights:
-        result.replays_wall_time_s = time.perf_counter() - t0
+        jobs: list[tuple[str, Callable[[], list[Path]]]] = (
+            [("figures", functools.partial(_draw_trajectories, traj_flights, path))] if traj_flights else []
+        )
+        jobs += [("replays", functools.partial(replays.write_replay, f, out_dir / "replays")) for f in replay_flights]
+        for (folder, _), paths in zip(jobs, pool.map(_run, [job for _, job in jobs])):
+            result.files.setdefault(folder, []).extend(paths)
+        if replay_flights:
+            result.replays_wall_time_s = time.perf_counter() - t0
+        if isinstance(policy, PolicyRef) and policy is not model:
+            policy.forget()  # this process's copy; the workers' end with them
     return result
+
+
+def _fly_group(policy: Any, config: SimConfig, deterministic: bool, group: list[tuple[int, int]]) -> list[Flight]:
+    from uavexp.agents.portable import PolicyRef
+    from uavexp.experiment.flights import fly_many
+
+    return fly_many(policy.load() if isinstance(policy, PolicyRef) else policy, config, group, deterministic)
+
+
+def _draw_trajectories(flights: list[Flight], path: Path) -> list[Path]:
+    from uavexp.report import figures
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figures.trajectories([(f.sim, f.path, f.title) for f in flights]).savefig(path)
+    return [path]
+
+
+def _run(job: Callable[[], list[Path]]) -> list[Path]:
+    return job()
 
 
 def log(run: RunLogger, result: Evaluation, step: int | None = None) -> None:
@@ -132,7 +156,12 @@ def log(run: RunLogger, result: Evaluation, step: int | None = None) -> None:
 
 
 def evaluate_and_log(
-    run: RunLogger, model: Policy, cfg: ExperimentConfig, out_dir: Path, step: int | None = None, workers: int = 1
+    run: RunLogger,
+    model: Policy,
+    cfg: ExperimentConfig,
+    out_dir: Path,
+    step: int | None = None,
+    workers: int | Workers = 1,
 ) -> pd.DataFrame:
     """The full evaluation (:func:`compute`), logged to ``run`` (:func:`log`). Returns the summary."""
     result = compute(model, cfg, out_dir, workers)

@@ -28,11 +28,12 @@ from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.mixture import MixtureVecEnv
 from uavexp.envs.sb3 import UAVNavVecEnv
+from uavexp.experiment import WORKER_MODULES
 from uavexp.experiment.evaluate import run_episodes
 from uavexp.experiment.protocol import evaluate_and_log
 from uavexp.report import figures
 from uavexp.report.tables import OUTCOME_NAMES
-from uavexp.runtime import interrupts_as_keyboard_interrupt, set_threads
+from uavexp.runtime import interrupts_as_keyboard_interrupt, prestart, set_threads
 from uavexp.tracking.sb3 import MLflowOutputFormat
 
 if TYPE_CHECKING:
@@ -188,6 +189,8 @@ def train(
     :param parallel_jobs: jobs sharing this machine's cores (torch threads: ``train.torch_threads`` or a share).
     """
     threads = set_threads(cfg.train.torch_threads, parallel_jobs)
+    if threads > 1:
+        prestart(WORKER_MODULES)  # the final evaluation's workers, ready when training ends
     run.log_params({"train.torch_threads_used": threads})
     env = make_train_env(cfg)
     ckpt_dir = out_dir / "checkpoints"
