@@ -168,3 +168,27 @@ def test_train_runs_the_cli_job_and_returns_the_final_evaluation(store, tmp_path
     pd.testing.assert_frame_equal(df, again)
     assert again.attrs["run_id"] != df.attrs["run_id"]
     assert client.get_run(again.attrs["run_id"]).data.tags["uavexp.evaluated_run"] == df.attrs["run_id"]
+
+
+UNGUARDED = """
+from uavexp import api
+api.evaluate(["policy=heuristic", "eval.obstacles=[0,5]", "eval.episodes=1000", "eval.trajectories=0",
+              "render.episodes=0", "train.torch_threads=2", "tracking.uri={uri}"])  # two worker processes
+print("finished")
+"""
+
+
+def test_a_script_without_a_main_guard_stops_with_the_fix_and_runs_no_job_in_a_worker(tmp_path):
+    """The evaluation's workers import the user's script again (forkserver or spawn): the job the script starts
+    there is refused at once, naming the guard, instead of running a second job inside a worker."""
+    import subprocess
+    import sys
+
+    uri = uri_of(tmp_path)
+    script = tmp_path / "unguarded.py"
+    script.write_text(UNGUARDED.format(uri=uri))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode != 0 and "finished" not in proc.stdout
+    assert 'put the script\'s calls under `if __name__ == "__main__":`' in proc.stderr, proc.stderr[-3000:]
+    assert "ended without its results" in proc.stderr  # the script's own process says why it stopped
+    assert [r.info.status for r in runs_of(uri)] == []  # the policy never loaded: no run was started

@@ -46,6 +46,7 @@ from omegaconf import DictConfig, open_dict, read_write
 from uavexp import cli, tracking
 from uavexp.cli.jobs import Job, JobRun
 from uavexp.config import ExperimentConfig, to_typed
+from uavexp.runtime import importing_main
 
 __all__ = ["compose", "config", "evaluate", "overrides_of", "train"]
 
@@ -102,6 +103,12 @@ def config(overrides: Sequence[str] | None = None, **kw: Any) -> ExperimentConfi
 def _run(
     job: Callable[[DictConfig, Job, JobRun], cli.JobResult], overrides: list[str], out_dir: str | Path | None
 ) -> pd.DataFrame:
+    if importing_main():
+        raise RuntimeError(
+            "a uavexp job was started while a worker process imported the script that starts it: put the "
+            "script's calls under `if __name__ == \"__main__\":` (the evaluation's worker processes import the "
+            "script again, as every forkserver or spawn worker does)"
+        )
     full = cli.compose_checked(overrides, return_hydra_config=True)
     active = tracking.fluent_run_id()  # the user's own MLflow run (mlflow.start_run()), if any
     if active is not None:

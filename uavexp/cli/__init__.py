@@ -43,11 +43,9 @@ from uavexp.cli.compose import (
     one_line,
     split_argv,
 )
-from uavexp.cli.eval_policy import EVAL_WORKER_MODULES
 from uavexp.cli.guard import guarded
 from uavexp.cli.jobs import Job, JobResult, JobRun, UserError, run_eval_job, run_train_job
 from uavexp.cli.sweep import SweepCallback, undelivered_line
-from uavexp.runtime import available_cores, prestart
 
 __all__ = [
     "CONFIG_MODULE",
@@ -101,14 +99,8 @@ def dashboard_hint(uri: str, exp_id: str) -> str:
     )
 
 
-def _entry(
-    prog: str, job: Callable[[DictConfig, Job, JobRun], JobResult], workers_import: Sequence[str] = ()
-) -> Callable[[], None]:
-    """A console script: check the command line, then run ``job`` as a Hydra app (each job of a ``-m`` sweep).
-
-    ``workers_import``: what the job's worker processes import, started before Hydra composes the config when
-    one job has the machine's cores (:func:`uavexp.runtime.prestart`), so that the two overlap.
-    """
+def _entry(prog: str, job: Callable[[DictConfig, Job, JobRun], JobResult]) -> Callable[[], None]:
+    """A console script: check the command line, then run ``job`` as a Hydra app (each job of a ``-m`` sweep)."""
 
     @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name=CONFIG_NAME, version_base="1.3")
     def app(dcfg: DictConfig) -> float:
@@ -118,8 +110,6 @@ def _entry(
 
     def main() -> None:
         check_command_line(prog, CONFIG_NAME, sys.argv[1:])
-        if workers_import and _one_job_on_all_cores(sys.argv[1:]):
-            prestart(workers_import)
         app()
         # The objects made so far are left out of the cyclic garbage collection that Python runs at exit (over
         # everything torch, MLflow and Hydra made); atexit handlers and file closing run as before.
@@ -133,14 +123,8 @@ def _entry(
     return main
 
 
-def _one_job_on_all_cores(args: Sequence[str]) -> bool:
-    """Whether the command line runs one job (no sweep) with more than one core (no ``train.torch_threads=1``)."""
-    sweep = any(a in ("-m", "--multirun") or a.startswith("hydra.mode=") for a in args)
-    return not sweep and "train.torch_threads=1" not in args and available_cores() > 1
-
-
 train_main = _entry("uavexp-train", run_train_job)
-eval_main = _entry("uavexp-eval", run_eval_job, EVAL_WORKER_MODULES)
+eval_main = _entry("uavexp-eval", run_eval_job)
 
 
 def report_main(argv: Sequence[str] | None = None) -> None:

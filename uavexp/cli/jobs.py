@@ -383,9 +383,10 @@ def _sim_groups_named(job: Job) -> set[str]:
 def run_eval_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
     """The job of ``uavexp-eval``: evaluate a model, a run or a baseline in an MLflow run, opened into ``into``.
 
-    With two or more cores for the job (:func:`uavexp.runtime.threads_for`), a worker process
-    (:class:`uavexp.runtime.Workers`, one per core) loads and checks the policy while this one imports
-    MLflow; then the episodes and figures are spread over the workers. The run starts once the policy has
+    With two or more cores for the job (:func:`uavexp.runtime.threads_for`) and episodes enough
+    (:func:`uavexp.experiment.protocol.worker_count`), a worker process (:class:`uavexp.runtime.Workers`, one
+    per core) loads and checks the policy while this one imports MLflow; then the episodes and figures are
+    spread over the workers. The run starts once the policy has
     loaded: a file that is no model leaves no run.
     """
     from uavexp.cli.eval_policy import EVAL_WORKER_MODULES, EvalPolicy, load_eval_policy
@@ -394,9 +395,9 @@ def run_eval_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
 
     cfg = with_job_threads(to_typed(dcfg), job)
     out_dir = job.output_dir
-    workers = threads_for(cfg.train.torch_threads, job.parallel_jobs)  # the job's cores (its torch threads)
+    workers = protocol.worker_count(cfg, threads_for(cfg.train.torch_threads, job.parallel_jobs))  # on its cores
     if workers > 1:
-        prestart(EVAL_WORKER_MODULES)  # the workers' imports, beside this process's (at the start of the command)
+        prestart(EVAL_WORKER_MODULES)  # the workers' imports, beside this process's
     tmp = tempfile.TemporaryDirectory()
     client = None
     model_path: str | None = cfg.model

@@ -60,6 +60,25 @@ class Evaluation:
     files: dict[str, list[Path]] = field(default_factory=dict)
 
 
+#: The episodes that pay for one more process: a worker starts from a forkserver that imports torch, SB3 and
+#: matplotlib again (about 2.5 s of CPU on the 2-core machine), about what 2000 guided episodes take in one process.
+EPISODES_PER_WORKER = 1000
+
+
+def worker_count(cfg: ExperimentConfig, cores: int) -> int:
+    """The processes a job's evaluation of ``cfg.eval`` is spread over on its ``cores``: one per
+    :data:`EPISODES_PER_WORKER` episodes, at most one per core; one for an evaluation too small to pay for
+    starting workers.
+
+    Example:
+        >>> from uavexp.config import EvalConfig
+        >>> [worker_count(ExperimentConfig(eval=EvalConfig(episodes=n)), cores=2) for n in (12, 1000)]
+        [1, 2]
+    """
+    episodes = cfg.eval.episodes * len(cfg.eval.obstacles)
+    return max(1, min(cores, episodes // EPISODES_PER_WORKER))
+
+
 def compute(model: Policy | PolicyRef, cfg: ExperimentConfig, out_dir: Path, workers: int | Workers = 1) -> Evaluation:
     """The episodes of ``cfg.eval``, the tables, the trajectory figure and the replays, written under
     ``out_dir``; the episodes and the figures are spread over ``workers`` processes (a number, or a

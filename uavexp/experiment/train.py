@@ -30,7 +30,7 @@ from uavexp.envs.mixture import MixtureVecEnv
 from uavexp.envs.sb3 import UAVNavVecEnv
 from uavexp.experiment import WORKER_MODULES
 from uavexp.experiment.evaluate import run_episodes
-from uavexp.experiment.protocol import evaluate_and_log
+from uavexp.experiment.protocol import evaluate_and_log, worker_count
 from uavexp.report import figures
 from uavexp.report.tables import OUTCOME_NAMES
 from uavexp.runtime import interrupts_as_keyboard_interrupt, prestart, set_threads
@@ -189,8 +189,9 @@ def train(
     :param parallel_jobs: jobs sharing this machine's cores (torch threads: ``train.torch_threads`` or a share).
     """
     threads = set_threads(cfg.train.torch_threads, parallel_jobs)
-    if threads > 1:
-        prestart(WORKER_MODULES)  # the final evaluation's workers, ready when training ends
+    workers = worker_count(cfg, threads)  # the final evaluation's processes, on the job's cores
+    if workers > 1:
+        prestart(WORKER_MODULES)  # its workers, ready when training ends
     run.log_params({"train.torch_threads_used": threads})
     env = make_train_env(cfg)
     ckpt_dir = out_dir / "checkpoints"
@@ -236,7 +237,7 @@ def train(
     if cfg.tracking.log_model:
         run.log_artifact(model_path, artifact_path="model")
         _log_policy_model(run, cfg, model_path)
-    summary = evaluate_and_log(run, model, cfg, out_dir / "eval", workers=threads)  # a process per core of the job
+    summary = evaluate_and_log(run, model, cfg, out_dir / "eval", workers=workers)
     env.close()
     return model, summary
 

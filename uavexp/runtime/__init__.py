@@ -104,12 +104,20 @@ def signals_held() -> Iterator[None]:
             signal.raise_signal(signum)
 
 
-from uavexp.runtime.workers import ChildError, Workers, prestart, start_method, workers_of  # noqa: E402
+from uavexp.runtime.workers import (  # noqa: E402
+    ChildError,
+    Workers,
+    importing_main,
+    prestart,
+    start_method,
+    workers_of,
+)
 
 __all__ = [
     "ChildError",
     "Workers",
     "available_cores",
+    "importing_main",
     "interrupts_as_keyboard_interrupt",
     "prestart",
     "set_threads",

@@ -70,6 +70,19 @@ def prestart(preload: Sequence[str]) -> None:
     multiprocessing.forkserver.ensure_running()
 
 
+def importing_main() -> bool:
+    """Whether this process is a worker that imports the job's main script (a forkserver's or spawn's worker
+    does, before it runs anything): a call there that starts a job is a script without a main guard."""
+    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
+
+
+#: What a worker that ended without its results may mean.
+_ENDED = (
+    "a worker process ended without its results (if the job runs from a script, its top level must be under "
+    '`if __name__ == "__main__":`, as the workers import the script again)'
+)
+
+
 class ChildError(RuntimeError):
     """An exception of a worker that could not be sent back as itself: its type, message and traceback; or a
     worker that ended without its results."""
@@ -182,7 +195,7 @@ class Workers:
             try:
                 ok, value = f.result()
             except BrokenProcessPool:
-                done.set_exception(ChildError("a worker process ended without its results"))
+                done.set_exception(ChildError(_ENDED))
                 return
             except BaseException as e:
                 done.set_exception(e)
@@ -221,7 +234,7 @@ class Workers:
                 try:
                     future = pool.submit(_call, fn, items[i])
                 except (BrokenProcessPool, RuntimeError):  # broken by a worker's death, or shut down
-                    outcomes[i] = (False, ChildError("a worker process ended without its results"))
+                    outcomes[i] = (False, ChildError(_ENDED))
                     return
                 sent.append((i, future))
             future.add_done_callback(feed)
@@ -244,7 +257,7 @@ class Workers:
             try:
                 outcomes[i] = future.result()
             except BrokenProcessPool:
-                outcomes[i] = (False, ChildError("a worker process ended without its results"))
+                outcomes[i] = (False, ChildError(_ENDED))
         results: list[Any] = []
         for outcome in outcomes:
             ok, value = outcome  # type: ignore[misc]
