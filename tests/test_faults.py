@@ -15,7 +15,7 @@ from mlflow.tracking import MlflowClient
 from runner_helpers import BIN, QUICK, TRAIN_ARTIFACTS, artifact_paths, env, proxied_server, run_cli, runs_of, uri_of
 
 from uavexp import tracking
-from uavexp.tracking.dead import alive
+from uavexp.runtime import alive
 from uavexp.tracking.ops import ArtifactOp, BatchOp, CreateOp, Operation, TerminateOp
 from uavexp.tracking.spool import JOURNAL, read_journal
 

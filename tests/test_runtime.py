@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from uavexp.runtime import ChildError, Workers, available_cores, start_method, threads_for
+from uavexp.runtime import ChildError, Workers, alive, available_cores, start_method, threads_for
 
 
 def test_threads_for_divides_the_cores_among_parallel_jobs():
@@ -172,27 +172,16 @@ def test_workers_of_a_process_that_ran_torch_on_threads_start_and_answer(tmp_pat
     assert proc.returncode == 0 and proc.stdout.split()[-1] == "ok", proc.stderr[-2000:]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:  # a zombie (dead, not yet reaped) counts as ended
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except OSError:
-        return True
-
-
 @pytest.mark.e2e
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="dying with the parent is Linux's prctl")
 def test_a_job_killed_outright_leaves_no_worker_computing(tmp_path):
     proc = subprocess.Popen(_script(False), stdout=subprocess.PIPE, text=True, cwd=tmp_path)
     assert proc.stdout is not None
     worker = int(proc.stdout.readline())
-    assert _alive(worker)
+    assert alive(worker)
     proc.kill()
     proc.wait(timeout=30)
     deadline = time.monotonic() + 60
-    while _alive(worker) and time.monotonic() < deadline:
+    while alive(worker) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not _alive(worker), "the worker computes on for nobody"
+    assert not alive(worker), "the worker computes on for nobody"

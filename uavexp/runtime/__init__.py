@@ -107,6 +107,7 @@ def signals_held() -> Iterator[None]:
 from uavexp.runtime.workers import (  # noqa: E402
     ChildError,
     Workers,
+    alive,
     importing_main,
     prestart,
     start_method,
@@ -116,6 +117,7 @@ from uavexp.runtime.workers import (  # noqa: E402
 __all__ = [
     "ChildError",
     "Workers",
+    "alive",
     "available_cores",
     "importing_main",
     "interrupts_as_keyboard_interrupt",

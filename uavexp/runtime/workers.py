@@ -125,21 +125,26 @@ def _end_with(job: int) -> None:
     try:
         fd = os.pidfd_open(job)
     except (AttributeError, OSError):  # no pidfd (macOS, old kernels): look every second
-        while _alive(job):
+        while alive(job):
             time.sleep(1.0)
         os._exit(1)
     select.select([fd], [], [])  # readable once the process has ended
     os._exit(1)
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs; a zombie (ended, not yet reaped by its parent) counts as ended."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except OSError:  # no /proc (macOS): it answered the signal
+        return True
 
 
 def _check_picklable(fn: Callable[..., Any]) -> None:

@@ -15,6 +15,8 @@ import os
 import socket
 from typing import TYPE_CHECKING
 
+from uavexp.runtime import alive
+
 if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
 
@@ -34,18 +36,3 @@ def mark_dead_runs_failed(client: MlflowClient, experiment_id: str) -> list[str]
         client.set_terminated(run.info.run_id, "FAILED")
         dead.append(run.info.run_id)
     return dead
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    # A zombie (killed, not yet reaped) counts as gone.
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] != "Z"
-    except OSError:
-        return True
