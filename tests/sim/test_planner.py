@@ -88,7 +88,7 @@ def test_shortest_paths_match_a_graph_reference(seed):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_the_compiled_search_gives_the_numpy_frontiers_distances(seed):
-    from uavexp.sim.planner import _bfs, _bfs_free_distances
+    from uavexp.sim.planner import _NO_TABLE, _bfs
 
     rng = np.random.default_rng(200 + seed)
     cols = random_boxes(rng, 4, thin=seed % 2 == 1)
@@ -96,13 +96,13 @@ def test_the_compiled_search_gives_the_numpy_frontiers_distances(seed):
     goal = grid.goal_nodes(np.array([rng.uniform(0, 200), rng.uniform(0, 200), rng.uniform(0, 60)]), 10.0)
     n = len(grid.free)
     buffers = (np.empty(n, np.int32), np.empty(n, np.int32))
-    compiled = _bfs()(grid.allowed, grid.offsets.astype(np.int64), grid.free, goal.astype(np.int64), *buffers).copy()
+    args = (grid.offsets.astype(np.int64), grid.free, goal.astype(np.int64), *buffers)
+    compiled = _bfs()(grid.allowed, *args, True).copy()  # the moves of the table
     np.testing.assert_array_equal(compiled, grid.frontier_distances(goal))
     np.testing.assert_array_equal(grid.distances(goal), compiled)  # whichever distances() runs
     assert (grid.thin is None) == (seed % 2 == 0)
     if grid.thin is None:  # every free pair is a move: the search that reads only the free nodes agrees
-        free_only = _bfs(_bfs_free_distances)(grid.offsets.astype(np.int64), grid.free, goal.astype(np.int64), *buffers)
-        np.testing.assert_array_equal(free_only, compiled)
+        np.testing.assert_array_equal(_bfs()(_NO_TABLE, *args, False), compiled)
 
 
 def test_lower_bound_never_exceeds_the_shortest_path():

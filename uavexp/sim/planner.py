@@ -44,14 +44,28 @@ N_DIRECTIONS = len(DIRECTIONS)
 
 
 def _bfs_distances(
-    allowed: np.ndarray, offsets: np.ndarray, free: np.ndarray, sources: np.ndarray, dist: np.ndarray, queue: np.ndarray
+    allowed: np.ndarray,
+    offsets: np.ndarray,
+    free: np.ndarray,
+    sources: np.ndarray,
+    dist: np.ndarray,
+    queue: np.ndarray,
+    table: bool,
 ) -> np.ndarray:
     """Fewest moves (int32) from every node into ``sources`` (:data:`UNREACHED` where none): a queue over the
     flat nodes, compiled (about 1 ms on a paper world's 190k nodes, against 10-20 ms for :meth:`Grid._layers`'s
     numpy frontiers; int32 and the constant direction count halve it against int64 and a loop bound read from
     the array). The move graph is undirected, so the search runs outward from the sources. It writes into
     ``dist`` and uses ``queue`` (int32, one entry per node each), the caller's buffers: fresh ones of that size
-    cost page faults every time."""
+    cost page faults every time.
+
+    ``table``: the moves allowed are the (6, nodes) ``allowed`` table's (a world with boxes thinner than a
+    stride, whose moves between free nodes may cross one); else every move between free neighbours is, read
+    from ``free`` (one byte per node), and ``allowed`` is not read (any (6, 1) array). Without the table the
+    grid needs none built (0.3-0.4 ms less) and the search reads less memory (0.96 ms against 1.25 ms on
+    urban10 worlds). The one branch costs nothing measurable against a kernel per case (0.991x, the median of
+    paired timings of an ad-hoc script on 6 worlds, 3 of them with a thin box; the same distances).
+    The nodes it queues are free, so a move's end is inside the padded grid."""
     dist[:] = UNREACHED
     tail = 0
     for s in sources:
@@ -66,35 +80,7 @@ def _bfs_distances(
         du = dist[u] + 1
         for d in range(N_DIRECTIONS):
             v = u + offsets[d]
-            if allowed[d, u] and dist[v] == UNREACHED:
-                dist[v] = du
-                queue[tail] = v
-                tail += 1
-    return dist
-
-
-def _bfs_free_distances(
-    offsets: np.ndarray, free: np.ndarray, sources: np.ndarray, dist: np.ndarray, queue: np.ndarray
-) -> np.ndarray:
-    """:func:`_bfs_distances` where every move between free neighbours is allowed (a world without boxes
-    thinner than a stride): it reads ``free`` (one byte per node) instead of the (6, nodes) ``allowed``
-    table, and needs no table built (0.96 ms against 1.25 ms on urban10 worlds, and 0.3-0.4 ms less to build
-    the grid). The nodes it queues are free, so a move's end is inside the padded grid."""
-    dist[:] = UNREACHED
-    tail = 0
-    for s in sources:
-        if free[s] and dist[s] == UNREACHED:
-            dist[s] = 0
-            queue[tail] = s
-            tail += 1
-    head = 0
-    while head < tail:
-        u = queue[head]
-        head += 1
-        du = dist[u] + 1
-        for d in range(N_DIRECTIONS):
-            v = u + offsets[d]
-            if free[v] and dist[v] == UNREACHED:
+            if (allowed[d, u] if table else free[v]) and dist[v] == UNREACHED:
                 dist[v] = du
                 queue[tail] = v
                 tail += 1
@@ -163,9 +149,13 @@ def compiled(function: Callable[..., Any]) -> Callable[..., Any]:
     return _compiled[function]
 
 
-def _bfs(search: Callable[..., np.ndarray] = _bfs_distances) -> Callable[..., np.ndarray]:
-    """``search`` (:func:`_bfs_distances` or :func:`_bfs_free_distances`) compiled (:func:`compiled`)."""
-    return compiled(search)
+def _bfs() -> Callable[..., np.ndarray]:
+    """:func:`_bfs_distances` compiled (:func:`compiled`)."""
+    return compiled(_bfs_distances)
+
+
+#: The ``allowed`` argument of a search without the table (never read).
+_NO_TABLE = np.zeros((N_DIRECTIONS, 1), dtype=bool)
 
 
 #: How many goal nodes (the nearest to the origin) :meth:`Grid.straight_path_fits` tries paths into.
@@ -351,9 +341,9 @@ class Grid:
             dist[:] = self.frontier_distances(sources)
             return dist
         queue = _queue(n)
-        if self.thin is None:
-            return _bfs(_bfs_free_distances)(self.offsets.astype(np.int64), self.free, sources, dist, queue)
-        return _bfs()(self.allowed, self.offsets.astype(np.int64), self.free, sources, dist, queue)
+        table = self.thin is not None
+        allowed = self.allowed if table else _NO_TABLE
+        return _bfs()(allowed, self.offsets.astype(np.int64), self.free, sources, dist, queue, table)
 
     def frontier_distances(self, sources: np.ndarray) -> np.ndarray:
         """:meth:`distances` by numpy frontiers (:meth:`_layers`), the search before it is compiled."""
