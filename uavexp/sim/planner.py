@@ -64,7 +64,7 @@ def _bfs_distances(
     from ``free`` (one byte per node), and ``allowed`` is not read (any (6, 1) array). Without the table the
     grid needs none built (0.3-0.4 ms less) and the search reads less memory (0.96 ms against 1.25 ms on
     urban10 worlds). The one branch costs nothing measurable against a kernel per case (0.991x, the median of
-    paired timings of an ad-hoc script on 6 worlds, 3 of them with a thin box; the same distances).
+    paired timings on 6 worlds, 3 of them with a thin box, by the script in BENCHMARKS.md; the same distances).
     The nodes it queues are free, so a move's end is inside the padded grid."""
     dist[:] = UNREACHED
     tail = 0
