@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,6 +38,29 @@ def pytest_configure(config: pytest.Config) -> None:
     if worker.startswith("gw") and count > 1 and hasattr(os, "sched_setaffinity"):
         cores, index = sorted(os.sched_getaffinity(0)), int(worker[2:])
         os.sched_setaffinity(0, cores[index::count] if len(cores) >= count else [cores[index % len(cores)]])
+    if not worker:
+        _compile_the_searches()
+
+
+#: Runs each search compiled with numba once: the guided observation's (uavexp.experiment.warm) and the
+#: space-time oracle's (the doctest of uavexp.sim.spacetime).
+_SEARCHES = """
+import numpy as np
+import uavexp.experiment.warm
+from uavexp.sim.config import WorldConfig
+from uavexp.sim.spacetime import search
+wall = np.array([190.0, 0.0, 210.0, 1000.0, 200.0]).reshape(5, 1, 1)
+search(np.array([100.0, 100.0, 50.0]), wall, np.zeros((2, 1, 1)), WorldConfig(n_obstacles=1), np.full(7, 100.0),
+       1e6, 1e6, None, np.array([300.0, 100.0, 50.0]), np.zeros((0, 3)), 40)
+"""
+
+
+def _compile_the_searches() -> None:
+    """Before any worker starts (in the controller of ``-n N``, or the one process): numba's on-disk cache of
+    the searches filled once. In a fresh clone every process that needs a search compiled it until one had
+    written the cache, 12 s of CPU each on two cores; with the cache there, this costs a second and a half."""
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, "-c", _SEARCHES], cwd=root, check=True, env={**os.environ, "PYTHONPATH": str(root)})
 
 
 @pytest.fixture(autouse=True)

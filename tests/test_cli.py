@@ -90,7 +90,8 @@ def test_train_prints_the_breakdown_table(tmp_path):
 def test_eval_of_a_run_a_model_and_a_baseline(trained, tmp_path):
     tmp, uri, run_id = trained
     for arg in (f"run={run_id}", f"model={next(Path(tmp).rglob('model.zip'))}", "policy=random", "policy=heuristic"):
-        proc = run_cli("uavexp-eval", [arg, "eval.episodes=10", "eval.trajectories=1", f"tracking.uri={uri}"], tmp_path)
+        args = [arg, "eval.episodes=10", "eval.trajectories=1", "render.episodes=0", f"tracking.uri={uri}"]
+        proc = run_cli("uavexp-eval", args, tmp_path)
         assert proc.returncode == 0, (arg, proc.stderr[-2000:])
         assert "| 10 | 10 |" in proc.stdout
     kinds = [r.data.tags.get("uavexp.kind") for r in runs_of(uri)]
@@ -170,6 +171,7 @@ def test_multirun_with_joblib_gives_one_parent_and_two_children(tmp_path):
             "train.timesteps=1024",
             "eval.episodes=5",
             "eval.trajectories=0",
+            "render.episodes=0",
             "seed=0,1",
             "hydra/launcher=joblib",
             "hydra.launcher.n_jobs=2",
@@ -282,6 +284,7 @@ def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, s
         "train.checkpoint_freq=1024",
         "eval.episodes=5",
         "eval.trajectories=0",
+        "render.episodes=0",
         f"tracking.uri={uri}",
     ]
     code, err = _signal_after_checkpoint(tmp_path, args, sig, sigint_ignored)
@@ -291,6 +294,8 @@ def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, s
     ckpt = next(tmp_path.rglob("checkpoints/last.zip"))
     steps_at_kill = load_model(ckpt).num_timesteps
     assert 0 < steps_at_kill < planned
+    if sig != signal.SIGINT or sigint_ignored:
+        return  # the resume reads the KILLED run and its checkpoint, whichever signal ended it: resumed once below
     resumed = run_cli("uavexp-train", [f"resume={run.info.run_id}", f"tracking.uri={uri}"], tmp_path)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     (after,) = runs_of(uri)

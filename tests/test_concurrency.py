@@ -18,8 +18,9 @@ from runner_helpers import QUICK, TRAIN_ARTIFACTS, artifact_paths, run_cli, runs
 
 from uavexp.agents.learned import load_model
 
-#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
-pytestmark = pytest.mark.e2e
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out. One worker of
+#: ``--dist loadgroup`` takes both, one after the other: sixteen jobs at once on one core took 1.7x as long.
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("eight_jobs")]
 
 SEEDS = tuple(range(8))
 EPISODES = 4

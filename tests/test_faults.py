@@ -23,7 +23,8 @@ from uavexp.tracking.spool import JOURNAL, read_journal
 pytestmark = pytest.mark.e2e
 
 #: Small jobs that checkpoint and log often, so that a fault lands in the middle of one.
-JOB = [*QUICK, "train.n_envs=2", "train.torch_threads=1", "eval.episodes=4", "eval.trajectories=0"]
+#: A small job; its replays are not what these tests check (they cost a tenth of each job).
+JOB = [*QUICK, "train.n_envs=2", "train.torch_threads=1", "eval.episodes=4", "eval.trajectories=0", "render.episodes=0"]
 KIND = "uavexp.kind"
 
 
@@ -234,8 +235,10 @@ def _kill_group(pid: int) -> None:
     "launcher", [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]], ids=["basic", "joblib"]
 )
 def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_jobs(tmp_path, launcher):
+    """A short job, a long one and a short one: the first finishes while the second trains, which is killed
+    after its checkpoint; the third has not started (one job at a time) or is running or done (two at once)."""
     uri = uri_of(tmp_path)
-    sweep = ["-m", *JOB, "train.timesteps=12288", "train.checkpoint_freq=2048", "seed=0,1,2", *launcher]
+    sweep = ["-m", *JOB, "train.timesteps=2048,12288,1024", "train.checkpoint_freq=2048", *launcher]
     killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 3, _kill_group)
 
 

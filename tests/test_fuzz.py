@@ -469,7 +469,12 @@ def sample_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Pat
         return dict(zip(SAMPLE, pool.map(one, SAMPLE)))
 
 
+#: The tests of ``sample_runs`` go to one worker of ``--dist loadgroup``: the ten command lines run once.
+SAMPLE_RUNS_ONCE = pytest.mark.xdist_group("fuzz_sample_runs")
+
+
 @pytest.mark.e2e
+@SAMPLE_RUNS_ONCE
 @pytest.mark.parametrize("name", list(SAMPLE))
 def test_bad_command_lines_fail_in_one_line_before_anything_runs(sample_runs, name):
     cwd, proc = sample_runs[name]
@@ -484,6 +489,7 @@ def test_bad_command_lines_fail_in_one_line_before_anything_runs(sample_runs, na
 
 
 @pytest.mark.e2e
+@SAMPLE_RUNS_ONCE
 def test_eval_with_a_file_store_uri_says_what_would_be_valid(sample_runs):
     """``uavexp-eval policy=heuristic tracking.uri=file:///...`` once died with MLflow's traceback."""
     _, proc = sample_runs["file-store"]

@@ -9,8 +9,9 @@ from runner_helpers import QUICK, run_cli, runs_of, uri_of
 
 from uavexp.report.figures import learning_curves
 
-#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
-pytestmark = pytest.mark.e2e
+#: Every test here starts processes, servers or trainings: the fast tier leaves them out. One worker of
+#: ``--dist loadgroup`` takes them all: the module's sweep is trained once.
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("study_sweep")]
 
 SWEEP = [
     "-m",

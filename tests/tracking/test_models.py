@@ -10,8 +10,9 @@ from uavexp import api
 from uavexp.agents.learned import load_model
 from uavexp.envs.sb3 import UAVNavVecEnv
 
-#: Every test here trains or starts processes: the fast tier leaves them out.
-pytestmark = pytest.mark.e2e
+#: Every test here trains or starts processes: the fast tier leaves them out. One worker of ``--dist
+#: loadgroup`` takes them all: the module's run is trained once.
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("pyfunc_trained")]
 
 TINY = [
     "train=quick",

@@ -148,10 +148,10 @@ class Tuner:
                     f"invalid --seeds {seed}: a test seed (0-4) or training worlds {lo}..{hi - 1} in the test worlds"
                 )
         tracking.check_uri(cfg.tracking.uri)
+        # Each value with one seed: a job's seed is checked above and composes alike with every value.
         for p in self.space:
             for v in p.examples():
-                for seed in self.args.seeds:
-                    api.config(self.job_overrides({p.key: v}, seed, "check"))
+                api.config(self.job_overrides({p.key: v}, self.args.seeds[0], "check"))
         example = {p.key: p.examples()[0] for p in self.space}
         trial = api.config(self.job_overrides(example, self.args.seeds[0], "check"))
         with tempfile.TemporaryDirectory() as tmp:
