@@ -262,7 +262,7 @@ def _signal_after_checkpoint(
     )
     try:
         _wait_for(lambda: list(tmp_path.rglob("checkpoints/last.zip")), 120, "a first checkpoint")
-        proc.send_signal(sig)  # at once: the run has 15 rollouts left, seconds even on a fast machine
+        proc.send_signal(sig)  # at once: the runs here have 30 rollouts or more left, seconds even on a fast machine
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -280,6 +280,7 @@ def test_interrupt_marks_killed_keeps_checkpoint_and_resume_finishes(tmp_path, s
     planned = 16384
     args = [
         *QUICK,
+        "train.n_envs=8",  # rollouts of 512 steps: half the updates of QUICK's 4 worlds; 30 left at the checkpoint
         f"train.timesteps={planned}",
         "train.checkpoint_freq=1024",
         "eval.episodes=5",
