@@ -247,7 +247,8 @@ def deterministic_actor(policy: Any) -> Callable[[np.ndarray], np.ndarray] | Non
     shape = cast(tuple[int, ...], net.observation_space.shape)
 
     def actor(obs: np.ndarray) -> np.ndarray:
-        net.set_training_mode(False)
+        if net.training:  # as predict leaves it; set_training_mode walks every module (a fifth of a small batch's step)
+            net.set_training_mode(False)
         with th.inference_mode():
             x = _fast_features(net, th.as_tensor(np.asarray(obs).reshape((-1, *shape))))
             logits = _linear(net.action_net, _run_layers(net.mlp_extractor.policy_net, x))
