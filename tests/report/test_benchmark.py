@@ -76,6 +76,22 @@ def test_zero_shot_runs_are_labelled_by_the_run_they_evaluated():
     assert shot["world"].tolist() == ["urban5", "grid_city"]  # its own family's result, then the zero-shot one
 
 
+def test_a_run_re_tested_on_its_own_family_counts_there_and_the_table_holds_the_freshest_range():
+    trained = _runs("urban5", "A2C", [0.90, 0.80])  # tested at the end of training on the older range
+    retests = _runs("urban5", "zz", [0.70], source=trained[0]["run_id"]) + _runs("urban5", "zz", [0.60], source="x")
+    trained += _runs("urban5", "oracle", [0.95])  # a baseline on the fresh range
+    for row, seed in zip(trained + retests, [6_000_000, 6_000_000, 8_000_000, 8_000_000, 8_000_000]):
+        row.update(eval_seed=seed, seed=len(row["run_id"]) % 3, setting="map_free")
+    own, zero = benchmark.split_zero_shot(pd.DataFrame(trained + retests))
+    retest = own[own["source"] == trained[0]["run_id"]].iloc[0]
+    assert (retest["method"], retest["seed"]) == ("A2C", trained[0]["seed"])  # the trained run's, not the eval's
+    assert zero["world"].tolist() == ["urban5"] and zero["method"].tolist() == ["run x"]  # an unknown run's: zero-shot
+    fresh, first = benchmark.freshest_range(own)
+    assert first == 8_000_000 and sorted(fresh["method"]) == ["A2C", "oracle"]
+    cells = benchmark.matrix(fresh).set_index("method")
+    assert cells.loc["A2C", "seeds"] == 1 and cells.loc["A2C", "completion"] == pytest.approx(0.70)
+
+
 @pytest.mark.slow
 def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     uri = uri_of(tmp_path)
@@ -93,5 +109,7 @@ def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     assert "(1) |" in rows["urban5"] and "(1) |" in rows["windy"] and "not run yet" in rows["grid_city"]
     runs = pd.read_csv(out / "runs.csv")
     assert sorted(runs["world"]) == ["urban5", "windy"] and set(runs["obstacles"]) == {5}
+    assert set(runs["setting"]) == {"map_free"} and set(runs["eval_seed"]) == {8_000_000}  # the fresh test range
+    assert any(line.startswith("Test worlds: each run's worlds of its family from seed 8,000,000") for line in lines)
     assert (out / "heatmap_map_free.png").stat().st_size > 1000  # the setting's table
     assert "## Setting `map_free`" in lines

@@ -5,7 +5,10 @@ world family, such as ``+experiment=benchmark``. Each run is placed by its confi
 (the row) and its method (the column): the ``algo`` of a training run, or the ``policy`` of an evaluation
 run (``policy=heuristic``, ``policy=oracle``). An evaluation of a trained run's model (``uavexp-eval
 run=ID world=NAME``) goes into the second table, the training run's method and world evaluated zero-shot
-on another family. Every run is evaluated on its family's own obstacle count (``eval.obstacles``).
+on another family; on the run's own family (``uavexp-eval run=ID eval.seed=N``) it is a re-test of that run
+on other test worlds, the run's result there. Every run is evaluated on its family's own obstacle count
+(``eval.obstacles``). The tables hold one test range, the freshest of the runs' (:func:`freshest_range`):
+results on earlier ranges stay in ``runs.csv``.
 
 A cell is the completion rate: with several training seeds their mean and 95% Student-t interval across
 seeds; with one run (the deterministic baselines) its Wilson 95% interval over episodes. A cell still
@@ -96,6 +99,7 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
             "method": METHODS.get(key, key),
             "source": source,
             "seed": int(run.params.get("seed", 0)),
+            "eval_seed": int(run.params.get("eval.seed", -1)),
             "obstacles": counts[0],
             "train_wall_time_s": metrics.get("train/wall_time_s"),
             "machine": tags.get("uavexp.machine", ""),
@@ -110,24 +114,49 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
 
 
 def split_zero_shot(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The runs on their own family (trained there, or a baseline), and the zero-shot evaluations of trained
-    runs' models with those runs' own results, each labelled "METHOD, trained on WORLD" by the training run.
+    """The runs on their own family (trained there, a baseline, or a trained run re-tested there on other
+    worlds, with that run's method, setting and seed), and the zero-shot evaluations of trained runs' models
+    with those runs' own results, each labelled "METHOD, trained on WORLD" by the training run.
 
-    >>> frame = pd.DataFrame({"run_id": ["a", "b"], "method": ["PPO (recipe)", "PPO (recipe)"],
-    ...                       "world": ["urban5", "windy"], "source": ["", "a"]})
+    >>> frame = pd.DataFrame({"run_id": ["a", "b", "c"], "method": ["PPO (recipe)"] * 3, "seed": [2, 0, 0],
+    ...                       "world": ["urban5", "windy", "urban5"], "source": ["", "a", "a"]})
     >>> own, zero = split_zero_shot(frame)
-    >>> own["world"].tolist(), zero["world"].tolist(), zero["method"].unique().tolist()
-    (['urban5'], ['urban5', 'windy'], ['PPO (recipe), trained on urban5'])
+    >>> own["run_id"].tolist(), own["seed"].tolist(), zero["world"].tolist(), zero["method"].unique().tolist()
+    (['a', 'c'], [2, 2], ['urban5', 'windy'], ['PPO (recipe), trained on urban5'])
     """
     if frame.empty:
         return frame, frame
     trained = {r.run_id: f"{r.method}, trained on {r.world}" for r in frame.itertuples()}
+    by_id = frame.set_index("run_id")
+    home_world = {i: by_id.at[i, "world"] for i in by_id.index}
+    retest = frame[(frame["source"] != "") & (frame["source"].map(home_world) == frame["world"])]
+    for column in ("method", "setting", "seed"):
+        if column in frame:
+            retest = retest.assign(**{column: [by_id.at[s, column] for s in retest["source"]]})
+    frame = frame.drop(index=retest.index)
     zero = frame[frame["source"] != ""]
     zero = zero.assign(method=[trained.get(s, f"run {s[:8]}") for s in zero["source"]])
     # The evaluated runs on their own family: the table's row of the family they were trained on.
     home = frame[frame["run_id"].isin(set(zero["source"]))]
     zero = pd.concat([home.assign(method=[trained[i] for i in home["run_id"]]), zero], ignore_index=True)
-    return frame[frame["source"] == ""], zero
+    own = pd.concat([frame[frame["source"] == ""], retest]) if len(retest) else frame[frame["source"] == ""]
+    return own, zero
+
+
+def freshest_range(runs: pd.DataFrame) -> tuple[pd.DataFrame, int | None]:
+    """The runs of ``runs`` tested on the latest test range (the largest ``eval_seed``), and that first seed
+    (None without the column): a benchmark rerun on fresh worlds, or its runs re-tested there, replaces the
+    earlier range's table instead of mixing with it.
+
+    >>> frame = pd.DataFrame({"run_id": ["a", "b", "c"], "eval_seed": [6_000_000, 8_000_000, 8_000_000]})
+    >>> fresh, seed = freshest_range(frame)
+    >>> fresh["run_id"].tolist(), seed
+    (['b', 'c'], 8000000)
+    """
+    if runs.empty or "eval_seed" not in runs:
+        return runs, None
+    seed = int(runs["eval_seed"].max())
+    return runs[runs["eval_seed"] == seed], seed
 
 
 def _order(values: Sequence[str], first: Sequence[str]) -> list[str]:

@@ -348,7 +348,8 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None) -> str:
     client = tracking.connect(uri)
     frame = benchmark.runs_frame(tracking.search_runs(client, experiment, "attributes.status = 'FINISHED'"))
     own, zero = benchmark.split_zero_shot(frame)
-    table = benchmark.matrix(own)
+    tested, first_seed = benchmark.freshest_range(own)
+    table = benchmark.matrix(tested)
     out.mkdir(parents=True, exist_ok=True)
     markdown = [
         f"# {experiment}: methods x world families",
@@ -362,6 +363,14 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None) -> str:
         f"the map in every setting. {benchmark.ABOVE_ORACLE} marks a cell above its row's oracle.",
         "",
     ]
+    if first_seed is not None:
+        earlier = len(own) - len(tested)
+        markdown += [
+            f"Test worlds: each run's worlds of its family from seed {first_seed:,}, the "
+            "freshest test range of the runs"
+            + (f"; {earlier} results on earlier ranges are in `runs.csv` only." if earlier else "."),
+            "",
+        ]
     breakdowns = []
     for setting, part in table.groupby("setting", sort=False) if not table.empty else []:
         part = part.drop(columns="setting")
