@@ -397,7 +397,9 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None) -> str:
             benchmark.breakdown_markdown(zero_table),
         ]
         benchmark.heatmap_figure(zero_table, "completion %, zero-shot").savefig(out / "zero_shot.png")
-    frame.to_csv(out / "runs.csv", index=False)
+    # One row per run, a re-test with its trained run's method, setting and seed (as the tables count it).
+    rows = frame if frame.empty else pd.concat([own, frame[~frame["run_id"].isin(own["run_id"])]])
+    rows.to_csv(out / "runs.csv", index=False)
     text = "\n".join(markdown)
     (out / "report.md").write_text(text)
     return text
