@@ -12,32 +12,23 @@ import sys
 import time
 
 from uavexp import api, tracking
+from uavexp.report import benchmark
 
 
 def main(uri: str, extra: list[str]) -> None:
     seed = api.config(["+experiment=benchmark", *extra]).eval.seed
     client = tracking.connect(uri)
-    runs = tracking.search_runs(client, "benchmark", "attributes.status = 'FINISHED'")
-    done = {
-        o.split("=", 1)[1]
-        for r in runs
-        if r.tags.get("uavexp.kind") == "eval" and r.params.get("eval.seed") == str(seed)
-        for o in r.tags.get("uavexp.overrides", "").split()
-        if o.startswith("run=")
-    }
-    todo = [
-        r
-        for r in runs
-        if r.tags.get("uavexp.kind") == "train" and r.params.get("eval.seed") != str(seed) and r.run_id not in done
-    ]
+    frame = benchmark.runs_frame(tracking.search_runs(client, "benchmark", "attributes.status = 'FINISHED'"))
+    own, _ = benchmark.split_zero_shot(frame)  # the re-tests: own-family rows of another run (their source)
+    done = set(own.loc[(own["source"] != "") & (own["eval_seed"] == seed), "source"])
+    todo = own[(own["kind"] == "train") & (own["eval_seed"] != seed) & ~own["run_id"].isin(done)]
     print(f"{len(todo)} runs to re-test on worlds from {seed:,} ({len(done)} done)", flush=True)
-    for k, run in enumerate(todo, 1):
+    for k, run in enumerate(todo.itertuples(), 1):
         t0 = time.perf_counter()
-        world = run.tags["uavexp.choice.world"]
-        overrides = [f"run={run.run_id}", f"world={world}", "+experiment=benchmark", "render.episodes=0"]
+        overrides = [f"run={run.run_id}", f"world={run.world}", "+experiment=benchmark", "render.episodes=0"]
         records = api.evaluate([*overrides, "eval.trajectories=0", f"tracking.uri={uri}", *extra])
         rate, took = (records["outcome"] == "success").mean(), time.perf_counter() - t0
-        print(f"{k}/{len(todo)} {run.name} ({world}): {100 * rate:.1f} % in {took:.1f} s", flush=True)
+        print(f"{k}/{len(todo)} {run.run_name} ({run.world}): {100 * rate:.1f} % in {took:.1f} s", flush=True)
 
 
 if __name__ == "__main__":

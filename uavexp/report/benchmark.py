@@ -127,12 +127,10 @@ def split_zero_shot(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     if frame.empty:
         return frame, frame
     trained = {r.run_id: f"{r.method}, trained on {r.world}" for r in frame.itertuples()}
-    by_id = frame.set_index("run_id")
-    home_world = {i: by_id.at[i, "world"] for i in by_id.index}
-    retest = frame[(frame["source"] != "") & (frame["source"].map(home_world) == frame["world"])]
-    for column in ("method", "setting", "seed"):
-        if column in frame:
-            retest = retest.assign(**{column: [by_id.at[s, column] for s in retest["source"]]})
+    # Each run's own values, by run id: a re-test takes its source run's.
+    of_run = {c: dict(zip(frame["run_id"], frame[c])) for c in ("world", "method", "setting", "seed") if c in frame}
+    retest = frame[(frame["source"] != "") & (frame["source"].map(of_run["world"]) == frame["world"])]
+    retest = retest.assign(**{c: retest["source"].map(v) for c, v in of_run.items() if c != "world"})
     frame = frame.drop(index=retest.index)
     zero = frame[frame["source"] != ""]
     zero = zero.assign(method=[trained.get(s, f"run {s[:8]}") for s in zero["source"]])
