@@ -1,5 +1,6 @@
-"""The benchmark report: methods x world families, its intervals, missing cells, the zero-shot table, and
-uavexp-report on a real store whose runs span two families."""
+"""The benchmark report: methods x world families, its intervals, missing cells, the zero-shot table, the
+aggregates across families, and uavexp-report on a real store whose runs span two families, merged with an
+earlier part's runs.csv."""
 
 from __future__ import annotations
 
@@ -8,9 +9,6 @@ import pytest
 from runner_helpers import run_cli, uri_of
 
 from uavexp.report import benchmark
-
-#: Every test here starts processes, servers or trainings: the fast tier leaves them out.
-pytestmark = pytest.mark.e2e
 
 
 def _runs(world: str, method: str, rates: list[float], source: str = "") -> list[dict]:
@@ -92,24 +90,77 @@ def test_a_run_re_tested_on_its_own_family_counts_there_and_the_table_holds_the_
     assert cells.loc["A2C", "seeds"] == 1 and cells.loc["A2C", "completion"] == pytest.approx(0.70)
 
 
+def _setting(rates: dict[str, dict[str, list[float]]]) -> pd.DataFrame:
+    rows = []
+    for world, methods in rates.items():
+        for method, values in methods.items():
+            for seed, row in enumerate(_runs(world, method, values)):
+                rows.append({**row, "seed": seed, "setting": "map_free"})
+    return pd.DataFrame(rows)
+
+
+def test_aggregates_normalize_by_the_oracle_and_leave_out_a_family_still_running():
+    runs = _setting(
+        {
+            "urban5": {"oracle": [0.8], "heuristic": [0.6], "A2C": [0.4, 0.8, 0.8]},
+            "windy": {"oracle": [1.0], "heuristic": [0.5], "A2C": [0.9, 0.9, 0.2]},
+            "grid_city": {"oracle": [1.0], "heuristic": [0.5], "A2C": [0.9]},  # 1 of 3 seeds in: left out
+        }
+    )
+    scores, families = benchmark.normalized_scores(runs)
+    assert families == ["urban5", "windy"] and sorted(scores) == ["A2C", "heuristic"]
+    assert scores["A2C"].tolist() == [[0.5, 0.9], [1.0, 0.9], [1.0, 0.2]]  # seeds x families, / the oracle
+    table, _ = benchmark.aggregates(runs, reps=200)
+    a2c = table.set_index("method").loc["A2C"]
+    assert a2c["iqm"] == pytest.approx(0.825)  # (0.2, 0.5, 0.9, 0.9, 1.0, 1.0) less one at each end
+    # P(A2C > heuristic): urban5 2 of 3 runs above 0.75, windy 2 of 3 above 0.5
+    assert a2c["p_heuristic"] == pytest.approx(2 / 3) and a2c["p_lo"] <= 2 / 3 <= a2c["p_hi"]
+    text = benchmark.aggregates_markdown(table, families)
+    assert "Families: urban5, windy." in text and "| A2C | 3 | 2 | 0.825 [" in text
+    assert "no aggregates" in benchmark.aggregates_markdown(*benchmark.aggregates(runs[runs["method"] != "oracle"]))
+
+
+@pytest.mark.e2e
 @pytest.mark.slow
 def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     uri = uri_of(tmp_path)
-    args = ["-m", "+experiment=benchmark_baselines", "policy=heuristic", "world=urban5,windy", "setting=map_free"]
-    args.append("eval.episodes=8")
+    args = ["-m", "+experiment=benchmark_baselines", "policy=heuristic,oracle", "world=urban5,windy"]
+    args += ["setting=map_free", "eval.episodes=8"]
     proc = run_cli("uavexp-eval", [*args, "render.episodes=0", "eval.trajectories=0", f"tracking.uri={uri}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = tmp_path / "report"
     proc = run_cli("uavexp-report", ["experiment=benchmark", f"tracking.uri={uri}", f"out={out}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = (out / "report.md").read_text().splitlines()
-    first = lines.index("| world | heuristic |")  # the first table: one column, a row per family
+    first = lines.index("| world | heuristic | oracle |")  # the first table: a row per family
     rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[first + 2 : first + 2 + len(benchmark.WORLDS)]}
     assert list(rows) == list(benchmark.WORLDS)
     assert "(1) |" in rows["urban5"] and "(1) |" in rows["windy"] and "not run yet" in rows["grid_city"]
     runs = pd.read_csv(out / "runs.csv")
-    assert sorted(runs["world"]) == ["urban5", "windy"] and set(runs["obstacles"]) == {5}
+    assert sorted(runs["world"]) == ["urban5", "urban5", "windy", "windy"] and set(runs["obstacles"]) == {5}
     assert set(runs["setting"]) == {"map_free"} and set(runs["eval_seed"]) == {8_000_000}  # the fresh test range
     assert any(line.startswith("Test worlds: each run's worlds of its family from seed 8,000,000") for line in lines)
     assert (out / "heatmap_map_free.png").stat().st_size > 1000  # the setting's table
     assert "## Setting `map_free`" in lines
+    assert (out / "profile_map_free.png").stat().st_size > 1000  # the aggregates across the two families
+    assert pd.read_csv(out / "aggregate_map_free.csv")["method"].tolist() == ["heuristic"]
+    # An earlier part on another store: its rows join this store's, its setting gets its own table.
+    part = runs.assign(run_id=[f"part-{i}" for i in range(len(runs))], setting="map_aware", completion=0.5)
+    part.to_csv(tmp_path / "part.csv", index=False)
+    merged = tmp_path / "merged"
+    args = ["experiment=benchmark", f"tracking.uri={uri}", f"out={merged}", f"parts={tmp_path / 'part.csv'}"]
+    proc = run_cli("uavexp-report", args, tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    both = pd.read_csv(merged / "runs.csv")
+    assert len(both) == 2 * len(runs) and set(both["setting"]) == {"map_free", "map_aware"}
+    text = (merged / "report.md").read_text()
+    assert "## Setting `map_aware`" in text and f"the earlier parts `{tmp_path / 'part.csv'}`" in text
+    # The same part again is not counted twice; a file that is no runs.csv is refused, naming the key.
+    part.to_csv(tmp_path / "part.csv", index=False)
+    args[-1] = f"parts={tmp_path / 'part.csv'},{tmp_path / 'part.csv'}"
+    assert run_cli("uavexp-report", args, tmp_path).returncode == 0
+    assert len(pd.read_csv(merged / "runs.csv")) == 2 * len(runs)
+    (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
+    args[-1] = f"parts={tmp_path / 'bad.csv'}"
+    proc = run_cli("uavexp-report", args, tmp_path)
+    assert proc.returncode == 2 and "invalid parts=" in proc.stderr and "not a benchmark runs.csv" in proc.stderr

@@ -275,8 +275,10 @@ def references(groups: Sequence[str], reference: str, key: str = "reward") -> di
     return out
 
 
-def profile_figure(scores: Mapping[str, np.ndarray], reps: int = REPS) -> Figure:
-    """Performance profiles: the share of runs x tasks whose completion exceeds tau, with 95% bands."""
+def profile_figure(
+    scores: Mapping[str, np.ndarray], reps: int = REPS, tasks: str = "obstacle counts", score: str = "completion"
+) -> Figure:
+    """Performance profiles: the share of runs x ``tasks`` whose ``score`` exceeds tau, with 95% bands."""
     estimates = stratified_bootstrap({g: (m,) for g, m in scores.items()}, profile, reps)
     fig = Figure(figsize=(7, 4.5), dpi=100)
     FigureCanvasAgg(fig)
@@ -284,8 +286,8 @@ def profile_figure(scores: Mapping[str, np.ndarray], reps: int = REPS) -> Figure
     for g, (curve, lo, hi) in estimates.items():
         ax.plot(TAUS, curve, label=g, lw=1.4)
         ax.fill_between(TAUS, lo, hi, alpha=0.2)
-    ax.set_xlabel("completion threshold tau")
-    ax.set_ylabel("fraction of runs x obstacle counts > tau")
+    ax.set_xlabel(f"{score} threshold tau")
+    ax.set_ylabel(f"fraction of runs x {tasks} > tau")
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1.02)
     ax.legend(fontsize=6, loc="lower left")

@@ -29,10 +29,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from uavexp.report import aggregate
 from uavexp.report.aggregate import interval_of
 
 #: The rows, in this order; other families follow, sorted.
@@ -71,6 +73,21 @@ INFORMATION = {
     "heuristic": "the observation only (sensors, goal offsets, task flag)",
     "oracle": "the whole map and the boxes' motion (plans on the move lattice)",
 }
+
+
+#: The columns a part's ``runs.csv`` must have to be merged (``uavexp-report parts=``).
+PART_COLUMNS = (
+    "run_id",
+    "kind",
+    "setting",
+    "world",
+    "method",
+    "source",
+    "seed",
+    "eval_seed",
+    "obstacles",
+    *(f"{rate}{suffix}" for rate in RATES for suffix in ("", "_lo", "_hi")),
+)
 
 
 def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
@@ -242,8 +259,6 @@ def breakdown_markdown(table: pd.DataFrame) -> str:
 
 def heatmap_figure(table: pd.DataFrame, title: str = "completion %") -> Figure:
     """Completion % as a heatmap, worlds down and methods across; missing cells blank."""
-    import numpy as np
-
     worlds = _order(table["world"], WORLDS)
     methods = _order(table["method"], list(METHODS.values()))
     grid = np.full((len(worlds), len(methods)), np.nan)
@@ -265,3 +280,79 @@ def heatmap_figure(table: pd.DataFrame, title: str = "completion %") -> Figure:
     fig.colorbar(image, ax=ax, fraction=0.04)
     fig.tight_layout()
     return fig
+
+
+def normalized_scores(runs: pd.DataFrame) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Per method of one setting's runs (the oracle's own left out): the (seeds, families) matrix of each run's
+    completion divided by the oracle's on that family, and those families, in the rows' order: the ones
+    where the oracle has a run and every other method has as many runs as on its best-covered family (a
+    family still running is left out rather than mixing seed counts).
+
+    >>> runs = pd.DataFrame({"world": ["a", "a", "b", "b", "a", "b", "b"],
+    ...                      "method": ["PPO", "PPO", "PPO", "PPO", "oracle", "oracle", "heuristic"],
+    ...                      "seed": [0, 1, 0, 1, 0, 0, 0], "completion": [0.4, 0.6, 0.9, 0.7, 0.8, 1.0, 0.5]})
+    >>> scores, families = normalized_scores(runs)
+    >>> families, scores["PPO"].tolist(), sorted(scores)
+    (['a', 'b'], [[0.5, 0.9], [0.75, 0.7]], ['PPO'])
+    """
+    oracle = runs[runs["method"] == "oracle"].groupby("world")["completion"].first()
+    others = runs[runs["method"] != "oracle"]
+    counts = others.groupby(["method", "world"]).size().unstack(fill_value=0)
+    full = counts.max(axis=1)
+    families = [
+        w for w in _order(list(counts.columns), WORLDS) if w in oracle.index and bool((counts[w] == full).all())
+    ]
+    scores: dict[str, np.ndarray] = {}
+    for method in _order(list(counts.index), list(METHODS.values())):
+        if not families:
+            break
+        own = others[(others["method"] == method) & others["world"].isin(families)].sort_values("seed", kind="stable")
+        columns = [own.loc[own["world"] == w, "completion"].to_numpy(dtype=float) / oracle[w] for w in families]
+        scores[method] = np.stack(columns, axis=1)
+    return scores, families
+
+
+def aggregates(runs: pd.DataFrame, reps: int = aggregate.REPS) -> tuple[pd.DataFrame, list[str]]:
+    """One setting's aggregates across families (rliable's, :mod:`uavexp.report.aggregate`): per method the IQM
+    of its normalized scores (:func:`normalized_scores`) over families x training seeds and the probability
+    that one of its runs scores above the heuristic on a family, each with a stratified-bootstrap 95%
+    interval; and the families they cover."""
+    scores, families = normalized_scores(runs)
+    if not scores:
+        return pd.DataFrame(), families
+    table = aggregate.iqm_table(scores, reps=reps)
+    if "heuristic" in scores:
+        poi = aggregate.improvement(scores, {m: "heuristic" for m in scores if m != "heuristic"}, reps=reps)
+        table = table.merge(
+            poi.rename(columns={"group": "group", "probability": "p_heuristic", "lo": "p_lo", "hi": "p_hi"})[
+                ["group", "p_heuristic", "p_lo", "p_hi", "resolved"]
+            ],
+            on="group",
+            how="left",
+        )
+    return table.rename(columns={"group": "method", "tasks": "families"}), families
+
+
+def aggregates_markdown(table: pd.DataFrame, families: Sequence[str]) -> str:
+    """The aggregates of :func:`aggregates` as a report section: one row per method."""
+    if table.empty:
+        return "No family has the oracle and every method's runs yet: no aggregates.\n"
+    lines = [
+        "Normalized score: a run's completion divided by the oracle's on its family. IQM over families x training "
+        "seeds, and the probability that a run of the method completes more than the heuristic on a family "
+        "(averaged over families), each with a stratified-bootstrap 95% interval: training seeds resampled "
+        "within each family, the test worlds fixed (the interval covers training seeds only). A probability "
+        "is resolved when its interval excludes 0.5.",
+        "",
+        f"Families: {', '.join(families)}.",
+        "",
+        "| method | runs | families | IQM normalized score | P(method > heuristic) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for r in table.itertuples():
+        p = "—"
+        if "p_heuristic" in table and not pd.isna(r.p_heuristic):
+            verdict = ("better" if r.p_lo > 0.5 else "worse") if r.resolved else "not resolved"
+            p = f"{r.p_heuristic:.2f} [{r.p_lo:.2f}, {r.p_hi:.2f}] {verdict}"
+        lines.append(f"| {r.method} | {r.runs} | {r.families} | {r.iqm:.3f} [{r.iqm_lo:.3f}, {r.iqm_hi:.3f}] | {p} |")
+    return "\n".join(lines) + "\n"
