@@ -244,7 +244,7 @@ def train(
 
 def _log_policy_model(run: RunLogger, cfg: ExperimentConfig, model_path: Path) -> None:
     """The trained policy as ``run``'s MLflow model ``policy`` (:mod:`uavexp.tracking.models`), with a few
-    observations of the test protocol's first worlds as its input example."""
+    observations of the test protocol's first worlds giving its signature."""
     env = UAVNavVecEnv(4, config=cfg.sim())
     env.seed(cfg.eval.seed)
     observations = env.reset()

@@ -46,7 +46,7 @@ class PolicyModel(PythonModel):
 
         self.model = load_model(context.artifacts["sb3_zip"], inference=True)
 
-    # An ``np.ndarray`` input hint: MLflow takes the signature from the logged input example, not from hints.
+    # An ``np.ndarray`` input hint; the logged model's signature is given explicitly (:func:`signature_of`).
     def predict(self, context: Any, model_input: np.ndarray, params: dict[str, Any] | None = None) -> np.ndarray:
         obs = np.asarray(model_input, dtype=np.float32)
         actions, _ = self.model.predict(obs, deterministic=True)
@@ -60,6 +60,24 @@ from uavexp.tracking.models import PolicyModel
 
 set_model(PolicyModel())
 """
+
+
+def signature_of(observations: np.ndarray) -> Any:
+    """The pyfunc's signature for observations like ``observations``: a float32 batch of their width in, an
+    int64 action per row out. Given explicitly, MLflow does not load and run the model at logging to infer
+    it from an input example (1-2 s per training run, most of it importing and loading the policy again).
+
+    >>> signature_of(np.zeros((4, 46), dtype=np.float32)).inputs.to_dict()[0]["tensor-spec"]
+    {'dtype': 'float32', 'shape': (-1, 46)}
+    """
+    from mlflow.models import ModelSignature
+    from mlflow.types.schema import Schema, TensorSpec
+
+    width = int(np.asarray(observations).shape[-1])
+    return ModelSignature(
+        inputs=Schema([TensorSpec(np.dtype(np.float32), (-1, width))]),
+        outputs=Schema([TensorSpec(np.dtype(np.int64), (-1,))]),
+    )
 
 
 def deliver_model(client: Any, run_id: str, op: ModelOp) -> None:
@@ -81,7 +99,7 @@ def deliver_model(client: Any, run_id: str, op: ModelOp) -> None:
         code.write_text(_MODEL_CODE)
         quiet = logging.getLogger("mlflow.pyfunc")
         level = quiet.level
-        quiet.setLevel(logging.WARNING)  # not the note that the signature is inferred from the example
+        quiet.setLevel(logging.WARNING)  # not MLflow's notes on models from code
         try:
             with _fluent_store(client.tracking_uri, exp_id):
                 Model.log(
@@ -91,7 +109,7 @@ def deliver_model(client: Any, run_id: str, op: ModelOp) -> None:
                     run_id=run_id,
                     python_model=str(code),
                     artifacts={"sb3_zip": op.zip},
-                    input_example=np.load(op.observations),
+                    signature=signature_of(np.load(op.observations)),
                     # The package (and through it SB3 and torch) is what loading needs; nothing is inferred.
                     pip_requirements=[f"uavexp=={metadata.version('uavexp')}"],
                 )

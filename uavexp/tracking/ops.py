@@ -192,8 +192,8 @@ class ViewOp(Operation):
 
 @dataclass
 class ModelOp(Operation):
-    """Log the SB3 zip ``zip`` as the run's pyfunc model, with the input example saved in ``observations``
-    (a ``.npy`` file; :mod:`uavexp.tracking.models`)."""
+    """Log the SB3 zip ``zip`` as the run's pyfunc model, its signature from the observations saved in
+    ``observations`` (a ``.npy`` file; :mod:`uavexp.tracking.models`)."""
 
     KIND: ClassVar[str] = "model"
     FILES: ClassVar[tuple[str, ...]] = ("zip", "observations")

@@ -334,8 +334,8 @@ class RunLogger:
         """Log the SB3 zip ``model_zip`` as the run's pyfunc model ``policy`` (:mod:`uavexp.tracking.models`),
         kept on local disk while the store is away.
 
-        :param observations: a small batch of observations: the input example, from which MLflow infers the
-            signature by running the model once.
+        :param observations: a small batch of observations, whose width gives the model's signature
+            (:func:`uavexp.tracking.models.signature_of`).
         """
         import numpy as np
 
