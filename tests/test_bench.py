@@ -86,9 +86,19 @@ def test_train_benchmark_measures_each_thread_count_on_both_envs(capsys):
     assert re.search(r"SB3's PPO \(2 torch threads\): \d+\.\d\dx", out)
 
 
+def test_train_benchmark_with_stacked_seeds_adds_their_row_and_ratio(capsys):
+    assert main(["train", "--steps", "64", "--torch-threads", "1", "--stack", "2", *SMALL_RECIPE]) == 0
+    out = capsys.readouterr().out
+    rows = [[c.strip() for c in line.split("|")[1:3]] for line in out.splitlines() if re.match(r"\| \d x ", line)]
+    assert rows == [["2 x batched UAVNavVecEnv of 4", "uavexp's, seeds stacked"]]
+    assert re.search(r"seeds stacked / batched, uavexp's PPO: \d+\.\d\dx \(/ DummyVecEnv, SB3's PPO: \d", out)
+
+
 @pytest.mark.parametrize(
     "argv",
     [
+        ["train", "--stack", "1"],
+        ["train", "--stack", "2", "algo=a2c"],
         ["env", "--num-envs", "0"],
         ["eval", "--episodes", "0"],
         ["train", "--steps", "0"],

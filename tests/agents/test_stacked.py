@@ -86,5 +86,5 @@ def test_stacked_training_runs_its_models_to_the_step_budget_with_their_own_call
     learn_stacked(models, total_timesteps=128, callbacks=counts)
     assert [m.num_timesteps for m in models] == [128, 128]
     assert [c.n_calls for c in counts] == [128 // 4, 128 // 4]  # one call per vector step of each model
-    a, b = (list(m.policy.parameters())[0] for m in models)
+    a, b = (next(iter(m.policy.parameters())) for m in models)
     assert not th.equal(a, b)  # two seeds, two models

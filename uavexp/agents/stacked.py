@@ -27,7 +27,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -120,7 +120,7 @@ class StackedOptimizer:
         params = [p for o in optimizers for p in o.param_groups[0]["params"]]
         # torch's fused CPU kernel: one pass per tensor instead of a dozen multi-tensor calls (0.29 against
         # 0.88 ms a step over three recipe models' 36 tensors); the same update to float rounding.
-        group = {**settings[0], "foreach": None, "fused": True}
+        group: dict[str, Any] = {**settings[0], "foreach": None, "fused": True}
         self.optimizer = th.optim.Adam(params, lr=optimizers[0].param_groups[0]["lr"], **group)
         for o in optimizers:
             for p in o.param_groups[0]["params"]:
@@ -182,7 +182,7 @@ def stacked_update(models: Sequence[PPO], rngs: Sequence[np.random.Generator], o
     kl_last = th.zeros(k_models)
     kl_count = 0
     loss = th.zeros(k_models)
-    for epoch in range(first.n_epochs):
+    for _ in range(first.n_epochs):
         perms = th.as_tensor(np.stack([rng.permutation(n) for rng in rngs]))
         kl_last.zero_()
         kl_count = 0
@@ -193,8 +193,8 @@ def stacked_update(models: Sequence[PPO], rngs: Sequence[np.random.Generator], o
             vf_w = _weights([p.mlp_extractor.value_net for p in policies])
             latent_pi = _stacked_mlp(pi_layers, x, pi_w)
             latent_vf = _stacked_mlp(vf_layers, x, vf_w)
-            aw, ab = _stack_linear([p.action_net for p in policies])  # type: ignore[misc]
-            vw, vb = _stack_linear([p.value_net for p in policies])  # type: ignore[misc]
+            aw, ab = _stack_linear([cast(nn.Linear, p.action_net) for p in policies])
+            vw, vb = _stack_linear([p.value_net for p in policies])
             logits = th.baddbmm(ab, latent_pi, aw)
             values = th.baddbmm(vb, latent_vf, vw).squeeze(-1)
             # Categorical(logits=...): normalise; log_prob gathers; entropy = -sum(clamp(logits) * softmax).
@@ -204,9 +204,7 @@ def stacked_update(models: Sequence[PPO], rngs: Sequence[np.random.Generator], o
             entropy = -p_log_p.sum(-1)
             advantages = advantages_all[rows, idx]
             if first.normalize_advantage and idx.shape[1] > 1:
-                advantages = (advantages - advantages.mean(1, keepdim=True)) / (
-                    advantages.std(1, keepdim=True) + 1e-8
-                )
+                advantages = (advantages - advantages.mean(1, keepdim=True)) / (advantages.std(1, keepdim=True) + 1e-8)
             old = old_log_prob[rows, idx]
             ratio = th.exp(log_prob - old)
             policy_loss = -th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range))

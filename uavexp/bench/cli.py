@@ -51,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--torch-threads", type=int, nargs="+", default=None, help="thread counts to measure (default: one per core)"
     )
+    train.add_argument(
+        "--stack", type=int, default=0, help="also K PPO seeds updated together (uavexp.agents.stacked), K >= 2"
+    )
     ev = sub.add_parser("eval", help="evaluation episodes/s: one at a time vs batched")
     ev.add_argument("--episodes", type=int, default=200)
     protocol = sub.add_parser("protocol", help="the shipped policy on uavexp-eval's 3 x 1000 episodes: load, evaluate")

@@ -6,6 +6,9 @@ PPO on it, and uavexp's PPO on the batched VecEnv (what ``uavexp-train`` runs), 
 time spent in the env::
 
     uavexp-bench train --steps 32768 [--torch-threads 1 2] [recipe overrides, e.g. train.n_envs=32]
+
+With ``--stack K`` (PPO only), a fourth variant: K training seeds of the recipe on K batched envs, updated
+together (:mod:`uavexp.agents.stacked`), ``--steps`` each; its steps/s counts every seed's steps.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import argparse
 import os
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
@@ -22,7 +25,7 @@ from uavexp.bench.models import train_makers, warm_model
 from uavexp.bench.recipe import recipe, recipe_label, recipe_or_exit
 from uavexp.bench.tables import machine, markdown_table
 
-SB3_PPO, UAVEXP_PPO = "SB3's", "uavexp's"
+SB3_PPO, UAVEXP_PPO, STACKED = "SB3's", "uavexp's", "uavexp's, seeds stacked"
 """The two PPO implementations ``bench_train`` measures: SB3's classes as they are, and ``make_model``'s
 (SB3's PPO with :class:`~uavexp.agents.learned.FastRolloutPolicy` and the ``foreach`` Adam step: the same
 numbers, bit for bit)."""
@@ -48,12 +51,14 @@ class _TimedVecEnv(VecEnvWrapper):
         return out
 
 
-def bench_train(steps: int, threads: Sequence[int] | None = None, cfg: Any = None) -> list[dict[str, Any]]:
+def bench_train(
+    steps: int, threads: Sequence[int] | None = None, cfg: Any = None, stack: int = 0
+) -> list[dict[str, Any]]:
     """PPO env steps/s with the default recipe's hyperparameters: SB3's PPO on the DummyVecEnv of single envs
     (the baseline), uavexp's PPO on it, and uavexp's PPO on the batched VecEnv (what ``uavexp-train`` runs).
 
     ``threads``: torch thread counts to measure, each on all three (default: one per core); ``cfg``: the recipe
-    (default: the default one).
+    (default: the default one); ``stack``: with K >= 2, also K seeds updated together, ``steps`` each.
     """
     import torch
 
@@ -86,9 +91,37 @@ def bench_train(steps: int, threads: Sequence[int] | None = None, cfg: Any = Non
                     }
                 )
                 env.close()
+            if stack > 1:
+                rows.append({"threads": n, "algo": algo, **_stacked_row(cfg, batched[1], stack, steps)})
     finally:
         torch.set_num_threads(before)
     return rows
+
+
+def _stacked_row(cfg: Any, make: Any, k: int, steps: int) -> dict[str, Any]:
+    """``k`` warm recipe models (seeds 0..k-1) trained ``steps`` each by :func:`learn_stacked`."""
+    from stable_baselines3 import PPO
+
+    from uavexp.agents.learned import make_model
+    from uavexp.agents.stacked import learn_stacked
+
+    envs = [_TimedVecEnv(make()) for _ in range(k)]
+    models = [cast(PPO, make_model(cfg.algo, env, seed=s, fast=True)) for s, env in enumerate(envs)]
+    learn_stacked(models, models[0].n_steps * envs[0].num_envs)  # the warm-up rollout and update
+    for env in envs:
+        env.seconds = 0.0
+    t0 = time.perf_counter()
+    learn_stacked(models, steps, reset_num_timesteps=False)
+    wall = time.perf_counter() - t0
+    for env in envs:
+        env.close()
+    return {
+        "env": f"{k} x batched UAVNavVecEnv of {envs[0].num_envs}",
+        "ppo": STACKED,
+        "steps_per_s": k * steps / wall,
+        "env_share": sum(env.seconds for env in envs) / wall,
+        "wall_s": wall,
+    }
 
 
 def format_train_table(rows: list[dict[str, Any]]) -> str:
@@ -110,12 +143,17 @@ def format_train_table(rows: list[dict[str, Any]]) -> str:
     lines = [markdown_table(header, cells), ""]
     counts = list(dict.fromkeys(r["threads"] for r in rows))
     for n in counts:
-        base, dummy, batched = (r["steps_per_s"] for r in rows if r["threads"] == n)
+        base, dummy, batched, *stacked = (r["steps_per_s"] for r in rows if r["threads"] == n)
         label = "" if len(counts) == 1 else f" ({n} torch thread{'s' if n != 1 else ''})"
         lines.append(
             f"batched, uavexp's {algo} / DummyVecEnv, SB3's {algo}{label}: {batched / base:.2f}x"
             f" (/ DummyVecEnv, uavexp's {algo}: {batched / dummy:.2f}x)"
         )
+        if stacked:
+            lines.append(
+                f"seeds stacked / batched, uavexp's {algo}{label}: {stacked[0] / batched:.2f}x"
+                f" (/ DummyVecEnv, SB3's {algo}: {stacked[0] / base:.2f}x)"
+            )
     return "\n".join(lines)
 
 
@@ -127,11 +165,16 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         parser.error("--torch-threads must be >= 1")
     if args.record and (args.overrides or 2 not in (args.torch_threads or [])):
         parser.error("--record measures the target's case: the default recipe (no overrides), --torch-threads 2")
-    rows = bench_train(args.steps, args.torch_threads, recipe_or_exit(parser, args.overrides))
+    if args.stack < 0 or args.stack == 1:
+        parser.error("--stack must be 0 (no stacked variant) or >= 2 seeds")
+    cfg = recipe_or_exit(parser, args.overrides)
+    if args.stack and cfg.algo.name != "ppo":
+        parser.error(f"--stack is for PPO only, not algo={cfg.algo.name}")
+    rows = bench_train(args.steps, args.torch_threads, cfg, stack=args.stack)
     print(f"# uavexp-bench train ({machine()}; {recipe_label(args.overrides)}, {args.steps} timed steps each)")
     print(format_train_table(rows))
     if args.record:
         from uavexp.bench import targets
 
-        base, _, batched = (r["steps_per_s"] for r in rows if r["threads"] == 2)
+        base, _, batched, *_ = (r["steps_per_s"] for r in rows if r["threads"] == 2)
         targets.report(args.targets_file, {"ppo_vs_sb3": batched / base})
