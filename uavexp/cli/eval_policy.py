@@ -12,20 +12,29 @@ from pathlib import Path
 from typing import Any
 
 from uavexp.agents.portable import PolicyRef
-from uavexp.config import ExperimentConfig
+from uavexp.config import BASELINES, ExperimentConfig
 from uavexp.experiment import WORKER_MODULES
 
 #: What the forkserver of ``uavexp-eval``'s workers imports (:func:`uavexp.runtime.prestart`).
 EVAL_WORKER_MODULES = (*WORKER_MODULES, __name__)
+#: The same for a baseline (:data:`~uavexp.config.BASELINES`): without torch and SB3, which it does not run.
+BASELINE_WORKER_MODULES = tuple(m for m in EVAL_WORKER_MODULES if m != "uavexp.agents.learned")
+
+
+def eval_worker_modules(cfg: ExperimentConfig) -> tuple[str, ...]:
+    """What the forkserver of an evaluation of ``cfg`` imports for its workers.
+
+    >>> "uavexp.agents.learned" in eval_worker_modules(ExperimentConfig(policy="heuristic"))
+    False
+    """
+    return BASELINE_WORKER_MODULES if cfg.policy in BASELINES else EVAL_WORKER_MODULES
 
 
 def eval_policy(cfg: ExperimentConfig, model_path: str | None, algo: str) -> tuple[Any, ExperimentConfig, str]:
     """The policy that ``uavexp-eval`` evaluates, the config of the env it runs in, and its name in the run's
     name: a baseline, a model file (``model_path``, of algorithm ``algo``), or the shipped policy."""
     from uavexp.agents import ClimbCruisePolicy, RandomPolicy
-    from uavexp.agents.learned import load_model
     from uavexp.agents.oracle import OraclePolicy
-    from uavexp.envs.sb3 import UAVNavVecEnv
 
     if cfg.policy == "random":
         return RandomPolicy(cfg.seed), cfg, "random"
@@ -33,6 +42,10 @@ def eval_policy(cfg: ExperimentConfig, model_path: str | None, algo: str) -> tup
         return ClimbCruisePolicy(cfg.sim()), cfg, "heuristic"
     if cfg.policy == "oracle":
         return OraclePolicy(), cfg, "oracle"
+    # Only a learned policy needs torch and SB3 (about 1.5 s of imports that a baseline's job goes without).
+    from uavexp.agents.learned import load_model
+    from uavexp.envs.sb3 import UAVNavVecEnv
+
     if model_path is not None:
         space = UAVNavVecEnv(1, config=cfg.sim()).observation_space  # what the model must fit
         source = f"run-{cfg.run[:8]}" if cfg.run else Path(model_path).stem
@@ -59,7 +72,8 @@ class EvalPolicy(PolicyRef):
         """The policy, the config of the env it runs in, and its name in the run's name (kept for :meth:`load`)."""
         from uavexp.runtime import set_threads
 
-        set_threads(self.threads, self.jobs)
+        if self.cfg.policy not in BASELINES:  # a baseline runs no torch: its job need not import it
+            set_threads(self.threads, self.jobs)
         policy, env_cfg, source = eval_policy(self.cfg, self.model_path, self.algo)
         self.keep(policy)
         return policy, env_cfg, source

@@ -389,15 +389,16 @@ def run_eval_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
     spread over the workers. The run starts once the policy has
     loaded: a file that is no model leaves no run.
     """
-    from uavexp.cli.eval_policy import EVAL_WORKER_MODULES, EvalPolicy, load_eval_policy
+    from uavexp.cli.eval_policy import EvalPolicy, eval_worker_modules, load_eval_policy
     from uavexp.experiment import protocol
     from uavexp.runtime import Workers, prestart, threads_for
 
     cfg = with_job_threads(to_typed(dcfg), job)
     out_dir = job.output_dir
     workers = protocol.worker_count(cfg, threads_for(cfg.train.torch_threads, job.parallel_jobs))  # on its cores
+    preload = eval_worker_modules(cfg)
     if workers > 1:
-        prestart(EVAL_WORKER_MODULES)  # the workers' imports, beside this process's
+        prestart(preload)  # the workers' imports, beside this process's
     tmp = tempfile.TemporaryDirectory()
     client = None
     model_path: str | None = cfg.model
@@ -414,7 +415,7 @@ def run_eval_job(dcfg: DictConfig, job: Job, into: JobRun) -> JobResult:
     # Each process runs torch on one thread when the job's cores are its processes.
     policy = EvalPolicy(cfg, model_path, algo, cfg.train.torch_threads if workers <= 1 else 1, job.parallel_jobs)
     # The workers load torch, SB3 and the policy; this process only imports MLflow and hands out the work.
-    with Workers(workers, EVAL_WORKER_MODULES, here=False) as pool:
+    with Workers(workers, preload, here=False) as pool:
         if client is None and pool.n > 1:
             tracking.warm_up(cfg.tracking.uri)  # MLflow's imports while the forkserver imports; the store untouched
         loading = pool.submit(load_eval_policy, policy)  # returns once the forkserver has forked the worker
