@@ -12,15 +12,16 @@ from stable_baselines3 import PPO
 
 from uavexp.agents.stacked import StackedOptimizer, check_stackable, learn_stacked, stacked_update
 from uavexp.envs.sb3 import UAVNavVecEnv
+from uavexp.sim import make_config
 
 
-def _collected(seeds, n_epochs=2, **kwargs):
-    """A PPO model per seed, each with one rollout collected on its own worlds."""
+def _collected(seeds, n_epochs=2, cls=PPO, **kwargs):
+    """A model of ``cls`` per seed, each with one rollout collected on its own worlds."""
     models = []
     for s in seeds:
-        env = UAVNavVecEnv(4, n_obstacles=3)
+        env = UAVNavVecEnv(4, config=make_config(setting="map_free", n_obstacles=10))  # masks from the box bits
         settings = dict(n_steps=32, batch_size=48, n_epochs=n_epochs, policy_kwargs={"net_arch": [32, 32]})
-        model = PPO("MlpPolicy", env, seed=s, verbose=0, **{**settings, **kwargs})
+        model = cls("MlpPolicy", env, seed=s, verbose=0, **{**settings, **kwargs})
         env.seed(1000 * s)
         total, callback = model._setup_learn(10**6, None)
         callback.on_training_start({}, {})
@@ -41,8 +42,21 @@ def _permutations_from(rng):
         np.random.permutation = before
 
 
-def test_the_stacked_update_is_each_model_s_own_sb3_update_to_float_rounding():
-    models = _collected([0, 1, 2])
+def _maskable():
+    from sb3_contrib import MaskablePPO
+
+    return MaskablePPO
+
+
+@pytest.mark.parametrize("cls", [lambda: PPO, _maskable], ids=["PPO", "MaskablePPO"])
+def test_the_stacked_update_is_each_model_s_own_sb3_update_to_float_rounding(cls):
+    models = _collected([0, 1, 2], cls=cls())
+    for m in models:  # MaskablePPO: few moves touch a box in so short a rollout; mask out one untaken move each
+        buffer = m.rollout_buffer
+        if hasattr(buffer, "action_masks"):
+            taken = buffer.actions.reshape(*buffer.action_masks.shape[:2]).astype(int)
+            other = (taken + 1 + np.random.default_rng(7).integers(0, 6, taken.shape)) % 7
+            np.put_along_axis(buffer.action_masks, other[..., None], 0.0, axis=-1)
     expected = []
     for k, m in enumerate(models):
         policy, optim = copy.deepcopy(m.policy.state_dict()), copy.deepcopy(m.policy.optimizer.state_dict())
@@ -72,6 +86,8 @@ def test_models_that_cannot_train_as_one_are_refused_naming_what_differs():
         check_stackable([*a, *b])
     with pytest.raises(ValueError, match="neither clip_range_vf nor target_kl"):
         check_stackable(_collected([0], target_kl=0.01))
+    with pytest.raises(ValueError, match="of one class, not PPO and MaskablePPO"):
+        check_stackable([*a, *_collected([3], cls=_maskable())])
 
 
 def test_stacked_training_runs_its_models_to_the_step_budget_with_their_own_callbacks():

@@ -42,18 +42,33 @@ from torch import nn
 SHARED = ("n_epochs", "batch_size", "n_steps", "ent_coef", "vf_coef", "max_grad_norm", "normalize_advantage")
 
 
-def check_stackable(models: Sequence[PPO]) -> None:
-    """A clear ValueError unless ``models`` can be updated together: SB3 ``PPO`` (not a subclass) with an
-    ``MlpPolicy`` on a discrete action space (separate actor and critic layers, shared flattened features),
-    the same :data:`SHARED` hyperparameters, the same layer shapes, no value clipping and no KL early stop."""
+def _masked(model: Any) -> bool:
+    """Whether ``model`` is sb3-contrib's MaskablePPO (imported only where sb3-contrib already is)."""
+    import sys
+
+    if "sb3_contrib" not in sys.modules:
+        return False
+    from sb3_contrib import MaskablePPO
+
+    return type(model) is MaskablePPO
+
+
+def check_stackable(models: Sequence[Any]) -> None:
+    """A clear ValueError unless ``models`` can be updated together: all SB3 ``PPO`` or all sb3-contrib
+    ``MaskablePPO`` (not subclasses) with an ``MlpPolicy`` on a discrete action space (separate actor and
+    critic layers on shared flattened features), the same :data:`SHARED` hyperparameters, the same layer
+    shapes, no value clipping and no KL early stop."""
     if not models:
         raise ValueError("stacked training needs at least one model")
     for m in models:
-        if type(m) is not PPO:
-            raise ValueError(f"stacked training is for PPO only, not {type(m).__name__}")
+        if type(m) is not PPO and not _masked(m):
+            raise ValueError(f"stacked training is for PPO and MaskablePPO only, not {type(m).__name__}")
+        if type(m) is not type(models[0]):
+            raise ValueError(f"stacked models are of one class, not {type(models[0]).__name__} and {type(m).__name__}")
         policy = m.policy
-        if not isinstance(policy, ActorCriticPolicy) or not isinstance(policy.features_extractor, FlattenExtractor):
-            raise ValueError("stacked training needs PPO's MlpPolicy (flattened observations)")
+        mlp = isinstance(policy, ActorCriticPolicy) or _masked(m)
+        if not mlp or not isinstance(getattr(policy, "features_extractor", None), FlattenExtractor):
+            raise ValueError("stacked training needs an MlpPolicy (flattened observations)")
         if not policy.share_features_extractor:
             raise ValueError("stacked training needs the actor and the critic on shared (flattened) features")
         if m.action_space.__class__.__name__ != "Discrete":
@@ -110,7 +125,7 @@ class StackedOptimizer:
     fused step, each parameter's state the one its model's optimizer holds (so a saved model keeps its
     optimizer's moments)."""
 
-    def __init__(self, models: Sequence[PPO]) -> None:
+    def __init__(self, models: Sequence[Any]) -> None:
         optimizers = [m.policy.optimizer for m in models]
         if any(type(o) is not th.optim.Adam or len(o.param_groups) != 1 for o in optimizers):
             raise ValueError("stacked training needs each model's optimizer to be one Adam group")
@@ -155,8 +170,9 @@ def _flat(buffer: Any, name: str) -> th.Tensor:
     return th.as_tensor(np.ascontiguousarray(array))
 
 
-def stacked_update(models: Sequence[PPO], rngs: Sequence[np.random.Generator], optimizer: StackedOptimizer) -> None:
-    """One PPO update (SB3's ``PPO.train``) of each model on its full rollout buffer, computed together; each
+def stacked_update(models: Sequence[Any], rngs: Sequence[np.random.Generator], optimizer: StackedOptimizer) -> None:
+    """One PPO update (SB3's ``PPO.train``, sb3-contrib's ``MaskablePPO.train`` with each sample's action mask)
+    of each model on its full rollout buffer, computed together; each
     model's minibatch order from its generator in ``rngs`` (one permutation per epoch, as SB3 draws one from
     ``np.random``); each model's logger records SB3's ``train/*`` values."""
     k_models = len(models)
@@ -164,13 +180,15 @@ def stacked_update(models: Sequence[PPO], rngs: Sequence[np.random.Generator], o
     for m in models:
         m.policy.set_training_mode(True)
         m._update_learning_rate(m.policy.optimizer)
-    clip_range = float(first.clip_range(first._current_progress_remaining))  # type: ignore[operator]
+    clip_range = float(first.clip_range(first._current_progress_remaining))
     buffers = [m.rollout_buffer for m in models]
     obs = th.stack([_flat(b, "observations") for b in buffers]).float()
     actions = th.stack([_flat(b, "actions") for b in buffers]).reshape(k_models, -1).long()
     old_log_prob = th.stack([_flat(b, "log_probs") for b in buffers]).reshape(k_models, -1)
     advantages_all = th.stack([_flat(b, "advantages") for b in buffers]).reshape(k_models, -1)
     returns_all = th.stack([_flat(b, "returns") for b in buffers]).reshape(k_models, -1)
+    masked = _masked(first)
+    masks_all = th.stack([_flat(b, "action_masks") for b in buffers]).bool() if masked else None
     n = obs.shape[1]
     batch = first.batch_size
     rows = th.arange(k_models).unsqueeze(1)
@@ -197,13 +215,21 @@ def stacked_update(models: Sequence[PPO], rngs: Sequence[np.random.Generator], o
             vw, vb = _stack_linear([p.value_net for p in policies])
             logits = th.baddbmm(ab, latent_pi, aw)
             values = th.baddbmm(vb, latent_vf, vw).squeeze(-1)
-            # Categorical(logits=...): normalise; log_prob gathers; entropy = -sum(clamp(logits) * softmax).
+            mask = None if masks_all is None else masks_all[rows, idx]
+            if mask is not None:  # MaskableCategorical: a masked-out action's logit -1e8
+                logits = th.where(mask, logits, th.tensor(-1e8, dtype=logits.dtype))
+            # Categorical(logits=...): normalise; log_prob gathers; entropy = -sum(clamp(logits) * softmax), a
+            # masked-out action's term 0 (MaskableCategorical.entropy: logits * probs where unmasked).
             logits = logits - logits.logsumexp(dim=-1, keepdim=True)
             log_prob = logits.gather(-1, actions[rows, idx].unsqueeze(-1)).squeeze(-1)
-            p_log_p = th.clamp(logits, min=th.finfo(logits.dtype).min) * th.softmax(logits, dim=-1)
+            if mask is None:
+                p_log_p = th.clamp(logits, min=th.finfo(logits.dtype).min) * th.softmax(logits, dim=-1)
+            else:
+                p_log_p = th.where(mask, logits * th.softmax(logits, dim=-1), th.tensor(0.0))
             entropy = -p_log_p.sum(-1)
             advantages = advantages_all[rows, idx]
-            if first.normalize_advantage and idx.shape[1] > 1:
+            # MaskablePPO normalises every minibatch; PPO only those of more than one sample.
+            if first.normalize_advantage and (masked or idx.shape[1] > 1):
                 advantages = (advantages - advantages.mean(1, keepdim=True)) / (advantages.std(1, keepdim=True) + 1e-8)
             old = old_log_prob[rows, idx]
             ratio = th.exp(log_prob - old)
@@ -240,16 +266,17 @@ def stacked_update(models: Sequence[PPO], rngs: Sequence[np.random.Generator], o
 
 
 def learn_stacked(
-    models: Sequence[PPO],
+    models: Sequence[Any],
     total_timesteps: int,
     callbacks: Sequence[BaseCallback | None] | None = None,
     rngs: Sequence[np.random.Generator] | None = None,
     reset_num_timesteps: bool = True,
     log_interval: int = 1,
-) -> Sequence[PPO]:
-    """SB3's ``OnPolicyAlgorithm.learn`` for each of ``models`` (:func:`check_stackable`), the updates computed
-    together (:func:`stacked_update`): each model collects its rollout on its own env with its own callback
-    (``callbacks[k]``), then one update for all. Training stops for all when one callback stops it.
+) -> Sequence[Any]:
+    """SB3's ``OnPolicyAlgorithm.learn`` (MaskablePPO's, with masks) for each of ``models``
+    (:func:`check_stackable`), the updates computed together (:func:`stacked_update`): each model collects
+    its rollout on its own env with its own callback (``callbacks[k]``), then one update for all. Training
+    stops for all when one callback stops it.
     ``rngs``: each model's minibatch generator (default: seeded by the model's seed)."""
     check_stackable(models)
     callbacks = list(callbacks) if callbacks is not None else [None] * len(models)

@@ -7,7 +7,7 @@ time spent in the env::
 
     uavexp-bench train --steps 32768 [--torch-threads 1 2] [recipe overrides, e.g. train.n_envs=32]
 
-With ``--stack K`` (PPO only), a fourth variant: K training seeds of the recipe on K batched envs, updated
+With ``--stack K`` (PPO), a fourth variant: K training seeds of the recipe on K batched envs, updated
 together (:mod:`uavexp.agents.stacked`), ``--steps`` each; its steps/s counts every seed's steps.
 """
 
@@ -107,7 +107,7 @@ def _stacked_row(cfg: Any, make: Any, k: int, steps: int) -> dict[str, Any]:
 
     envs = [_TimedVecEnv(make()) for _ in range(k)]
     models = [cast(PPO, make_model(cfg.algo, env, seed=s, fast=True)) for s, env in enumerate(envs)]
-    learn_stacked(models, models[0].n_steps * envs[0].num_envs)  # the warm-up rollout and update
+    learn_stacked(models, cast(Any, models[0]).n_steps * envs[0].num_envs)  # the warm-up rollout and update
     for env in envs:
         env.seconds = 0.0
     t0 = time.perf_counter()
@@ -168,7 +168,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.stack < 0 or args.stack == 1:
         parser.error("--stack must be 0 (no stacked variant) or >= 2 seeds")
     cfg = recipe_or_exit(parser, args.overrides)
-    if args.stack and cfg.algo.name != "ppo":
+    if args.stack and cfg.algo.name != "ppo":  # MaskablePPO stacks too, but its DummyVecEnv rows have no masks
         parser.error(f"--stack is for PPO only, not algo={cfg.algo.name}")
     rows = bench_train(args.steps, args.torch_threads, cfg, stack=args.stack)
     print(f"# uavexp-bench train ({machine()}; {recipe_label(args.overrides)}, {args.steps} timed steps each)")
