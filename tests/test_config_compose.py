@@ -174,3 +174,26 @@ def test_an_unknown_env_preset_names_the_valid_ones():
         make_config(reward="nope")
     with pytest.raises(ValueError, match=r"invalid world='nope': valid presets are .*urban10"):
         make_config(world="nope")
+
+
+def test_the_generalist_study_sweeps_the_generalist_and_each_family_left_out():
+    from omegaconf import OmegaConf
+
+    study = OmegaConf.load(resources.files("uavexp.conf") / "experiment" / "generalist.yaml")
+    params = [f"{k}={v}" for k, v in study.hydra.sweeper.params.items()]
+    jobs = expand_sweep(["+experiment=generalist", *params])
+    assert len(jobs) == 3 * 9  # 3 seeds of the generalist and of each of the eight families left out
+    left_out = set()
+    for job in jobs:
+        cfg = to_typed(compose("config", job))
+        assert cfg.algo.name == "ppo" and cfg.world.observation == "lookahead" and cfg.eval.seed == 8_000_000
+        assert len(cfg.train.families) == len(cfg.train.worlds) - (cfg.train.leave_out is not None)
+        left_out.add(cfg.train.leave_out)
+    assert left_out == {None, *study.train.worlds}
+
+
+def test_leave_out_must_name_a_family_of_the_mixture():
+    with pytest.raises(ValueError, match=r"invalid train.leave_out='nope': must be a family of train.worlds"):
+        to_typed(compose("config", ["+experiment=generalist", "train.leave_out=nope"]))
+    with pytest.raises(ValueError, match=r"train\.worlds is empty"):
+        to_typed(compose("config", ["train.leave_out=urban5"]))

@@ -164,3 +164,24 @@ def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     args[-1] = f"parts={tmp_path / 'bad.csv'}"
     proc = run_cli("uavexp-report", args, tmp_path)
     assert proc.returncode == 2 and "invalid parts=" in proc.stderr and "not a benchmark runs.csv" in proc.stderr
+
+
+def test_a_generalist_counts_on_each_family_and_a_run_without_a_family_only_there():
+    trained = _runs("urban5", "PPO (tuned)", [0.9, 0.8])
+    trained[0].update(train_worlds="urban5 windy", leave_out="")  # the generalist
+    trained[1].update(train_worlds="urban5 windy", leave_out="windy")  # trained on urban5 alone, tested on windy
+    tests = _runs("windy", "x", [0.7], source=trained[0]["run_id"]) + _runs(
+        "windy", "x", [0.6], source="urban5-PPO (tuned)-1"
+    )
+    tests[1]["run_id"] = "held-out"
+    specialist = _runs("windy", "A2C", [0.95])
+    frame = pd.DataFrame(trained + tests + specialist).fillna({"train_worlds": "", "leave_out": ""})
+    frame = frame.assign(seed=[3, 4, 0, 0, 0], setting="map_free")
+    own, zero = benchmark.split_zero_shot(benchmark.place_mixtures(frame))
+    cells = benchmark.matrix(own).set_index(["world", "method"])["completion"]
+    assert cells[("urban5", benchmark.GENERALIST)] == 0.9 and cells[("windy", benchmark.GENERALIST)] == 0.7
+    assert cells[("windy", benchmark.LEFT_OUT)] == 0.6 and ("urban5", benchmark.LEFT_OUT) not in cells
+    assert zero.empty and set(own.loc[own["method"] == benchmark.GENERALIST, "seed"]) == {3}
+    assert [benchmark.tested_on(r) for _, r in frame.iloc[:2].iterrows()] == [["urban5", "windy"], ["windy"]]
+    text = benchmark.leave_one_out_markdown(benchmark.matrix(own).drop(columns="setting"))
+    assert text.splitlines()[2].startswith("| windy | 60.0 [") and "| A2C (tuned)" not in text and "A2C: 95.0" in text

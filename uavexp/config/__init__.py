@@ -95,6 +95,9 @@ class TrainConfig:
     #: A mixture of world families to train on, world preset -> weight: the n_envs worlds dealt among them by
     #: weight, each sensed as ``world`` senses (:mod:`uavexp.envs.mixture`). Empty: ``world`` alone.
     worlds: dict[str, float] = field(default_factory=dict)
+    #: One family of ``worlds`` left out of the training batch (a leave-one-family-out run: trained on the
+    #: others, tested on this one); None: none.
+    leave_out: str | None = None
     #: Env steps between periodic evaluations (0: none).
     eval_freq: int = integer(50_000, ge=0)
     eval_episodes: int = integer(200, ge=1)
@@ -115,6 +118,20 @@ class TrainConfig:
                 _int_at_least("train.obstacles", n, 0)
         if self.worlds:
             _check_mixture(self)
+        if self.leave_out is not None and (not isinstance(self.leave_out, str) or self.leave_out not in self.worlds):
+            valid = ", ".join(self.worlds) if self.worlds else "none: train.worlds is empty"
+            invalid("train.leave_out", self.leave_out, f"must be a family of train.worlds or null; families: {valid}")
+        if self.leave_out is not None and len(self.worlds) < 2:
+            invalid("train.leave_out", self.leave_out, "leaves no family to train on: train.worlds has one")
+
+    @property
+    def families(self) -> dict[str, float]:
+        """The families the batch trains on: ``worlds`` less ``leave_out``.
+
+        >>> TrainConfig(worlds={"urban5": 1.0, "windy": 2.0}, leave_out="urban5").families
+        {'windy': 2.0}
+        """
+        return {name: w for name, w in self.worlds.items() if name != self.leave_out}
 
 
 def _check_mixture(train: TrainConfig) -> None:

@@ -146,10 +146,11 @@ def every(n_steps: int, callback: BaseCallback) -> list[BaseCallback]:
 
 
 def make_train_env(cfg: ExperimentConfig) -> VecMonitor:
-    """The training batch: ``train.n_envs`` worlds of ``world``, or of the mixture ``train.worlds``."""
+    """The training batch: ``train.n_envs`` worlds of ``world``, or of the mixture ``train.worlds`` (less
+    ``train.leave_out``)."""
     env: VecEnv
     if cfg.train.worlds:
-        env = MixtureVecEnv(cfg.train.n_envs, cfg.train.worlds, cfg.sim())
+        env = MixtureVecEnv(cfg.train.n_envs, cfg.train.families, cfg.sim())
     else:
         env = UAVNavVecEnv(cfg.train.n_envs, config=cfg.sim(), obstacle_counts=cfg.train.obstacles)
     seed_train_env(env, cfg)

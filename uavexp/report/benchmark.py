@@ -57,6 +57,17 @@ METHODS = {
     "heuristic": "heuristic",
     "oracle": "oracle",
 }
+#: The columns of a run trained on a mixture of families (``train.worlds``, :func:`place_mixtures`): on all of
+#: them, and on all but the family it is tested on (``train.leave_out``).
+GENERALIST, LEFT_OUT = "generalist", "generalist (family left out)"
+#: The tables' columns, in order: the learned methods, the mixtures' two, then the baselines.
+COLUMNS = [
+    *(m for m in METHODS.values() if m not in ("heuristic", "oracle")),
+    GENERALIST,
+    LEFT_OUT,
+    "heuristic",
+    "oracle",
+]
 #: The information settings (``conf/setting``), in the report's order, and what the learned methods and the
 #: heuristic read in each. A run from before the setting group had the recipe's.
 SETTINGS = {
@@ -122,12 +133,78 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
             "machine": tags.get("uavexp.machine", ""),
             "commit": tags.get("mlflow.source.git.commit", "")[:8],
             "overrides": tags.get("uavexp.overrides", ""),
+            # A training run on a mixture of families: its families, and the one it left out.
+            "train_worlds": " ".join(sorted(k.split(".", 2)[2] for k in run.params if k.startswith("train.worlds."))),
+            "leave_out": "" if run.params.get("train.leave_out") in (None, "None") else run.params["train.leave_out"],
         }
         for rate in RATES:
             for suffix in ("", "_lo", "_hi"):
                 row[f"{rate}{suffix}"] = metrics.get(f"{prefix}/{rate}_rate{suffix}")
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def place_mixtures(frame: pd.DataFrame) -> pd.DataFrame:
+    """The rows of runs trained on a mixture of families (``train_worlds``) and of their evaluations, placed as
+    the tables count them: a run on the whole mixture is the :data:`GENERALIST` on each family of it it was
+    tested on (at the end of its training, or re-tested there: ``uavexp-eval run=ID world=FAMILY``); a run that
+    left a family out (``leave_out``) counts only on that family, as :data:`LEFT_OUT`. Each such row takes
+    its training run's seed and setting and no ``source`` (it is that run's own result on its family); other
+    rows are unchanged. The rows of a leave-one-out run on the families it trained on are dropped.
+
+    >>> frame = pd.DataFrame({"run_id": ["g", "e", "l", "f"], "kind": ["train", "eval", "train", "eval"],
+    ...     "world": ["urban5", "windy", "urban5", "windy"], "method": ["PPO (tuned)", "x", "PPO (tuned)", "x"],
+    ...     "source": ["", "g", "", "l"], "seed": [1, 0, 2, 0], "setting": ["map_free"] * 4,
+    ...     "train_worlds": ["urban5 windy", "", "urban5 windy", ""], "leave_out": ["", "", "windy", ""]})
+    >>> placed = place_mixtures(frame)
+    >>> for row in placed[["run_id", "world", "method", "seed", "source"]].values.tolist():
+    ...     print(row)
+    ['g', 'urban5', 'generalist', 1, '']
+    ['e', 'windy', 'generalist', 1, '']
+    ['f', 'windy', 'generalist (family left out)', 2, '']
+    """
+    if frame.empty or "train_worlds" not in frame:
+        return frame
+    frame = frame.assign(
+        train_worlds=frame["train_worlds"].fillna(""),
+        leave_out=frame["leave_out"].fillna("") if "leave_out" in frame else "",
+    )
+    mixtures = frame[(frame["kind"] == "train") & (frame["train_worlds"] != "")].set_index("run_id")
+    if mixtures.empty:
+        return frame
+    rows, dropped = [], []
+    for i, r in frame.iterrows():
+        m_id = r["run_id"] if r["run_id"] in mixtures.index else r["source"]
+        if m_id not in mixtures.index:
+            continue
+        m = mixtures.loc[m_id]
+        left_out = str(m["leave_out"] or "")
+        if left_out and r["world"] != left_out:
+            dropped.append(i)
+            continue
+        rows.append((i, LEFT_OUT if left_out else GENERALIST, m["seed"], m["setting"]))
+    placed = frame.drop(index=dropped).copy()
+    for i, method, seed, setting in rows:
+        placed.loc[i, ["method", "seed", "setting", "source"]] = [method, seed, setting, ""]
+    return placed
+
+
+def tested_on(run: pd.Series) -> list[str]:
+    """The families a training run (a row of :func:`runs_frame`) is tested on in the benchmark: its own, each
+    of its mixture's (a generalist), or the one it left out (:func:`place_mixtures`).
+
+    >>> tested_on(pd.Series({"world": "urban5", "train_worlds": "", "leave_out": ""}))
+    ['urban5']
+    >>> tested_on(pd.Series({"world": "urban5", "train_worlds": "urban5 windy", "leave_out": ""}))
+    ['urban5', 'windy']
+    >>> tested_on(pd.Series({"world": "urban5", "train_worlds": "urban5 windy", "leave_out": "windy"}))
+    ['windy']
+    """
+    if run.get("leave_out"):
+        return [str(run["leave_out"])]
+    if run.get("train_worlds"):
+        return str(run["train_worlds"]).split()
+    return [str(run["world"])]
 
 
 def split_zero_shot(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -193,7 +270,7 @@ def matrix(runs: pd.DataFrame) -> pd.DataFrame:
     if table.empty:
         return table
     worlds = _order(table["world"], WORLDS)
-    methods = _order(table["method"], list(METHODS.values()))
+    methods = _order(table["method"], COLUMNS)
     table["_w"] = table["world"].map(worlds.index)
     table["_m"] = table["method"].map(methods.index)
     order = ["_w", "_m"]
@@ -228,7 +305,7 @@ def _cell(r: pd.Series, rate: str = "completion") -> str:
 def matrix_markdown(table: pd.DataFrame, worlds: Sequence[str] = WORLDS, methods: Sequence[str] | None = None) -> str:
     """Completion % per world (rows) and method (columns) of one setting; a missing cell reads "not run yet", a
     cell above its row's oracle carries :data:`ABOVE_ORACLE` and a line under the table says so."""
-    methods = list(methods) if methods is not None else _order(table["method"], list(METHODS.values()))
+    methods = list(methods) if methods is not None else _order(table["method"], COLUMNS)
     worlds = _order([*worlds, *table["world"]], worlds)
     cells = {(r["world"], r["method"]): r for _, r in table.iterrows()}
     marked = above_oracle(table)
@@ -260,7 +337,7 @@ def breakdown_markdown(table: pd.DataFrame) -> str:
 def heatmap_figure(table: pd.DataFrame, title: str = "completion %") -> Figure:
     """Completion % as a heatmap, worlds down and methods across; missing cells blank."""
     worlds = _order(table["world"], WORLDS)
-    methods = _order(table["method"], list(METHODS.values()))
+    methods = _order(table["method"], COLUMNS)
     grid = np.full((len(worlds), len(methods)), np.nan)
     for _, r in table.iterrows():
         grid[worlds.index(r["world"]), methods.index(r["method"])] = 100 * r["completion"]
@@ -288,12 +365,13 @@ def normalized_scores(runs: pd.DataFrame) -> tuple[dict[str, np.ndarray], list[s
     where the oracle has a run and every other method has as many runs as on its best-covered family (a
     family still running is left out rather than mixing seed counts).
 
-    >>> runs = pd.DataFrame({"world": ["a", "a", "b", "b", "a", "b", "b"],
-    ...                      "method": ["PPO", "PPO", "PPO", "PPO", "oracle", "oracle", "heuristic"],
-    ...                      "seed": [0, 1, 0, 1, 0, 0, 0], "completion": [0.4, 0.6, 0.9, 0.7, 0.8, 1.0, 0.5]})
-    >>> scores, families = normalized_scores(runs)
-    >>> families, scores["PPO"].tolist(), sorted(scores)
-    (['a', 'b'], [[0.5, 0.9], [0.75, 0.7]], ['PPO'])
+    >>> runs = pd.DataFrame({"world": ["a", "a", "b", "b", "a", "b", "b", "c"],
+    ...                      "method": ["PPO", "PPO", "PPO", "PPO", "oracle", "oracle", "heuristic", "oracle"],
+    ...                      "seed": [0, 1, 0, 1, 0, 0, 0, 0],
+    ...                      "completion": [0.4, 0.6, 0.9, 0.7, 0.8, 1.0, 0.5, 0.9]})
+    >>> scores, families = normalized_scores(runs)  # a: no heuristic run yet; c: no PPO run yet
+    >>> families, scores["PPO"].tolist(), scores["heuristic"].tolist()
+    (['b'], [[0.9], [0.7]], [[0.5]])
     """
     oracle = runs[runs["method"] == "oracle"].groupby("world")["completion"].first()
     others = runs[runs["method"] != "oracle"]
@@ -303,7 +381,7 @@ def normalized_scores(runs: pd.DataFrame) -> tuple[dict[str, np.ndarray], list[s
         w for w in _order(list(counts.columns), WORLDS) if w in oracle.index and bool((counts[w] == full).all())
     ]
     scores: dict[str, np.ndarray] = {}
-    for method in _order(list(counts.index), list(METHODS.values())):
+    for method in _order(list(counts.index), COLUMNS):
         if not families:
             break
         own = others[(others["method"] == method) & others["world"].isin(families)].sort_values("seed", kind="stable")
@@ -355,4 +433,36 @@ def aggregates_markdown(table: pd.DataFrame, families: Sequence[str]) -> str:
             verdict = ("better" if r.p_lo > 0.5 else "worse") if r.resolved else "not resolved"
             p = f"{r.p_heuristic:.2f} [{r.p_lo:.2f}, {r.p_hi:.2f}] {verdict}"
         lines.append(f"| {r.method} | {r.runs} | {r.families} | {r.iqm:.3f} [{r.iqm_lo:.3f}, {r.iqm_hi:.3f}] | {p} |")
+    return "\n".join(lines) + "\n"
+
+
+def leave_one_out_markdown(table: pd.DataFrame) -> str:
+    """Per family of one setting's table with :data:`LEFT_OUT` cells: the run trained without the family and
+    tested on it, beside the :data:`GENERALIST` (trained on it too) and the best per-family learned method
+    (its specialist: the highest mean of the columns trained on that family alone); "" without such cells."""
+    if table.empty or LEFT_OUT not in set(table["method"]):
+        return ""
+    learned = [m for m in COLUMNS if m not in (GENERALIST, LEFT_OUT, "heuristic", "oracle")]
+    lines = [
+        "| world | trained without it | generalist | best specialist |",
+        "|---|---:|---:|---:|",
+    ]
+    for world in _order(list(table["world"]), WORLDS):
+        rows = table[table["world"] == world].set_index("method")
+        if LEFT_OUT not in rows.index:
+            continue
+        cells = []
+        for method in (LEFT_OUT, GENERALIST):
+            cells.append(
+                f"{_cell(rows.loc[method])} ({int(rows.loc[method, 'seeds'])})"
+                if method in rows.index
+                else "not run yet"
+            )
+        specialists = rows[rows.index.isin(learned)]
+        if specialists.empty:
+            cells.append("not run yet")
+        else:
+            best = specialists["completion"].idxmax()
+            cells.append(f"{best}: {_cell(specialists.loc[best])} ({int(specialists.loc[best, 'seeds'])})")
+        lines.append(f"| {world} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -357,7 +357,8 @@ def read_parts(paths: Sequence[Path]) -> pd.DataFrame:
         missing = [c for c in benchmark.PART_COLUMNS if c not in part]
         if missing:
             raise ValueError(f"invalid parts={str(path)!r}: not a benchmark runs.csv (no column {', '.join(missing)})")
-        frames.append(part.fillna({"source": "", "machine": "", "commit": "", "overrides": ""}))
+        blanks = {"source": "", "machine": "", "commit": "", "overrides": "", "train_worlds": "", "leave_out": ""}
+        frames.append(part.fillna({k: v for k, v in blanks.items() if k in part}))
     # A run in two parts (the same file twice, or a part's rows copied into a later one) counts once.
     return pd.concat(frames, ignore_index=True).drop_duplicates("run_id") if frames else pd.DataFrame()
 
@@ -381,7 +382,7 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: S
         earlier = read_parts(parts)
         held = set(frame["run_id"]) if not frame.empty else set()
         frame = pd.concat([frame, earlier[~earlier["run_id"].isin(held)]], ignore_index=True)
-    own, zero = benchmark.split_zero_shot(frame)
+    own, zero = benchmark.split_zero_shot(benchmark.place_mixtures(frame))
     tested, first_seed = benchmark.freshest_range(own)
     table = benchmark.matrix(tested)
     out.mkdir(parents=True, exist_ok=True)
@@ -430,6 +431,16 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: S
             )
             markdown += [f"![performance profiles, {setting}](profile_{setting}.png)", ""]
         breakdowns += [f"### Setting `{setting}`", "", benchmark.breakdown_markdown(part)]
+        held_out = benchmark.leave_one_out_markdown(part)
+        if held_out:
+            markdown += [
+                f"### Leave one family out, setting `{setting}`",
+                "",
+                "Trained on the mixture of the other families and tested on this one, beside the generalist "
+                "(trained on the mixture of all of them) and the best method trained on the family alone.",
+                "",
+                held_out,
+            ]
     markdown += ["## Failure breakdown", "", *breakdowns]
     if not zero.empty:
         zero_table = benchmark.matrix(zero)
