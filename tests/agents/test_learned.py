@@ -168,6 +168,7 @@ def test_the_recurrent_update_runs_whole_sequences_and_trains_as_sb3_contrib_to_
     finally:
         torch.nn.LSTM.forward = lstm_forward
     assert type(fast.policy) is SequenceLstmPolicy and type(reference.policy) is RecurrentActorCriticPolicy
+    assert all(g["fused"] for g in fast.policy.optimizer.param_groups)  # torch's fused Adam step: to rounding too
     assert fast.policy_class is RecurrentActorCriticPolicy  # what a saved model names
     assert fast.rollout_buffer.episode_starts[1:].any()  # episodes began inside the rollouts
     assert calls["whole"] > 0

@@ -37,16 +37,23 @@ def speed_up(model: BaseAlgorithm) -> None:
     """Faster training with the same results: the rollout forward of :func:`fast_rollouts` (bit for bit), a
     recurrent policy's update of :func:`sequence_lstm` (to float rounding), and the
     optimizer's multi-tensor (``foreach``) step where the config left it unset (torch uses it on GPUs only
-    by default; on the CPU its updates are the same, measured bit for bit in tests/agents/test_learned.py)."""
+    by default; on the CPU its updates are the same, measured bit for bit in tests/agents/test_learned.py).
+    A recurrent policy, whose update is the same to float rounding already, gets torch's fused Adam step
+    instead (one kernel per tensor: 7-14 % less training time for RecurrentPPO's tuned values on the AMD
+    EPYC, BENCHMARKS.md)."""
     fast_rollouts(model)
-    sequence_lstm(model)
+    recurrent = sequence_lstm(model)
     buffer = getattr(model, "rollout_buffer", None)
     if type(buffer) is RolloutBuffer:
         buffer.__class__ = FastRolloutBuffer
     optimizer = getattr(model.policy, "optimizer", None)
+    fused = recurrent and type(optimizer).__name__ == "Adam"
     for group in getattr(optimizer, "param_groups", []):
         if "foreach" in group and group["foreach"] is None and not group.get("fused"):
-            group["foreach"] = True
+            if fused:
+                group["fused"] = True
+            else:
+                group["foreach"] = True
 
 
 def load_model(
