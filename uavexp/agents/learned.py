@@ -305,19 +305,36 @@ class FastRolloutPolicy(ActorCriticPolicy):
         torch calls in its order (so the same gradients), without module calls and the distribution object
         (whose argument checks cost as much as the small networks' arithmetic)."""
         import torch as th
-        import torch.nn.functional as F
 
         if not self.share_features_extractor or not _fast_actor_ok(self):
             return super().evaluate_actions(obs, actions)
         logits, latent_vf = self._logits_and_latent_vf(obs)
         if th.isnan(logits).any():  # torch's Categorical refuses these: let it raise its error
             return super().evaluate_actions(obs, actions)
-        # Categorical(logits=...): normalise; log_prob gathers; entropy = -sum(clamp(logits) * softmax(logits)).
-        logits = logits - logits.logsumexp(dim=-1, keepdim=True)
-        log_prob = logits.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
-        values = _linear(self.value_net, latent_vf)
-        p_log_p = th.clamp(logits, min=th.finfo(logits.dtype).min) * F.softmax(logits, dim=-1)
-        return values, log_prob, -p_log_p.sum(-1)
+        log_prob, entropy = categorical_terms(logits, actions)
+        return _linear(self.value_net, latent_vf), log_prob, entropy
+
+
+def categorical_terms(logits: Any, actions: Any) -> tuple[Any, Any]:
+    """The log-probabilities of ``actions`` and the entropies of ``torch.distributions.Categorical(logits=...)``
+    by its own torch calls in its order (the same numbers), without the distribution object, whose argument
+    checks cost as much as a small network's arithmetic.
+
+    >>> import torch as th
+    >>> logits, actions = th.tensor([[0.5, -1.0, 2.0]]), th.tensor([2])
+    >>> d = th.distributions.Categorical(logits=logits)
+    >>> log_prob, entropy = categorical_terms(logits, actions)
+    >>> bool(th.equal(log_prob, d.log_prob(actions)) and th.equal(entropy, d.entropy()))
+    True
+    """
+    import torch as th
+    import torch.nn.functional as F
+
+    # Categorical(logits=...): normalise; log_prob gathers; entropy = -sum(clamp(logits) * softmax(logits)).
+    logits = logits - logits.logsumexp(dim=-1, keepdim=True)
+    log_prob = logits.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
+    p_log_p = th.clamp(logits, min=th.finfo(logits.dtype).min) * F.softmax(logits, dim=-1)
+    return log_prob, -p_log_p.sum(-1)
 
 
 class FastRolloutBuffer(RolloutBuffer):

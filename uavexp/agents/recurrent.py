@@ -49,6 +49,9 @@ import torch as th
 from sb3_contrib.common.recurrent.buffers import RecurrentRolloutBuffer
 from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from sb3_contrib.common.recurrent.type_aliases import RecurrentRolloutBufferSamples, RNNStates
+from stable_baselines3.common.distributions import CategoricalDistribution
+
+from uavexp.agents.learned import categorical_terms
 
 PAD = -1.0
 """``episode_starts`` of a padded step in :class:`PackedRolloutBuffer`'s minibatches (sb3-contrib pads with 0,
@@ -145,11 +148,17 @@ class SequenceLstmPolicy(RecurrentActorCriticPolicy):
         else:
             assert self.critic is not None  # sb3-contrib's critic network when the critic has no LSTM
             latent_vf = self.critic(vf_features[real])
-        distribution = self._get_action_dist_from_latent(self.mlp_extractor.forward_actor(latent_pi))
+        latent_pi = self.mlp_extractor.forward_actor(latent_pi)
         values = self.value_net(self.mlp_extractor.forward_critic(latent_vf))
 
         def full(part: th.Tensor) -> th.Tensor:
             return part.new_zeros((real.shape[0], *part.shape[1:])).index_put((real,), part)
 
+        if isinstance(self.action_dist, CategoricalDistribution):  # the distribution's own calls, without it
+            logits = self.action_net(latent_pi)
+            if not bool(th.isnan(logits).any()):  # torch's Categorical refuses these: let it raise its error
+                log_prob, entropy = categorical_terms(logits, actions[real])
+                return full(values), full(log_prob), full(entropy)
+        distribution = self._get_action_dist_from_latent(latent_pi)
         entropy = distribution.entropy()
         return full(values), full(distribution.log_prob(actions[real])), full(entropy)  # type: ignore[arg-type]
