@@ -705,6 +705,7 @@ FREE_TEXT = {
     "tracking.run_name",
     "tracking.parent_run",
     "tracking.description",
+    "train.leave_out",  # a family of train.worlds, checked against that mapping
     "algo.name",
     "algo.policy",
     "model",

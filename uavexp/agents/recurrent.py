@@ -51,7 +51,7 @@ from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from sb3_contrib.common.recurrent.type_aliases import RecurrentRolloutBufferSamples, RNNStates
 from stable_baselines3.common.distributions import CategoricalDistribution
 
-from uavexp.agents.learned import categorical_terms
+from uavexp.agents.categorical import categorical_terms
 
 PAD = -1.0
 """``episode_starts`` of a padded step in :class:`PackedRolloutBuffer`'s minibatches (sb3-contrib pads with 0,
