@@ -155,15 +155,22 @@ def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     assert len(both) == 2 * len(runs) and set(both["setting"]) == {"map_free", "map_aware"}
     text = (merged / "report.md").read_text()
     assert "## Setting `map_aware`" in text and f"the earlier parts `{tmp_path / 'part.csv'}`" in text
-    # The same part again is not counted twice; a file that is no runs.csv is refused, naming the key.
-    part.to_csv(tmp_path / "part.csv", index=False)
-    args[-1] = f"parts={tmp_path / 'part.csv'},{tmp_path / 'part.csv'}"
-    assert run_cli("uavexp-report", args, tmp_path).returncode == 0
-    assert len(pd.read_csv(merged / "runs.csv")) == 2 * len(runs)
+    # A file that is no runs.csv is refused, naming the key, with exit 2 and no report.
     (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
-    args[-1] = f"parts={tmp_path / 'bad.csv'}"
+    args = [*args[:2], f"out={tmp_path / 'none'}", f"parts={tmp_path / 'bad.csv'}"]
     proc = run_cli("uavexp-report", args, tmp_path)
     assert proc.returncode == 2 and "invalid parts=" in proc.stderr and "not a benchmark runs.csv" in proc.stderr
+    assert not (tmp_path / "none").exists()
+
+
+def test_a_part_given_twice_counts_its_runs_once(tmp_path):
+    from uavexp.report.study import read_parts
+
+    part = pd.DataFrame(_runs("urban5", "A2C", [0.9, 0.8])).assign(seed=[0, 1], eval_seed=8_000_000, obstacles=5)
+    part.assign(setting="map_free").to_csv(tmp_path / "part.csv", index=False)
+    assert read_parts([tmp_path / "part.csv", tmp_path / "part.csv"])["run_id"].tolist() == part["run_id"].tolist()
+    with pytest.raises(ValueError, match=r"invalid parts=.*no such file"):
+        read_parts([tmp_path / "missing.csv"])
 
 
 def test_a_generalist_counts_on_each_family_and_a_run_without_a_family_only_there():
