@@ -86,17 +86,11 @@ def check_stackable(models: Sequence[Any]) -> None:
         raise ValueError("stacked models differ in their number of envs")
 
 
-def _layers(seq: nn.Sequential) -> list[nn.Module]:
-    return list(seq)
-
-
-def _stacked_mlp(
-    layers_of: Sequence[Sequence[nn.Module]], x: th.Tensor, weights: dict[int, tuple[th.Tensor, th.Tensor]]
-) -> th.Tensor:
-    """The K models' layers (``layers_of[k]``, the same structure) on ``x`` (K, B, in): each linear layer one
-    batched product with the models' stacked weights (``weights`` by layer position), each activation the
-    first model's module (elementwise, parameter-free)."""
-    for i, layer in enumerate(layers_of[0]):
+def _stacked_mlp(net: nn.Sequential, x: th.Tensor, weights: dict[int, tuple[th.Tensor, th.Tensor]]) -> th.Tensor:
+    """The K models' layers, of ``net``'s structure, on ``x`` (K, B, in): each linear layer one batched product
+    with the models' stacked weights (``weights`` by layer position), each activation ``net``'s own module
+    (elementwise, parameter-free)."""
+    for i, layer in enumerate(net):
         if isinstance(layer, nn.Linear):
             w, b = weights[i]
             x = th.baddbmm(b, x, w)
@@ -193,9 +187,7 @@ def stacked_update(models: Sequence[Any], rngs: Sequence[np.random.Generator], o
     batch = first.batch_size
     rows = th.arange(k_models).unsqueeze(1)
     policies = [m.policy for m in models]
-    pi_layers = [_layers(p.mlp_extractor.policy_net) for p in policies]
-    vf_layers = [_layers(p.mlp_extractor.value_net) for p in policies]
-    sums = th.zeros(5, k_models)  # policy, value, entropy losses and clip fraction summed; minibatches
+    sums = th.zeros(4, k_models)  # policy, value, entropy losses and clip fraction summed over minibatches
     count = 0
     kl_last = th.zeros(k_models)
     kl_count = 0
@@ -209,8 +201,8 @@ def stacked_update(models: Sequence[Any], rngs: Sequence[np.random.Generator], o
             x = obs[rows, idx]
             pi_w = _weights([p.mlp_extractor.policy_net for p in policies])
             vf_w = _weights([p.mlp_extractor.value_net for p in policies])
-            latent_pi = _stacked_mlp(pi_layers, x, pi_w)
-            latent_vf = _stacked_mlp(vf_layers, x, vf_w)
+            latent_pi = _stacked_mlp(policies[0].mlp_extractor.policy_net, x, pi_w)
+            latent_vf = _stacked_mlp(policies[0].mlp_extractor.value_net, x, vf_w)
             aw, ab = _stack_linear([cast(nn.Linear, p.action_net) for p in policies])
             vw, vb = _stack_linear([p.value_net for p in policies])
             logits = th.baddbmm(ab, latent_pi, aw)
@@ -243,7 +235,7 @@ def stacked_update(models: Sequence[Any], rngs: Sequence[np.random.Generator], o
                 kl_last += ((th.exp(log_ratio) - 1) - log_ratio).mean(1)
                 kl_count += 1
                 clip_fraction = (th.abs(ratio - 1) > clip_range).float().mean(1)
-                sums += th.stack([policy_loss, value_loss, entropy_loss, clip_fraction, loss]).detach()
+                sums += th.stack([policy_loss, value_loss, entropy_loss, clip_fraction]).detach()
                 count += 1
             optimizer.zero_grad()
             loss.sum().backward()
