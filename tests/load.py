@@ -28,7 +28,7 @@ from mlflow.tracking import MlflowClient
 from pg_helpers import Postgres, pg_bin
 from runner_helpers import QUICK, MlflowServer, artifact_paths, run_cli, runs_of
 
-#: A tiny job: what tests/test_concurrency.py runs eight of.
+#: A tiny job: what tests/test_concurrency.py runs four of.
 JOB = [*QUICK, "train.n_envs=2", "train.timesteps=512", "train.torch_threads=1", "eval.episodes=4"]
 JOB += ["eval.trajectories=0", "render.episodes=0", "hydra/launcher=joblib"]
 #: What every child must have.

@@ -89,13 +89,14 @@ def test_train_prints_the_breakdown_table(tmp_path):
 @TRAINED_ONCE
 def test_eval_of_a_run_a_model_and_a_baseline(trained, tmp_path):
     tmp, uri, run_id = trained
-    for arg in (f"run={run_id}", f"model={next(Path(tmp).rglob('model.zip'))}", "policy=random", "policy=heuristic"):
+    # policy=random takes the baselines' path too (test_faults' probes run it)
+    for arg in (f"run={run_id}", f"model={next(Path(tmp).rglob('model.zip'))}", "policy=heuristic"):
         args = [arg, "eval.episodes=10", "eval.trajectories=1", "render.episodes=0", f"tracking.uri={uri}"]
         proc = run_cli("uavexp-eval", args, tmp_path)
         assert proc.returncode == 0, (arg, proc.stderr[-2000:])
         assert "| 10 | 10 |" in proc.stdout
     kinds = [r.data.tags.get("uavexp.kind") for r in runs_of(uri)]
-    assert kinds.count("eval") == 4
+    assert kinds.count("eval") == 3
 
 
 @TRAINED_ONCE

@@ -1,4 +1,4 @@
-"""Eight parallel training jobs (the joblib launcher) writing to one store: a SQLite file, then a local `mlflow server`.
+"""Four parallel training jobs (the joblib launcher) writing to one store: a SQLite file, then a local `mlflow server`.
 
 Every job must end FINISHED with all its metrics and artifacts, and each run's
 artifacts must be its own (the seed in its stored config, metrics equal to its
@@ -20,9 +20,10 @@ from uavexp.agents.learned import load_model
 
 #: Every test here starts processes, servers or trainings: the fast tier leaves them out. One worker of
 #: ``--dist loadgroup`` takes both, one after the other: sixteen jobs at once on one core took 1.7x as long.
-pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("eight_jobs")]
+#: Four jobs (the reliability issue's count) on two cores already write at once; tests/load.py runs 32.
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("four_jobs")]
 
-SEEDS = tuple(range(8))
+SEEDS = tuple(range(4))
 EPISODES = 4
 OBSTACLES = (0, 5, 10)
 TIMESTEPS = 512
@@ -34,7 +35,7 @@ SWEEP = [
     "train.torch_threads=1",
     f"eval.episodes={EPISODES}",
     "eval.trajectories=0",
-    "render.episodes=0",  # replays are not what these tests check; 8 renders cost a quarter of the jobs' time
+    "render.episodes=0",  # replays are not what these tests check; renders cost a quarter of the jobs' time
     f"seed={','.join(map(str, SEEDS))}",
     "hydra/launcher=joblib",
     f"hydra.launcher.n_jobs={len(SEEDS)}",
@@ -57,7 +58,7 @@ def _most_at_once(runs: list) -> int:
 
 
 def _check_sweep(uri: str, tmp: Path) -> list:
-    """The sweep in store ``uri`` is complete: one parent, eight FINISHED children, nothing lost or mixed up."""
+    """The sweep in store ``uri`` is complete: one parent, four FINISHED children, nothing lost or mixed up."""
     client = MlflowClient(uri)
     runs = runs_of(uri)
     parents = [r for r in runs if r.data.tags.get("uavexp.kind") == "sweep"]
@@ -104,8 +105,8 @@ def _check_sweep(uri: str, tmp: Path) -> list:
 
 
 @pytest.mark.slow
-def test_eight_parallel_jobs_on_one_sqlite_store(tmp_path):
-    uri = uri_of(tmp_path, fresh=True)  # eight jobs at once on a new file: its tables are made once
+def test_four_parallel_jobs_on_one_sqlite_store(tmp_path):
+    uri = uri_of(tmp_path, fresh=True)  # four jobs at once on a new file: its tables are made once
     proc = run_cli("uavexp-train", [*SWEEP, f"tracking.uri={uri}"], tmp_path, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     children = _check_sweep(uri, tmp_path)
@@ -114,7 +115,7 @@ def test_eight_parallel_jobs_on_one_sqlite_store(tmp_path):
 
 
 @pytest.mark.slow
-def test_eight_parallel_jobs_on_a_local_mlflow_server(tmp_path, mlflow_server):
+def test_four_parallel_jobs_on_a_local_mlflow_server(tmp_path, mlflow_server):
     url, backend = mlflow_server
     work = tmp_path / "work"
     work.mkdir()

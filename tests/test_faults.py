@@ -166,11 +166,15 @@ def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_rec
         server.stop()
 
 
-def killed_sweep_resumes(cwd: Path, uri: str, sweep: list[str], jobs: int, kill: Callable[[int], None]) -> None:
+def killed_sweep_resumes(
+    cwd: Path, uri: str, sweep: list[str], jobs: int, kill: Callable[[int], None], refusal: bool = False
+) -> None:
     """Sweep ``sweep`` (``-m ...``, ending in ``tracking.uri={uri}``, ``jobs`` jobs) killed by ``kill(driver's
     pid)`` once a job finished and another checkpointed: no process trains on; the next start on the store finds
-    the dead runs FAILED; ``resume=<parent>`` with other overrides is refused, with the same ones it finishes
-    the sweep: each job FINISHED once, the finished ones not rerun, the killed ones from their checkpoint."""
+    the dead runs FAILED; with ``refusal``, ``resume=<parent>`` with other overrides is refused (the driver's
+    check before it launches anything, the same for every launcher: one caller checks it); with the same ones
+    it finishes the sweep: each job FINISHED once, the finished ones not rerun, the killed ones from their
+    checkpoint."""
     proc = _start(sweep, cwd)
 
     def a_job_done_and_one_checkpointed():
@@ -196,9 +200,10 @@ def killed_sweep_resumes(cwd: Path, uri: str, sweep: list[str], jobs: int, kill:
     assert client.get_run(parent.info.run_id).info.status == "FAILED"
     assert {client.get_run(k.info.run_id).info.status for k in killed} == {"FAILED"}
 
-    # Other overrides than the sweep's: refused in one line.
-    refused = run_cli("uavexp-train", [*sweep, "seed=7", f"resume={parent.info.run_id}"], cwd)
-    assert refused.returncode == 2 and "give the same ones" in refused.stderr and "Traceback" not in refused.stderr
+    if refusal:  # other overrides than the sweep's: refused in one line
+        refused = run_cli("uavexp-train", [*sweep, "seed=7", f"resume={parent.info.run_id}"], cwd)
+        assert refused.returncode == 2 and "give the same ones" in refused.stderr, refused.stderr[-2000:]
+        assert "Traceback" not in refused.stderr
 
     resumed = run_cli("uavexp-train", [*sweep, f"resume={parent.info.run_id}"], cwd, timeout=400)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
@@ -236,10 +241,13 @@ def _kill_group(pid: int) -> None:
 )
 def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_jobs(tmp_path, launcher):
     """A short job, a long one and a short one: the first finishes while the second trains, which is killed
-    after its checkpoint; the third has not started (one job at a time) or is running or done (two at once)."""
+    after its checkpoint; the third has not started (one job at a time) or is running or done (two at once).
+    One job at a time starts the long one after the first's end, so 8192 steps outlast its first checkpoint;
+    two at once start both together, and the long one must outlast the short one's end (12288)."""
     uri = uri_of(tmp_path)
-    sweep = ["-m", *JOB, "train.timesteps=2048,12288,1024", "train.checkpoint_freq=2048", *launcher]
-    killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 3, _kill_group)
+    long = 12288 if launcher else 8192
+    sweep = ["-m", *JOB, f"train.timesteps=2048,{long},1024", "train.checkpoint_freq=2048", *launcher]
+    killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 3, _kill_group, refusal=not launcher)
 
 
 @pytest.mark.slow

@@ -74,14 +74,17 @@ def signals_held() -> Iterator[None]:
     waits on a lock that nothing releases. Only the main thread receives signals; elsewhere the block runs as
     it is.
 
-    Example:
-        >>> import os
+    Example (Python's own SIGINT handler in place, whatever the caller had; ``raise_signal`` delivers to this
+    thread, where ``os.kill`` may reach another thread and be handled later):
+        >>> before = signal.signal(signal.SIGINT, signal.default_int_handler)
         >>> try:
         ...     with signals_held():
-        ...         os.kill(os.getpid(), signal.SIGINT)
+        ...         signal.raise_signal(signal.SIGINT)
         ...         done = True  # reached: the interrupt waits for the block's end
         ... except KeyboardInterrupt:
         ...     print("interrupted after the block:", done)
+        ... finally:
+        ...     _ = signal.signal(signal.SIGINT, before if before is not None else signal.SIG_DFL)
         interrupted after the block: True
     """
     import threading
