@@ -42,22 +42,6 @@ def pytest_configure(config: pytest.Config) -> None:
         _compile_the_searches()
 
 
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The modules with the long tests first: those with a ``slow`` test, then those with an ``e2e`` one, then
-    the rest, each module's tests together and in their order. pytest-xdist hands out tests in this order, so
-    the minutes-long sweeps, servers and trainings start early and the many short tests fill the workers
-    around them, instead of a few long tests at the end keeping one worker busy while the others idle."""
-
-    def module(item: pytest.Item) -> str:
-        return item.nodeid.split("::", 1)[0]
-
-    rank: dict[str, int] = {}
-    for item in items:
-        level = 0 if item.get_closest_marker("slow") else 1 if item.get_closest_marker("e2e") else 2
-        rank[module(item)] = min(rank.get(module(item), 2), level)
-    items.sort(key=lambda item: rank[module(item)])  # stable: the collection order within a rank
-
-
 #: Runs each search compiled with numba once: the guided observation's (uavexp.experiment.warm) and the
 #: space-time oracle's (the doctest of uavexp.sim.spacetime).
 _SEARCHES = """
