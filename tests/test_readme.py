@@ -45,8 +45,9 @@ SHOWN_AS_ERRORS = {"uavexp-train trian=3"}
 
 
 def markdown_files() -> list[Path]:
-    """Every Markdown document: README.md, docs/*.md, experiments/*.md and BENCHMARKS.md (README first)."""
-    return [README, *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "experiments").glob("*.md")),
+    """Every Markdown document: README.md, docs/*.md, experiments/**/*.md (the studies' results and reports
+    included) and BENCHMARKS.md (README first)."""
+    return [README, *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "experiments").rglob("*.md")),
             ROOT / "BENCHMARKS.md"]  # fmt: skip
 
 
@@ -229,10 +230,9 @@ def test_readme_images_are_committed_pictures():
 
 
 def test_no_document_refers_outside_the_repository():
-    docs = [README, *(ROOT / "docs").glob("*.md"), *(ROOT / "experiments").glob("*.md")]
     bad = [
         f"{doc.relative_to(ROOT)}:{n}: {line.strip()}"
-        for doc in docs
+        for doc in markdown_files()
         for n, line in enumerate(doc.read_text(encoding="utf-8").splitlines(), 1)
         if "../shared" in line or "NOTES.md" in line
     ]
