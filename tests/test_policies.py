@@ -8,6 +8,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from runner_helpers import uri_of
 
 import uavexp
 from uavexp.config import ExperimentConfig
@@ -101,7 +102,7 @@ def test_uavexp_eval_without_a_model_evaluates_the_shipped_policy_in_its_env(def
     from uavexp import api
     from uavexp.experiment.evaluate import evaluate
 
-    uri = f"sqlite:///{tmp_path / 'm.db'}"
+    uri = uri_of(tmp_path)
     df = api.evaluate(**{"eval.episodes": 3, "tracking.uri": uri, "world.observation": "default"}, out_dir=tmp_path)
     # The command's world.observation is replaced by the one the policy was trained with.
     run = MlflowClient(uri).get_run(df.attrs["run_id"])

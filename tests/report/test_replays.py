@@ -7,7 +7,7 @@ import pytest
 import torch
 from mlflow.tracking import MlflowClient
 from PIL import Image
-from runner_helpers import artifact_paths
+from runner_helpers import artifact_paths, uri_of
 
 from uavexp import api
 from uavexp.agents import ClimbCruisePolicy
@@ -118,7 +118,7 @@ def test_render_config_is_a_checked_group():
 
 @pytest.mark.e2e
 def test_eval_logs_replays_as_artifacts(tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = uri_of(tmp_path)
     common = [
         "policy=heuristic",
         "eval.episodes=3",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import mlflow
 import numpy as np
 import pytest
+from runner_helpers import uri_of
 
 from uavexp import api
 from uavexp.agents.learned import load_model
@@ -31,7 +32,7 @@ TINY = [
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("pyfunc")
-    uri = f"sqlite:///{tmp / 'mlflow.db'}"
+    uri = uri_of(tmp)
     records = api.train([*TINY, f"tracking.uri={uri}"], out_dir=tmp / "out")
     return uri, records.attrs["run_id"], records.attrs["model"]
 
@@ -60,7 +61,7 @@ def test_the_policy_is_among_the_experiment_s_models(trained):
 
 
 def test_no_model_is_logged_with_log_model_false(tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = uri_of(tmp_path)
     api.train([*TINY, f"tracking.uri={uri}", "tracking.log_model=false"], out_dir=tmp_path / "out")
     mlflow.set_tracking_uri(uri)
     exp = mlflow.get_experiment_by_name("uavexp")

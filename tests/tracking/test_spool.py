@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from mlflow.entities import Metric
 from mlflow.tracking import MlflowClient
-from runner_helpers import BIN, artifact_paths, env, proxied_server
+from runner_helpers import BIN, artifact_paths, env, proxied_server, uri_of
 
 from uavexp import tracking
 from uavexp.cli.jobs import JobRun
@@ -57,7 +57,7 @@ def test_an_unreachable_store_is_told_from_a_wrong_call(message, want):
 
 
 def test_a_store_that_answers_gets_each_record_at_once(tmp_path):
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     run_id = client.create_run(client.create_experiment("s", (tmp_path / "art").as_uri())).info.run_id
     spool = Spool(client, run_id, tmp_path / "spool", limit_s=5)
     spool.submit(metrics_op({"loss": 1.0}, step=1))
@@ -73,7 +73,7 @@ def test_a_store_that_answers_gets_each_record_at_once(tmp_path):
 
 
 def test_a_batch_that_may_have_arrived_is_not_logged_twice(tmp_path):
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     run_id = client.create_run(client.create_experiment("s", (tmp_path / "art").as_uri())).info.run_id
     op = metrics_op({"a": 1.0, "b": 2.0}, step=7)
     assert op.metrics is not None
@@ -200,7 +200,7 @@ def test_a_server_that_stays_away_fails_in_one_line_and_sync_delivers_later_a_ru
 def test_a_kept_creation_that_may_have_arrived_is_not_made_twice(tmp_path):
     """The job's process ended after the store created its run but before its journal said so: the sync finds
     the run by its placeholder id rather than creating another."""
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     placeholder = local_id()
     create = CreateOp("e", "r", {"t": "x"}, start_time=1_000)
     spool = Spool(client, placeholder, tmp_path / "spool", limit_s=5, handlers=HANDLERS)
@@ -297,7 +297,7 @@ def test_a_refused_creation_leaves_no_run(tmp_path, monkeypatch):
 
     monkeypatch.setattr(runs, "_experiment_of_new_run", refuse)
     monkeypatch.setattr(runs, "provenance_tags", dict)  # its git call: a process, which the fast tier has none of
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     into = JobRun()
     with pytest.raises(ValueError, match="lacks the permission"):
         into.started(tracking.open_run(client, "e", "r", "train", spool_dir=tmp_path / "spool"))
@@ -341,7 +341,7 @@ def test_every_operation_reads_and_writes_the_journal_lines_of_earlier_versions(
 def test_a_journal_kept_by_an_earlier_version_is_delivered_by_sync(tmp_path):
     """A spool folder as an earlier version kept it (dict operations, written by hand here): uavexp-sync's
     function delivers it, a creation, params and tags, metrics, a file, the view and the end."""
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     folder, placeholder = tmp_path / "spool", local_id()
     (folder / "files" / "00003-1").mkdir(parents=True)
     (folder / "files" / "00003-1" / "note.txt").write_text("kept")
@@ -386,7 +386,7 @@ def _logger(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tracking.RunLogg
     from uavexp.tracking import runs
 
     monkeypatch.setattr(runs, "provenance_tags", dict)  # its git call: a process, which the fast tier has none of
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     return tracking.open_run(client, "logger", "r", "eval", spool_dir=tmp_path / "spool")
 
 
@@ -414,7 +414,7 @@ def test_a_forked_worker_cannot_write_to_its_parents_run(tmp_path, monkeypatch):
         m.startswith(f"run {run.run_id} belongs to process {os.getpid()}: process ") and "forked" in m for m in said
     ), said
     run.log_metrics({"parent": 1.0})  # the parent's own use goes on
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     assert run.end("FINISHED") == run.run_id and client.get_run(run.run_id).data.metrics == {"parent": 1.0}
 
 

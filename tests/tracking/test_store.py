@@ -6,6 +6,7 @@ import json
 
 import pytest
 from mlflow.tracking import MlflowClient
+from runner_helpers import uri_of
 
 from uavexp import tracking
 from uavexp.tracking import store
@@ -19,7 +20,7 @@ def view_columns(client: MlflowClient, exp_id: str) -> list[str]:
 
 
 def test_a_new_experiment_opens_on_its_runs_table_with_completion_per_obstacle_count(tmp_path):
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     exp_id = tracking.experiment_id(client, "study", "What this study holds.")
     tags = client.get_experiment(exp_id).tags
     assert tags[store.KIND_TAG] == "custom_model_development"  # not the UI's GenAI onboarding
@@ -31,7 +32,7 @@ def test_a_new_experiment_opens_on_its_runs_table_with_completion_per_obstacle_c
 
 
 def test_other_obstacle_counts_join_the_view_and_an_older_experiment_is_set_up(tmp_path):
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     old = client.create_experiment("older")  # as made before this store set experiments up
     assert store.KIND_TAG not in client.get_experiment(old).tags
     assert tracking.experiment_id(client, "older") == old
@@ -43,7 +44,7 @@ def test_other_obstacle_counts_join_the_view_and_an_older_experiment_is_set_up(t
 
 @pytest.mark.e2e
 def test_a_job_logs_the_completion_columns(tmp_path):
-    client = tracking.connect(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = tracking.connect(uri_of(tmp_path))
     run = tracking.open_run(client, "study", "r", "eval")
     run.log_completion({0: 1.0, 20: 0.5})
     run.end()
