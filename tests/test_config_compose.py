@@ -197,3 +197,21 @@ def test_leave_out_must_name_a_family_of_the_mixture():
         to_typed(compose("config", ["+experiment=generalist", "train.leave_out=nope"]))
     with pytest.raises(ValueError, match=r"train\.worlds is empty"):
         to_typed(compose("config", ["train.leave_out=urban5"]))
+
+
+def test_a_warm_start_names_its_teacher_fits_the_budget_and_trains_a_feed_forward_actor_critic():
+    cfg = to_typed(compose("config", ["train.warm_start=heuristic", "algo=a2c", "train.warm_start_steps=4096"]))
+    assert (cfg.train.warm_start, cfg.train.warm_start_steps, cfg.train.warm_start_epochs) == ("heuristic", 4096, 30)
+    with pytest.raises(ValueError, match=r"invalid train.warm_start='oracle': valid values are none, heuristic"):
+        to_typed(compose("config", ["train.warm_start=oracle"]))
+    with pytest.raises(ValueError, match=r"invalid train.warm_start='heuristic': .* algo 'dqn' has none"):
+        to_typed(compose("config", ["train.warm_start=heuristic", "algo=dqn"]))
+    with pytest.raises(
+        ValueError, match=r"invalid train.warm_start_steps=4096: must be below train.timesteps \(2048\)"
+    ):
+        to_typed(
+            compose("config", ["train.warm_start=heuristic", "train.warm_start_steps=4096", "train.timesteps=2048"])
+        )
+    assert (
+        to_typed(compose("config", ["train.warm_start_steps=4096", "train.timesteps=2048"])).train.warm_start == "none"
+    )

@@ -53,3 +53,23 @@ def test_without_a_terminal_training_prints_one_line_every_log_every_steps(tmp_p
     assert [line.split()[1] for line in lines] == ["1,024/4,096", "2,048/4,096", "3,072/4,096", "4,096/4,096"]
     assert all("steps/s" in line and "ep_rew_mean" in line for line in lines)
     assert "rollout/" not in proc.stdout and "time/" not in proc.stdout  # no SB3 table
+
+
+@pytest.mark.e2e
+def test_a_warm_start_is_logged_and_its_steps_count_in_the_budget(tmp_path):
+    """The teacher's steps are part of ``train.timesteps``: the algorithm trains the rest; the run logs what the
+    warm start measured."""
+    from mlflow import MlflowClient
+    from runner_helpers import QUICK, uri_of
+
+    from uavexp import api
+
+    uri = uri_of(tmp_path)
+    warm = ["train.warm_start=heuristic", "train.warm_start_steps=1024", "train.warm_start_epochs=2"]
+    small = ["train.timesteps=2048", "algo.kwargs.n_steps=64", "render.episodes=0"]
+    overrides = [*QUICK, *warm, *small, f"tracking.uri={uri}"]
+    records = api.train(overrides, out_dir=tmp_path / "out")
+    metrics = MlflowClient(uri).get_run(records.attrs["run_id"]).data.metrics
+    assert metrics["warm_start/steps"] == 1024 and 0 <= metrics["warm_start/accuracy"] <= 1
+    assert metrics["warm_start/episodes"] >= 0 and metrics["warm_start/wall_time_s"] > 0
+    assert metrics["time/total_timesteps"] == 2048 - 1024

@@ -41,7 +41,7 @@ from uavexp.sim.config import (
     WorldConfig,
     invalid,
 )
-from uavexp.sim.fields import Spec, check_fields, flag, integer, number
+from uavexp.sim.fields import Spec, check_fields, choice, flag, integer, number
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:
@@ -84,6 +84,12 @@ class AlgoConfig:
             invalid("algo.kwargs.gamma", g, "must be in [0, 1]")
 
 
+#: The teachers of ``train.warm_start``, and the algorithms whose policy it trains (an actor and a critic over
+#: single observations; DQN's Q-network and RecurrentPPO's states are not that).
+WARM_STARTS = ("none", "heuristic")
+WARM_START_ALGOS = ("ppo", "a2c", "maskable_ppo")
+
+
 @dataclass
 class TrainConfig:
     """Training budget, environments, periodic evaluation and checkpoints."""
@@ -108,9 +114,26 @@ class TrainConfig:
     progress_bar: bool = flag(True)
     #: Without a progress bar (disabled, or no terminal): env steps between the one-line reports (0: none).
     log_every: int = integer(50_000, ge=0)
+    #: A warm start before the algorithm trains: ``heuristic``, the policy first learns the climb-and-cruise
+    #: heuristic's actions (and its critic their returns) on the training worlds
+    #: (:mod:`uavexp.agents.imitation`); ``none``: none. PPO, A2C and MaskablePPO.
+    warm_start: str = choice("none", WARM_STARTS)
+    #: Env steps the teacher flies for the warm start; they count in ``timesteps`` (the algorithm trains fewer).
+    warm_start_steps: int = integer(65_536, ge=1)
+    #: Passes of the warm start's updates over its steps.
+    warm_start_epochs: int = integer(30, ge=1)
+    #: After a warm start, env steps of the algorithm's training whose updates train the critic only (the
+    #: actor keeps the teacher's behaviour while the critic learns the algorithm's value targets).
+    warm_start_critic_steps: int = integer(0, ge=0)
 
     def __post_init__(self) -> None:
         check_fields(self, "train")
+        if self.warm_start != "none" and self.warm_start_steps >= self.timesteps:
+            invalid(
+                "train.warm_start_steps",
+                self.warm_start_steps,
+                f"must be below train.timesteps ({self.timesteps}): the warm start's steps count in the budget",
+            )
         if self.obstacles is not None:
             if not self.obstacles:
                 invalid("train.obstacles", self.obstacles, "list at least one obstacle count, or null")
@@ -272,6 +295,13 @@ class ExperimentConfig:
                     invalid(key, n, f"more obstacles than fit in this world (at most {fit})")
         if self.policy is not None and self.policy not in BASELINES:
             invalid("policy", self.policy, f"valid values are {', '.join(BASELINES)}")
+        if self.train.warm_start != "none" and self.algo.name not in WARM_START_ALGOS:
+            invalid(
+                "train.warm_start",
+                self.train.warm_start,
+                f"trains a feed-forward actor-critic policy, of algo {', '.join(WARM_START_ALGOS)}; "
+                f"algo {self.algo.name!r} has none (train.warm_start=none for it)",
+            )
         given = [k for k in ("model", "run", "policy") if getattr(self, k) is not None]
         if len(given) > 1:
             invalid(given[1], getattr(self, given[1]), f"give only one of model, run, policy (got {', '.join(given)})")

@@ -24,6 +24,8 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from uavexp import tracking
+from uavexp.agents import ClimbCruisePolicy
+from uavexp.agents.imitation import CriticFirst, imitate
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.mixture import MixtureVecEnv
@@ -203,16 +205,19 @@ def train(
         print(f"resuming from {resumed_from} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         model = new_model(cfg, env)
+        if cfg.train.warm_start != "none":
+            _warm_start(cfg, model, env, run)
     out = MLflowOutputFormat(run)
     bar = cfg.train.progress_bar and _has_progress_bar()
     # Without a progress bar (disabled, or no terminal): a line every train.log_every steps.
     lines = [] if bar or not cfg.train.log_every else [ProgressLines(cfg.train.log_every, cfg.train.timesteps)]
     model.set_logger(Logger(folder=None, output_formats=[out, *lines]))
     checkpoint = Checkpoint(ckpt_dir, run)
-    callbacks = CallbackList(
-        [*every(cfg.train.checkpoint_freq, checkpoint), *every(cfg.train.eval_freq, ValidationRates(cfg, run))]
-    )
-    remaining = cfg.train.timesteps - model.num_timesteps
+    hooks = [*every(cfg.train.checkpoint_freq, checkpoint), *every(cfg.train.eval_freq, ValidationRates(cfg, run))]
+    if cfg.train.warm_start != "none" and cfg.train.warm_start_critic_steps:
+        hooks.append(CriticFirst(cfg.train.warm_start_critic_steps))
+    callbacks = CallbackList(hooks)
+    remaining = cfg.train.timesteps - warm_start_steps(cfg) - model.num_timesteps
     t0 = time.perf_counter()
     with interrupts_as_keyboard_interrupt():
         try:
@@ -241,6 +246,32 @@ def train(
     summary = evaluate_and_log(run, model, cfg, out_dir / "eval", workers=workers)
     env.close()
     return model, summary
+
+
+def warm_start_steps(cfg: ExperimentConfig) -> int:
+    """The env steps of ``cfg``'s warm start (0 without one): what the teacher flies, ``train.warm_start_steps``
+    rounded down to whole steps of the batch; they count in ``train.timesteps``.
+
+    >>> from uavexp import api
+    >>> warm_start_steps(api.config(["train.warm_start=heuristic", "train.warm_start_steps=1000", "train.n_envs=64"]))
+    960
+    """
+    if cfg.train.warm_start == "none":
+        return 0
+    return cfg.train.warm_start_steps // cfg.train.n_envs * cfg.train.n_envs
+
+
+def _warm_start(cfg: ExperimentConfig, model: BaseAlgorithm, env: VecEnv, run: RunLogger) -> None:
+    """The warm start of ``train.warm_start`` (:func:`uavexp.agents.imitation.imitate`) on the training worlds,
+    its measurements logged as ``warm_start/*``; the worlds are seeded again after it, as for a fresh model."""
+    t0 = time.perf_counter()
+    stats = imitate(
+        model, env, ClimbCruisePolicy(cfg.sim()), warm_start_steps(cfg), epochs=cfg.train.warm_start_epochs,
+        seed=cfg.seed,
+    )  # fmt: skip
+    stats = {**stats, "steps": float(warm_start_steps(cfg)), "wall_time_s": time.perf_counter() - t0}
+    run.log_metrics({f"warm_start/{k}": v for k, v in stats.items()})
+    seed_train_env(env, cfg)
 
 
 def _log_policy_model(run: RunLogger, cfg: ExperimentConfig, model_path: Path) -> None:
