@@ -77,3 +77,25 @@ def test_fewer_steps_than_worlds_are_refused():
     env = UAVNavVecEnv(4, config=cfg)
     with pytest.raises(ValueError, match="at least one step per world: steps=3 < 4"):
         imitate(PPO("MlpPolicy", env, n_steps=8, seed=0), env, ClimbCruisePolicy(cfg), steps=3)
+
+
+def test_the_imitation_pull_fades_to_none_at_its_last_step():
+    from uavexp.agents.imitation import KeepImitating, demonstrate
+
+    cfg = make_config(n_obstacles=0)
+    env = UAVNavVecEnv(4, config=cfg)
+    demos = demonstrate(env, ClimbCruisePolicy(cfg), 256, gamma=0.99)
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0)  # 128 steps per rollout
+
+    class Counted(KeepImitating):  # records the imitation updates taken after each of PPO's updates
+        seen: list[int] = []
+
+        def _on_rollout_start(self) -> None:
+            before = self.updates
+            super()._on_rollout_start()
+            self.seen.append(self.updates - before)
+
+    pull = Counted(demos, steps=512, batches=8, batch_size=32)
+    model.learn(1024, callback=pull)
+    # After the updates at 128, 256, 384 steps: 8 x (1 - t/512) batches, then none from 512 on.
+    assert pull.seen == [0, 6, 4, 2, 0, 0, 0, 0], pull.seen

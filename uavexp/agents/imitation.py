@@ -27,6 +27,7 @@ Example (the heuristic's steps on eight worlds; the policy agrees with it on mos
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -37,42 +38,29 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv
 
 
-def imitate(
-    model: BaseAlgorithm,
-    env: VecEnv,
-    teacher: Any,
-    steps: int,
-    epochs: int = 10,
-    batch_size: int = 512,
-    learning_rate: float = 1e-3,
-    seed: int = 0,
-) -> dict[str, float]:
-    """Train ``model``'s policy to act as ``teacher`` (``predict(obs) -> (actions, state)`` over a batch)
-    on the env steps of ``env`` flown by the teacher (``steps // env.num_envs`` per world); return what it
-    measured: the policy's agreement with the teacher's actions on those steps after training
-    (``accuracy``), the final cross-entropy (``loss``) and critic loss (``value_loss``), the episodes the
-    teacher finished (``episodes``) and the share of them that reached the target (``teacher_completion``).
+@dataclass
+class Demonstrations:
+    """A teacher's flights as a training set: the observations and actions of its steps (flattened over steps
+    and worlds), the discounted return from each step, whether that return is known (its episode ended within
+    the flights), the episodes that ended and how many of them reached the target."""
 
-    The critic learns the discounted returns (``model.gamma``) of the episodes that ended within the
-    flights; each world's steps after its last end have no return yet and train the actor only. The
-    updates use an Adam optimizer of their own (``learning_rate``), ``epochs`` passes over the steps in
-    minibatches of ``batch_size``.
-    """
-    import torch.nn.functional as F
+    obs: th.Tensor
+    actions: th.Tensor
+    returns: th.Tensor
+    known: th.Tensor
+    episodes: int
+    reached: int
 
-    policy = model.policy
-    if not isinstance(policy, ActorCriticPolicy) or hasattr(policy, "lstm_actor"):
-        raise ValueError(
-            f"a warm start trains an actor-critic policy over single observations; {type(model).__name__}'s "
-            f"{type(policy).__name__} is not one"
-        )
+
+def demonstrate(env: VecEnv, teacher: Any, steps: int, gamma: float) -> Demonstrations:
+    """``teacher`` (``predict(obs) -> (actions, state)`` over a batch) flying ``steps // env.num_envs`` steps
+    of each world of ``env``, from its reset; the returns discounted by ``gamma``."""
     if steps < env.num_envs:
         raise ValueError(f"a warm start needs at least one step per world: steps={steps} < {env.num_envs}")
-    n = steps // env.num_envs
     obs_buf, act_buf, rew_buf, done_buf = [], [], [], []
     episodes = reached = 0
     obs = env.reset()
-    for _ in range(n):
+    for _ in range(steps // env.num_envs):
         actions, _ = teacher.predict(obs, deterministic=True)
         actions = np.asarray(actions, dtype=np.int64)
         obs_buf.append(np.asarray(obs, dtype=np.float32))
@@ -84,50 +72,122 @@ def imitate(
             if done:
                 episodes += 1
                 reached += info.get("outcome") == "success"
-    observations = np.stack(obs_buf)  # (n, envs, dim)
-    actions_all = np.stack(act_buf)
-    returns, known = _returns(np.stack(rew_buf), np.stack(done_buf), float(getattr(model, "gamma", 0.99)))
+    observations = np.stack(obs_buf)  # (steps, worlds, dim)
+    returns, known = _returns(np.stack(rew_buf), np.stack(done_buf), gamma)
+    return Demonstrations(
+        obs=th.as_tensor(observations.reshape(-1, observations.shape[-1])),
+        actions=th.as_tensor(np.stack(act_buf).reshape(-1)),
+        returns=th.as_tensor(returns.reshape(-1), dtype=th.float32),
+        known=th.as_tensor(known.reshape(-1)),
+        episodes=episodes,
+        reached=reached,
+    )
 
-    flat_obs = th.as_tensor(observations.reshape(-1, observations.shape[-1]))
-    flat_act = th.as_tensor(actions_all.reshape(-1))
-    flat_ret = th.as_tensor(returns.reshape(-1), dtype=th.float32)
-    flat_known = th.as_tensor(known.reshape(-1))
+
+def imitate(
+    model: BaseAlgorithm,
+    env: VecEnv,
+    teacher: Any,
+    steps: int,
+    epochs: int = 10,
+    batch_size: int = 512,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+    demonstrations: Demonstrations | None = None,
+) -> dict[str, float]:
+    """Train ``model``'s policy to act as ``teacher`` (``predict(obs) -> (actions, state)`` over a batch)
+    on the env steps of ``env`` flown by the teacher (``steps // env.num_envs`` per world, or the
+    ``demonstrations`` given); return what it measured: the policy's agreement with the teacher's actions on
+    those steps after training (``accuracy``), the final cross-entropy (``loss``) and critic loss
+    (``value_loss``), the episodes the teacher finished (``episodes``) and the share of them that reached the
+    target (``teacher_completion``).
+
+    The critic learns the discounted returns (``model.gamma``) of the episodes that ended within the
+    flights; each world's steps after its last end have no return yet and train the actor only. The
+    updates use an Adam optimizer of their own (``learning_rate``), ``epochs`` passes over the steps in
+    minibatches of ``batch_size``.
+    """
+    policy = _actor_critic(model)
+    demos = demonstrations or demonstrate(env, teacher, steps, float(getattr(model, "gamma", 0.99)))
     vf_coef = float(getattr(model, "vf_coef", 0.5))
     # An optimizer of its own: the algorithm's (and its moment estimates) start as they would without a warm start.
     optimizer = th.optim.Adam(policy.parameters(), lr=learning_rate)
     generator = th.Generator().manual_seed(seed)
-    total = len(flat_act)
-    policy.set_training_mode(True)
+    total = len(demos.actions)
     loss = value_loss = float("nan")
     for _ in range(epochs):
         order = th.randperm(total, generator=generator)
         for start in range(0, total, batch_size):
-            idx = order[start : start + batch_size]
-            values, log_prob, _ = policy.evaluate_actions(flat_obs[idx], flat_act[idx])
-            actor = -log_prob.mean()
-            known_idx = flat_known[idx]
-            critic = (
-                F.mse_loss(values.flatten()[known_idx], flat_ret[idx][known_idx])
-                if bool(known_idx.any())
-                else values.sum() * 0.0
-            )
-            optimizer.zero_grad()
-            (actor + vf_coef * critic).backward()
-            optimizer.step()
-            loss, value_loss = float(actor.detach()), float(critic.detach())
-    policy.set_training_mode(False)
+            loss, value_loss = clone_step(policy, demos, order[start : start + batch_size], optimizer, vf_coef)
     with th.no_grad():
         agree = 0
         for start in range(0, total, 4096):
-            chosen = policy.get_distribution(flat_obs[start : start + 4096]).mode()
-            agree += int((chosen == flat_act[start : start + 4096]).sum())
+            chosen = policy.get_distribution(demos.obs[start : start + 4096]).mode()
+            agree += int((chosen == demos.actions[start : start + 4096]).sum())
     return {
         "accuracy": agree / total,
         "loss": loss,
         "value_loss": value_loss,
-        "episodes": float(episodes),
-        "teacher_completion": reached / episodes if episodes else float("nan"),
+        "episodes": float(demos.episodes),
+        "teacher_completion": demos.reached / demos.episodes if demos.episodes else float("nan"),
     }
+
+
+def clone_step(
+    policy: ActorCriticPolicy, demos: Demonstrations, idx: th.Tensor, optimizer: Any, vf_coef: float
+) -> tuple[float, float]:
+    """One update of ``policy`` on the demonstrations' steps ``idx``: the teacher's actions' cross-entropy and
+    ``vf_coef`` times the critic's squared error on the known returns; the two losses."""
+    import torch.nn.functional as F
+
+    policy.set_training_mode(True)
+    values, log_prob, _ = policy.evaluate_actions(demos.obs[idx], demos.actions[idx])
+    actor = -log_prob.mean()
+    known = demos.known[idx]
+    critic = F.mse_loss(values.flatten()[known], demos.returns[idx][known]) if bool(known.any()) else values.sum() * 0
+    optimizer.zero_grad()
+    (actor + vf_coef * critic).backward()
+    optimizer.step()
+    policy.set_training_mode(False)
+    return float(actor.detach()), float(critic.detach())
+
+
+def _actor_critic(model: BaseAlgorithm) -> ActorCriticPolicy:
+    policy = model.policy
+    if not isinstance(policy, ActorCriticPolicy) or hasattr(policy, "lstm_actor"):
+        raise ValueError(
+            f"a warm start trains an actor-critic policy over single observations; {type(model).__name__}'s "
+            f"{type(policy).__name__} is not one"
+        )
+    return policy
+
+
+class KeepImitating(BaseCallback):
+    """An SB3 callback that, after each of the algorithm's updates in the first ``steps`` env steps, takes
+    ``batches`` more imitation updates (:func:`clone_step`) on the demonstrations, fewer as training goes on
+    (linearly to none at ``steps``): the teacher's behaviour is a pull that fades, not only a start."""
+
+    def __init__(self, demos: Demonstrations, steps: int, batches: int, batch_size: int = 512, seed: int = 0) -> None:
+        super().__init__()
+        self.demos, self.steps, self.batches, self.batch_size = demos, steps, batches, batch_size
+        self.generator = th.Generator().manual_seed(seed)
+        self.optimizer: Any = None
+        self.updates = 0
+
+    def _on_rollout_start(self) -> None:  # the algorithm's update of the last rollout is done
+        if self.model.num_timesteps == 0 or self.model.num_timesteps >= self.steps:
+            return
+        policy = _actor_critic(self.model)
+        if self.optimizer is None:
+            self.optimizer = th.optim.Adam(policy.parameters(), lr=1e-4)
+        n = round(self.batches * (1 - self.model.num_timesteps / self.steps))
+        for _ in range(n):  # the actor only: the critic learns the algorithm's own targets
+            idx = th.randint(len(self.demos.actions), (self.batch_size,), generator=self.generator)
+            clone_step(policy, self.demos, idx, self.optimizer, vf_coef=0.0)
+            self.updates += 1
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarray]:

@@ -125,6 +125,9 @@ class TrainConfig:
     #: After a warm start, env steps of the algorithm's training whose updates train the critic only (the
     #: actor keeps the teacher's behaviour while the critic learns the algorithm's value targets).
     warm_start_critic_steps: int = integer(0, ge=0)
+    #: After a warm start, env steps of the algorithm's training after whose updates the actor takes
+    #: imitation updates too, fewer as training goes on (:class:`uavexp.agents.imitation.KeepImitating`); 0: none.
+    warm_start_keep_steps: int = integer(0, ge=0)
 
     def __post_init__(self) -> None:
         check_fields(self, "train")

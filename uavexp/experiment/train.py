@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from uavexp import tracking
 from uavexp.agents import ClimbCruisePolicy
-from uavexp.agents.imitation import CriticFirst, imitate
+from uavexp.agents.imitation import CriticFirst, Demonstrations, KeepImitating, demonstrate, imitate
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.mixture import MixtureVecEnv
@@ -205,8 +205,7 @@ def train(
         print(f"resuming from {resumed_from} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         model = new_model(cfg, env)
-        if cfg.train.warm_start != "none":
-            _warm_start(cfg, model, env, run)
+    demos = _warm_start(cfg, model, env, run) if cfg.train.warm_start != "none" and resumed_from is None else None
     out = MLflowOutputFormat(run)
     bar = cfg.train.progress_bar and _has_progress_bar()
     # Without a progress bar (disabled, or no terminal): a line every train.log_every steps.
@@ -216,6 +215,8 @@ def train(
     hooks = [*every(cfg.train.checkpoint_freq, checkpoint), *every(cfg.train.eval_freq, ValidationRates(cfg, run))]
     if cfg.train.warm_start != "none" and cfg.train.warm_start_critic_steps:
         hooks.append(CriticFirst(cfg.train.warm_start_critic_steps))
+    if demos is not None and cfg.train.warm_start_keep_steps:
+        hooks.append(KeepImitating(demos, cfg.train.warm_start_keep_steps, batches=8, seed=cfg.seed))
     callbacks = CallbackList(hooks)
     remaining = cfg.train.timesteps - warm_start_steps(cfg) - model.num_timesteps
     t0 = time.perf_counter()
@@ -261,17 +262,17 @@ def warm_start_steps(cfg: ExperimentConfig) -> int:
     return cfg.train.warm_start_steps // cfg.train.n_envs * cfg.train.n_envs
 
 
-def _warm_start(cfg: ExperimentConfig, model: BaseAlgorithm, env: VecEnv, run: RunLogger) -> None:
+def _warm_start(cfg: ExperimentConfig, model: BaseAlgorithm, env: VecEnv, run: RunLogger) -> Demonstrations:
     """The warm start of ``train.warm_start`` (:func:`uavexp.agents.imitation.imitate`) on the training worlds,
-    its measurements logged as ``warm_start/*``; the worlds are seeded again after it, as for a fresh model."""
+    its measurements logged as ``warm_start/*``; the worlds are seeded again after it, as for a fresh model.
+    The teacher's flights, returned, serve :class:`uavexp.agents.imitation.KeepImitating`."""
     t0 = time.perf_counter()
-    stats = imitate(
-        model, env, ClimbCruisePolicy(cfg.sim()), warm_start_steps(cfg), epochs=cfg.train.warm_start_epochs,
-        seed=cfg.seed,
-    )  # fmt: skip
+    demos = demonstrate(env, ClimbCruisePolicy(cfg.sim()), warm_start_steps(cfg), float(getattr(model, "gamma", 0.99)))
+    stats = imitate(model, env, None, 0, epochs=cfg.train.warm_start_epochs, seed=cfg.seed, demonstrations=demos)
     stats = {**stats, "steps": float(warm_start_steps(cfg)), "wall_time_s": time.perf_counter() - t0}
     run.log_metrics({f"warm_start/{k}": v for k, v in stats.items()})
     seed_train_env(env, cfg)
+    return demos
 
 
 def _log_policy_model(run: RunLogger, cfg: ExperimentConfig, model_path: Path) -> None:
