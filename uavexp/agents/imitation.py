@@ -93,22 +93,31 @@ def imitate(
     batch_size: int = 512,
     learning_rate: float = 1e-3,
     seed: int = 0,
-    demonstrations: Demonstrations | None = None,
 ) -> dict[str, float]:
     """Train ``model``'s policy to act as ``teacher`` (``predict(obs) -> (actions, state)`` over a batch)
-    on the env steps of ``env`` flown by the teacher (``steps // env.num_envs`` per world, or the
-    ``demonstrations`` given); return what it measured: the policy's agreement with the teacher's actions on
-    those steps after training (``accuracy``), the final cross-entropy (``loss``) and critic loss
-    (``value_loss``), the episodes the teacher finished (``episodes``) and the share of them that reached the
-    target (``teacher_completion``).
+    on the env steps of ``env`` flown by the teacher (``steps // env.num_envs`` per world): :func:`demonstrate`,
+    then :func:`clone`; what :func:`clone` measured."""
+    _actor_critic(model)
+    return clone(model, demonstrate(env, teacher, steps, float(getattr(model, "gamma", 0.99))), epochs,
+                 batch_size, learning_rate, seed)  # fmt: skip
 
-    The critic learns the discounted returns (``model.gamma``) of the episodes that ended within the
-    flights; each world's steps after its last end have no return yet and train the actor only. The
-    updates use an Adam optimizer of their own (``learning_rate``), ``epochs`` passes over the steps in
-    minibatches of ``batch_size``.
+
+def clone(
+    model: BaseAlgorithm,
+    demos: Demonstrations,
+    epochs: int = 10,
+    batch_size: int = 512,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> dict[str, float]:
+    """Train ``model``'s policy on ``demos``: the actor the teacher's actions, the critic the returns that
+    are known (each world's steps after its last episode end have none and train the actor only), ``epochs``
+    passes in minibatches of ``batch_size`` with an Adam optimizer of its own (``learning_rate``). Returns
+    what it measured: the policy's agreement with the teacher's actions on the demonstrations after training
+    (``accuracy``), the final cross-entropy (``loss``) and critic loss (``value_loss``), the episodes the
+    teacher finished (``episodes``) and the share of them that reached the target (``teacher_completion``).
     """
     policy = _actor_critic(model)
-    demos = demonstrations or demonstrate(env, teacher, steps, float(getattr(model, "gamma", 0.99)))
     vf_coef = float(getattr(model, "vf_coef", 0.5))
     # An optimizer of its own: the algorithm's (and its moment estimates) start as they would without a warm start.
     optimizer = th.optim.Adam(policy.parameters(), lr=learning_rate)

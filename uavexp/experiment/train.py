@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from uavexp import tracking
 from uavexp.agents import ClimbCruisePolicy
-from uavexp.agents.imitation import CriticFirst, Demonstrations, KeepImitating, demonstrate, imitate
+from uavexp.agents.imitation import CriticFirst, Demonstrations, KeepImitating, clone, demonstrate
 from uavexp.agents.learned import load_model, make_model
 from uavexp.config import ExperimentConfig
 from uavexp.envs.mixture import MixtureVecEnv
@@ -205,7 +205,9 @@ def train(
         print(f"resuming from {resumed_from} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         model = new_model(cfg, env)
-    demos = _warm_start(cfg, model, env, run) if cfg.train.warm_start != "none" and resumed_from is None else None
+    demos = None
+    if cfg.train.warm_start != "none":  # resumed: the teacher's flights again (the same), for the fading pull
+        demos = _warm_start(cfg, model, env, run) if resumed_from is None else _teacher_flights(cfg, model, env)
     out = MLflowOutputFormat(run)
     bar = cfg.train.progress_bar and _has_progress_bar()
     # Without a progress bar (disabled, or no terminal): a line every train.log_every steps.
@@ -262,16 +264,24 @@ def warm_start_steps(cfg: ExperimentConfig) -> int:
     return cfg.train.warm_start_steps // cfg.train.n_envs * cfg.train.n_envs
 
 
+def _teacher_flights(cfg: ExperimentConfig, model: BaseAlgorithm, env: VecEnv) -> Demonstrations:
+    """The warm start's teacher flying its steps of the training worlds from their first reset (the same
+    flights every time), the worlds seeded again after them, as for a fresh model."""
+    gamma = float(getattr(model, "gamma", 0.99))
+    demos = demonstrate(env, ClimbCruisePolicy(cfg.sim()), warm_start_steps(cfg), gamma)
+    seed_train_env(env, cfg)
+    return demos
+
+
 def _warm_start(cfg: ExperimentConfig, model: BaseAlgorithm, env: VecEnv, run: RunLogger) -> Demonstrations:
-    """The warm start of ``train.warm_start`` (:func:`uavexp.agents.imitation.imitate`) on the training worlds,
-    its measurements logged as ``warm_start/*``; the worlds are seeded again after it, as for a fresh model.
-    The teacher's flights, returned, serve :class:`uavexp.agents.imitation.KeepImitating`."""
+    """The warm start of ``train.warm_start`` (:func:`uavexp.agents.imitation.clone` on the teacher's
+    flights), its measurements logged as ``warm_start/*``; the flights, returned, serve
+    :class:`uavexp.agents.imitation.KeepImitating`."""
     t0 = time.perf_counter()
-    demos = demonstrate(env, ClimbCruisePolicy(cfg.sim()), warm_start_steps(cfg), float(getattr(model, "gamma", 0.99)))
-    stats = imitate(model, env, None, 0, epochs=cfg.train.warm_start_epochs, seed=cfg.seed, demonstrations=demos)
+    demos = _teacher_flights(cfg, model, env)
+    stats = clone(model, demos, epochs=cfg.train.warm_start_epochs, seed=cfg.seed)
     stats = {**stats, "steps": float(warm_start_steps(cfg)), "wall_time_s": time.perf_counter() - t0}
     run.log_metrics({f"warm_start/{k}": v for k, v in stats.items()})
-    seed_train_env(env, cfg)
     return demos
 
 
