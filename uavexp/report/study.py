@@ -16,7 +16,7 @@ parts on stores that did not survive (another machine, a session's scratch store
 Example:
     uavexp-report experiment=reward_ablation
     uavexp-report experiment=paper_table2 tracking.uri=http://127.0.0.1:5000 out=experiments/results
-    uavexp-report experiment=benchmark parts=experiments/results/benchmark_tuned/runs.csv out=/tmp/benchmark
+    uavexp-report experiment=benchmark parts=experiments/results/benchmark/runs.csv out=/tmp/benchmark
 """
 
 from __future__ import annotations
