@@ -206,8 +206,10 @@ def train(
     else:
         model = new_model(cfg, env)
     demos = None
-    if cfg.train.warm_start != "none":  # resumed: the teacher's flights again (the same), for the fading pull
-        demos = _warm_start(cfg, model, env, run) if resumed_from is None else _teacher_flights(cfg, model, env)
+    if cfg.train.warm_start != "none" and resumed_from is None:
+        demos = _warm_start(cfg, model, env, run)
+    elif cfg.train.warm_start != "none" and cfg.train.warm_start_keep_steps:  # the same flights, for the pull
+        demos = _teacher_flights(cfg, model, env)
     out = MLflowOutputFormat(run)
     bar = cfg.train.progress_bar and _has_progress_bar()
     # Without a progress bar (disabled, or no terminal): a line every train.log_every steps.
