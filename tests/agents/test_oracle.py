@@ -210,3 +210,45 @@ def test_on_static_boxes_the_plans_and_records_are_the_greedy_oracles(world):
     assert pd_new.equals(pd_old)
     assert new.replans == 0 and not any(new.exact.values())
     assert all(new.info[i].actions == old.info[i].actions for i in old.info)
+
+
+def test_a_target_the_lattice_misses_at_the_wall_is_reached_by_the_clipped_move():
+    # The lattice through y = 100.5 has no node within 10 m of the target; the last move, +y clipped at the
+    # wall y = 1000, arrives (90 strides across in y, the last one 9.5 m).
+    scenario = {**BASE, "start": [100, 100.5, 50], "target": [105, 999.9, 50], "obstacles": []}
+    plan, info, steps = fly(scenario)
+    assert plan.feasible and not plan.charge_first and plan.shortfall_m == pytest.approx(0.5)
+    assert info["outcome"] == "success" and steps == 90
+    assert info["distance_m"] == pytest.approx(plan.length_m(10.0))
+
+
+def test_a_station_entered_by_a_clipped_move_charges_and_the_flight_goes_on_from_the_wall():
+    # 10 % of the battery lasts 30 moves: the station at the wall first (entered by a clipped +y move), then
+    # the target from the clipped position y = 1000, on the lattice through it.
+    scenario = {
+        "start": [100, 980.5, 50],
+        "target": [900, 1000, 50],
+        "charging_station": [105, 999.9, 50],
+        "obstacles": [],
+        "battery": 0.1,
+    }
+    plan, info, steps = fly(scenario)
+    assert plan.feasible and plan.charge_first
+    assert info["outcome"] == "success" and info["charges"] == 1 and steps == plan.moves
+
+
+def test_the_oracle_completes_the_multi_cs_world_whose_target_lies_beyond_the_lattice():
+    # Benchmark test world 8,000,110 (multi_cs): the target at y = 999.1 m, no lattice node within its ball.
+    # Learned policies completed it; the oracle, before it entered goals by clipped moves, did not.
+    from gymnasium.utils import seeding
+
+    from uavexp import api
+    from uavexp.agents.oracle import replay_plan
+    from uavexp.sim import BatchSim
+    from uavexp.sim.core import OUTCOMES
+
+    cfg = api.config(["+experiment=benchmark", "setting=map_aware", "world=multi_cs"]).sim()
+    sim = BatchSim(config=cfg, num_worlds=1)
+    sim.reset_worlds([0], rngs=[seeding.np_random(8_000_110)[0]])
+    plan = plan_episode(sim, 0)
+    assert plan.feasible and OUTCOMES[replay_plan(sim, 0, plan.actions)] == "success"

@@ -192,3 +192,16 @@ def test_a_generalist_counts_on_each_family_and_a_run_without_a_family_only_ther
     assert [benchmark.tested_on(r) for _, r in frame.iloc[:2].iterrows()] == [["urban5", "windy"], ["windy"]]
     text = benchmark.leave_one_out_markdown(benchmark.matrix(own).drop(columns="setting"))
     assert text.splitlines()[2].startswith("| windy | 60.0 [") and "| A2C (tuned)" not in text and "A2C: 95.0" in text
+
+
+def test_a_cell_run_again_in_the_store_replaces_the_part_s_row_and_the_other_rows_stay():
+    from uavexp.report.study import merge_parts
+
+    part = pd.DataFrame(_runs("multi_cs", "oracle", [0.966, 0.9])).assign(seed=0, eval_seed=8_000_000, obstacles=5)
+    part = part.assign(setting=["map_aware", "map_free"], kind="eval", source="")
+    store = part.iloc[:1].assign(run_id="rerun", completion=0.97)  # the oracle evaluated again after a fix
+    merged = merge_parts(store, part)
+    assert merged["run_id"].tolist() == ["rerun", part["run_id"].iloc[1]]
+    assert merged["completion"].tolist() == [0.97, 0.9]
+    other = store.assign(eval_seed=6_000_000)  # another test range is another cell
+    assert len(merge_parts(other, part)) == 3

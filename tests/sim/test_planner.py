@@ -242,3 +242,30 @@ def test_geodesic_progress_pays_for_the_way_over_the_wall_not_for_the_straight_l
     assert rewards["geodesic"] == pytest.approx([1.0] * 39)
     assert rewards["euclidean"][0] < 0
     assert sum(rewards["euclidean"]) == pytest.approx(sum(rewards["geodesic"]) - 0.1 * (390 - 200), abs=1.0)
+
+
+def test_a_goal_beyond_the_lattice_s_last_layer_is_entered_by_the_move_the_simulator_clips_at_the_wall():
+    # The lattice through y = 100.5 ends at y = 990.5; the target (5 m off the lattice in x, 9.4 m from its last
+    # layer in y) has no node within its 10 m ball, and a +y move from (100 or 110, 990.5, 50), clipped at the
+    # wall y = 1000, ends 5 m from it.
+    world = WorldConfig(n_obstacles=0)
+    grid = Grid(np.array([100.0, 100.5, 50.0]), columns(to_boxes(np.zeros((0, 5)))[None]), world)
+    target = np.array([105.0, 999.9, 50.0])
+    assert len(grid.goal_nodes(target, world.goal_radius_m)) == 0
+    entries = grid.wall_entries(target, world.goal_radius_m)
+    assert [d for d, _ in entries] == [4]  # +y
+    starts = grid.points(entries[0][1])
+    assert sorted(starts[:, 0].tolist()) == [100.0, 110.0]
+    assert (starts[:, 1] == 990.5).all() and (starts[:, 2] == 50.0).all()
+    for node in entries[0][1]:
+        end = grid.clipped_end(int(node), 4)
+        assert end[1] == 1000.0 and np.linalg.norm(end - target) <= world.goal_radius_m
+
+
+def test_a_wall_entry_whose_clipped_move_touches_a_box_is_left_out():
+    world = WorldConfig(n_obstacles=1)
+    target = np.array([105.0, 999.9, 50.0])
+    # A box between y = 995 and the wall, over x in [95, 108]: it holds the clipped move from x = 100, not 110.
+    grid = Grid(np.array([100.0, 100.5, 50.0]), columns(to_boxes([[95, 995, 13, 5, 100]])[None]), world)
+    ((d, nodes),) = grid.wall_entries(target, world.goal_radius_m)
+    assert d == 4 and grid.points(nodes)[:, 0].tolist() == [110.0]

@@ -56,8 +56,9 @@ def test_the_blocked_ranges_are_the_simulators_segment_test():
 
 
 def _brute_force(origin, boxes, vel, world, costs, battery, target, horizon):
-    """The most battery left at the target within ``horizon`` steps: every (node, step) state, each move tested
-    with segment_hits_boxes on the boxes of its step; None where the target is out of reach."""
+    """The most battery left at the target within ``horizon`` steps: every (node, step) state, each move clipped
+    to the airspace as the simulator clips it and tested with segment_hits_boxes on the boxes of its step (a
+    clipped move off the lattice counts only where it arrives); None where the target is out of reach."""
     axes = lattice(origin, world)[3]
     moves = (MOVES * world.stride_m)[:, None, :]
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -69,17 +70,20 @@ def _brute_force(origin, boxes, vel, world, costs, battery, target, horizon):
         b, v = move_boxes(b, v, world.dt_s, world.size_m)
         here = np.array(list(states))
         pts = nodes[here]
-        ends = pts[None] + moves  # (7, K, 3)
+        low, high = np.array([0.0, 0.0, world.h_min_m]), np.array([world.size_m, world.size_m, world.h_max_m])
+        ends = np.clip(pts[None] + moves, low, high)  # (7, K, 3)
         hits = segment_hits_boxes(pts[None], ends, np.repeat(b, len(pts), axis=2)).any(axis=0)  # (7, K)
         nxt: dict[int, float] = {}
         for k in range(len(MOVES)):
             for j, node in enumerate(here):
                 key = tuple(np.round(ends[k, j], 6))
-                if hits[k, j] or key not in index:
+                if hits[k, j]:
                     continue
                 after = states[int(node)] - costs[k]
                 if np.linalg.norm(ends[k, j] - target) <= world.goal_radius_m:
                     best = after if best is None else max(best, after)
+                    continue
+                if key not in index:
                     continue
                 if after > 0:
                     nxt[index[key]] = max(nxt.get(index[key], -1.0), after)
@@ -109,6 +113,27 @@ def test_the_search_is_exact_against_a_brute_force_search(seed, hover_j):
                                 target, np.zeros((0, 3)), horizon, found[0])  # fmt: skip
         assert outcome == SUCCESS and steps == len(found[0])
         assert sum(costs[a] for a in found[0]) == pytest.approx(battery - found[1])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_target_beyond_the_lattice_s_last_layer_is_reached_by_the_move_clipped_at_the_wall(seed):
+    # The lattice's last x lies 7.1-9.9 m short of the target's, 5 m off it in y and z: no node within 10 m,
+    # and the +x move clipped at x = 120 ends 7.1 m from it. The brute force clips moves as the simulator does.
+    rng = np.random.default_rng(seed)
+    world = SMALL
+    boxes, vel = _random_boxes(rng, world, 3)
+    boxes[4] = np.maximum(boxes[4], world.h_max_m + 5.0)
+    boxes[:, :, 0][:, (boxes[0, :, 0] > 80.0)] = np.array([0.0, 0.0, 0.0, 0.0, -1.0])[:, None]  # clear the wall
+    origin = np.array([rng.uniform(0.0, 2.5), rng.uniform(0, 30), 10.0])
+    target = np.array([119.9, origin[1] + 65.0, 15.0])
+    costs = np.full(7, 10.0)
+    found = search(origin, boxes, vel, world, costs, 400.0, 1e9, None, target, np.zeros((0, 3)), 60)
+    expected = _brute_force(origin, boxes, vel, world, costs, 400.0, target, 60)
+    assert expected is not None and found is not None and found[1] == pytest.approx(expected)
+    assert found[0][-1] == 2  # the last move: +x, clipped at the wall
+    outcome, _ = replay(origin, boxes, vel, world, MOVES * world.stride_m, costs, 400.0, 1e9, None, target,
+                        np.zeros((0, 3)), 60, found[0])  # fmt: skip
+    assert outcome == SUCCESS
 
 
 def test_hover_is_a_wait_for_a_box_to_pass():

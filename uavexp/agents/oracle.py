@@ -8,9 +8,15 @@ moves (breadth-first search) is also the least energy; with wind each axis
 direction has its own energy and Dijkstra minimises the energy. The charge
 decision is taken from the planned paths' energy: fly straight to the target
 when the battery lasts, else to the charging station (of several, the one with
-the cheapest detour) first and on with a full battery. On static boxes an
-episode the oracle cannot complete is infeasible for any policy that moves on
-this lattice.
+the cheapest detour) first and on with a full battery. The simulator clips
+every move to the airspace, so a goal nearer a wall than the lattice's last
+layer is also entered by the clipped move
+(:meth:`~uavexp.sim.planner.Grid.wall_entries`), and after a station entered
+so the flight goes on from the lattice through the clipped position. On static
+boxes an episode the oracle cannot complete is then infeasible for any policy
+that moves on this lattice; what it does not search are paths that fly on
+through clipped positions elsewhere (along a wall, on the lattice shifted to
+it; rare: a goal within a stride of a wall).
 
 On moving boxes (the ``dynamic`` family) it plans in space-time
 (:func:`plan_spacetime`, :mod:`uavexp.sim.spacetime`): the boxes' velocities
@@ -66,17 +72,51 @@ class Plan:
     actions: list[int] = field(default_factory=list)
     feasible: bool = False
     charge_first: bool = False
+    #: How much shorter than ``moves`` strides the path is: its moves clipped at the airspace's walls.
+    shortfall_m: float = 0.0
 
     @property
     def moves(self) -> int:
         return len(self.actions)
 
+    def length_m(self, stride_m: float) -> float:
+        """The path's length: ``moves`` strides less :attr:`shortfall_m`."""
+        return self.moves * stride_m - self.shortfall_m
 
-def _leg(grid: Grid, dist: np.ndarray, start: int, costs: np.ndarray, uniform: bool) -> tuple[list[int], int] | None:
-    """The moves down a distance field from ``start`` and the goal node reached; None where it is unreachable."""
-    if uniform:
-        return None if dist[start] == UNREACHED else grid.descend(start, dist)
-    return grid.descend(start, dist, costs) if np.isfinite(dist[start]) else None
+
+#: A goal's distance fields: (field, the clipped move that enters the goal from the field's sources, or None
+#: where the sources are the goal's own nodes); see :meth:`uavexp.sim.planner.Grid.wall_entries`.
+Fields = list[tuple[np.ndarray, int | None]]
+
+
+def _fields(grid: Grid, goal: np.ndarray, radius: float, costs: np.ndarray, uniform: bool) -> Fields:
+    """The distance fields into the ball of ``radius`` around ``goal``: from its lattice nodes, and from the
+    nodes one clipped move away from it at the airspace's walls (one field per such move)."""
+
+    def field(nodes: np.ndarray) -> np.ndarray:
+        # Distances from the sources outwards (the graph is reversed for Dijkstra); the path walks down them.
+        return grid.distances(nodes) if uniform else grid.energy_distances(nodes, costs)
+
+    return [(field(grid.goal_nodes(goal, radius)), None)] + [(field(n), d) for d, n in grid.wall_entries(goal, radius)]
+
+
+def _leg(
+    grid: Grid, fields: Fields, start: int, costs: np.ndarray, uniform: bool
+) -> tuple[list[int], int, int | None] | None:
+    """The moves of the cheapest path from ``start`` into a goal, the lattice node its descent reached and
+    the clipped move that ends it there (None where it ends on that node); None where the goal is unreachable.
+    Of equal costs the path onto the goal's own nodes wins."""
+    best: tuple[float, np.ndarray, int | None] | None = None
+    for dist, d in fields:
+        reached = dist[start] != UNREACHED if uniform else np.isfinite(dist[start])
+        extra = 0.0 if d is None else (1.0 if uniform else float(costs[d]))
+        if reached and (best is None or float(dist[start]) + extra < best[0]):
+            best = (float(dist[start]) + extra, dist, d)
+    if best is None:
+        return None
+    _, dist, d = best
+    moves, node = grid.descend(start, dist) if uniform else grid.descend(start, dist, costs)
+    return (moves, node, None) if d is None else ([*moves, d], node, d)
 
 
 def _spent_before_last(moves: list[int], costs: np.ndarray, uniform: bool) -> float:
@@ -93,40 +133,50 @@ def plan_episode(sim: BatchSim, i: int, boxes: np.ndarray | None = None) -> Plan
     ``boxes`` (5, N, 1) replaces the world's boxes (the replanning oracle plans on the boxes of the next step).
     Without wind every move costs the same energy and a breadth-first search finds the fewest moves; with
     wind the moves' energies differ and Dijkstra finds the least energy (:meth:`Grid.energy_distances`).
+    A goal near a wall is also entered by the move the simulator clips there (:meth:`Grid.wall_entries`);
+    after a station entered so, the second leg runs on the lattice through the clipped position.
     """
     cols = sim.boxes[:, :, i : i + 1] if boxes is None else boxes
-    grid = Grid(sim.pos[i], cols, sim.world)
-    radius = sim.world.goal_radius_m
+    world = sim.world
+    grid = Grid(sim.pos[i], cols, world)
+    radius = world.goal_radius_m
     # The move actions 0-5 are the planner's DIRECTIONS in the same order.
     costs = np.asarray(sim.action_energies_j(i)[: len(DIRECTIONS)], dtype=float)
     uniform = bool(np.all(costs == costs[0]))
-
-    def field(goal: np.ndarray) -> np.ndarray:
-        # Distances from the goal region outwards (the graph is reversed for Dijkstra); the path walks down them.
-        nodes = grid.goal_nodes(goal, radius)
-        return grid.distances(nodes) if uniform else grid.energy_distances(nodes, costs)
-
     start = grid.node_of(sim.pos[i])
     battery = sim.battery_j[i]
-    to_target = field(sim.target[i])
+    to_target = _fields(grid, sim.target[i], radius, costs, uniform)
     direct = _leg(grid, to_target, start, costs, uniform)
+
+    def short(leg: tuple[list[int], int, int | None], on: Grid) -> float:
+        """How much shorter than a stride the leg's clipped last move is (0 for none)."""
+        if leg[2] is None:
+            return 0.0
+        return on.stride - float(np.abs(on.clipped_end(leg[1], leg[2]) - on.points(np.array([leg[1]]))[0]).sum())
+
     if direct is not None and battery - _spent_before_last(direct[0], costs, uniform) > 0:
-        return Plan(actions=direct[0], feasible=True)
-    best: tuple[float, list[int]] | None = None
+        return Plan(actions=direct[0], feasible=True, shortfall_m=short(direct, grid))
+    best: tuple[float, list[int], float] | None = None
     for station in np.unique(sim.stations[i], axis=0):
-        first = _leg(grid, field(station), start, costs, uniform)
+        first = _leg(grid, _fields(grid, station, radius, costs, uniform), start, costs, uniform)
         if first is None or not battery - _spent_before_last(first[0], costs, uniform) > 0:
             continue
-        second = _leg(grid, to_target, first[1], costs, uniform)
+        there = grid
+        if first[2] is None:
+            second = _leg(grid, to_target, first[1], costs, uniform)
+        else:  # charged at a clipped position, off this lattice: on from the lattice through it
+            there = Grid(grid.clipped_end(first[1], first[2]), cols, world)
+            to = _fields(there, sim.target[i], radius, costs, uniform)
+            second = _leg(there, to, there.node_of(there.origin), costs, uniform)
         if second is not None and sim.energy.capacity_j - _spent_before_last(second[0], costs, uniform) > 0:
             path = first[0] + second[0]
             energy = float(costs[path].sum())
             if best is None or energy < best[0]:
-                best = (energy, path)
+                best = (energy, path, short(first, grid) + short(second, there))
     if best is not None:
-        return Plan(actions=best[1], feasible=True, charge_first=True)
+        return Plan(actions=best[1], feasible=True, charge_first=True, shortfall_m=best[2])
     if direct is not None:
-        return Plan(actions=direct[0], feasible=False)
+        return Plan(actions=direct[0], feasible=False, shortfall_m=short(direct, grid))
     return Plan(feasible=False)
 
 

@@ -178,7 +178,7 @@ def _episodes(
             if shortest_paths:
                 for i in take:
                     plan = plan_episode(sim, i)
-                    shortest[i] = plan.moves * sim.world.stride_m if plan.feasible else np.nan
+                    shortest[i] = plan.length_m(sim.world.stride_m) if plan.feasible else np.nan
             obs[take] = obs_rows
             acting.started(take)
             if _needs_world(policy):  # a planner that knows the map (the oracle)

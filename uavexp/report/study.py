@@ -11,7 +11,8 @@ over ``shaped_charge`` and ``paper``, performance profiles) and the learning cur
 
 A benchmark (runs on several world families) gets :mod:`uavexp.report.benchmark`'s report instead; one run in
 parts on stores that did not survive (another machine, a session's scratch store) merges the parts' own
-``runs.csv`` with ``parts=``: the store's runs first, then each part's rows of runs the store does not hold.
+``runs.csv`` with ``parts=``: the store's runs first, then each part's rows of runs the store does not hold
+(nor a rerun of their cell: :func:`merge_parts`).
 
 Example:
     uavexp-report experiment=reward_ablation
@@ -363,6 +364,28 @@ def read_parts(paths: Sequence[Path]) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True).drop_duplicates("run_id") if frames else pd.DataFrame()
 
 
+#: What makes two benchmark rows the same cell: a run of one in the store replaces a part's row of the other.
+CELL = ("kind", "setting", "world", "method", "source", "seed", "eval_seed", "obstacles")
+
+
+def merge_parts(frame: pd.DataFrame, earlier: pd.DataFrame) -> pd.DataFrame:
+    """The store's rows ``frame``, then the rows of earlier parts whose runs the store does not hold, nor a
+    rerun of their cell (:data:`CELL`: a baseline evaluated again after a fix replaces its earlier row).
+
+    Example:
+        >>> store = pd.DataFrame({"run_id": ["new"], **{c: ["x"] for c in CELL}})
+        >>> part = pd.DataFrame({"run_id": ["old", "other"], **{c: ["x", "y"] for c in CELL}})
+        >>> merge_parts(store, part)["run_id"].tolist()
+        ['new', 'other']
+    """
+    if frame.empty:
+        return earlier.reset_index(drop=True)
+    held = earlier["run_id"].isin(frame["run_id"])
+    cells = pd.MultiIndex.from_frame(frame[list(CELL)].astype(str))
+    rerun = pd.MultiIndex.from_frame(earlier[list(CELL)].astype(str)).isin(cells)
+    return pd.concat([frame, earlier[~(held | rerun)]], ignore_index=True)
+
+
 def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: Sequence[Path] = ()) -> str:
     """The benchmark's report (:mod:`uavexp.report.benchmark`) of every finished run of ``experiment``, and of the
     rows of ``parts`` (earlier parts' ``runs.csv``) whose runs the store does not hold: ``report.md`` (methods x
@@ -379,9 +402,7 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: S
             raise
         frame = pd.DataFrame()
     if parts:
-        earlier = read_parts(parts)
-        held = set(frame["run_id"]) if not frame.empty else set()
-        frame = pd.concat([frame, earlier[~earlier["run_id"].isin(held)]], ignore_index=True)
+        frame = merge_parts(frame, read_parts(parts))
     own, zero = benchmark.split_zero_shot(benchmark.place_mixtures(frame))
     tested, first_seed = benchmark.freshest_range(own)
     table = benchmark.matrix(tested)

@@ -75,3 +75,36 @@ def ball_nodes(axes: list[np.ndarray], padded: tuple[int, ...], centre: np.ndarr
     pts = np.stack([axes[0][ix], axes[1][iy], axes[2][iz]], axis=-1).reshape(-1, 3)
     flat = np.ravel_multi_index((ix.ravel() + 1, iy.ravel() + 1, iz.ravel() + 1), padded)
     return flat[np.linalg.norm(pts - centre, axis=1) <= radius]
+
+
+#: Unit moves of the six move actions, in the order of ``uavexp.sim.core.MOVES``: up, down, +x, −x, +y, −y.
+DIRECTIONS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
+
+
+def wall_entries(
+    axes: list[np.ndarray], padded: tuple[int, ...], centre: np.ndarray, radius: float, world: WorldConfig
+) -> list[tuple[int, np.ndarray]]:
+    """The goal's entries through the airspace's walls, boxes aside: per move direction d (of
+    :data:`DIRECTIONS`), the nodes of the lattice's last layer toward that wall (flat indices, free or not)
+    from which move d, clipped at the wall as the simulator clips every move, ends within ``radius`` of
+    ``centre``; directions without such nodes are left out, as are walls the lattice lies on (no move is
+    clipped there). The searches add their own box tests (:meth:`uavexp.sim.planner.Grid.wall_entries`)."""
+    low = np.array([0.0, 0.0, world.h_min_m])
+    high = np.array([world.size_m, world.size_m, world.h_max_m])
+    centre = np.asarray(centre, dtype=float)
+    out: list[tuple[int, np.ndarray]] = []
+    for d, unit in enumerate(DIRECTIONS):
+        k = int(np.flatnonzero(unit)[0])
+        last = len(axes[k]) - 1 if unit[k] > 0 else 0
+        wall = high[k] if unit[k] > 0 else low[k]
+        if abs(axes[k][last] - wall) < 1e-9 or abs(wall - centre[k]) > radius:
+            continue
+        sel = [np.flatnonzero(np.abs(axes[a] - centre[a]) <= radius) for a in range(3)]
+        sel[k] = np.array([last])
+        ix, iy, iz = (g.ravel() for g in np.meshgrid(*sel, indexing="ij"))
+        ends = np.stack([axes[0][ix], axes[1][iy], axes[2][iz]], axis=-1)
+        ends[:, k] = wall
+        keep = np.linalg.norm(ends - centre, axis=1) <= radius
+        if keep.any():
+            out.append((d, np.ravel_multi_index((ix[keep] + 1, iy[keep] + 1, iz[keep] + 1), padded)))
+    return out

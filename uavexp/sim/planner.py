@@ -34,10 +34,8 @@ import numpy as np
 
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import segment_hits_boxes
-from uavexp.sim.lattice import ball_nodes, box_ranges, lattice, thin_boxes
+from uavexp.sim.lattice import DIRECTIONS, ball_nodes, box_ranges, lattice, thin_boxes, wall_entries
 
-#: Unit moves of the six move actions, in the order of ``uavexp.sim.core.MOVES``: up, down, +x, −x, +y, −y.
-DIRECTIONS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
 UNREACHED = -1
 #: The move directions, a constant of the compiled search.
 N_DIRECTIONS = len(DIRECTIONS)
@@ -167,6 +165,9 @@ class Grid:
 
     def __init__(self, origin: np.ndarray, cols: np.ndarray, world: WorldConfig) -> None:
         self.stride = s = world.stride_m
+        self.world = world
+        #: The world's boxes, (5, N, 1) columns.
+        self.cols = cols
         self.origin, self.lo_idx, self.shape, self.axes = lattice(origin, world)
         padded = tuple(n + 2 for n in self.shape)
         self.padded = padded
@@ -226,6 +227,34 @@ class Grid:
         """Free nodes within ``radius`` of ``centre`` (flat indices)."""
         flat = ball_nodes(self.axes, self.padded, centre, radius)
         return flat[self.free[flat]]
+
+    def wall_entries(self, centre: np.ndarray, radius: float) -> list[tuple[int, np.ndarray]]:
+        """The goal's entries through the airspace's walls (:func:`~uavexp.sim.lattice.wall_entries`): per move
+        direction d, the free nodes (flat indices) from which move d, clipped at a wall as the simulator clips
+        it, ends within ``radius`` of ``centre`` with its segment touching no box; directions without such
+        nodes are left out.
+
+        A goal closer to a wall than the lattice's last layer may hold no node (:meth:`goal_nodes`) and still
+        be reached: a target at y = 999.1 m on a lattice whose last y is 990.2 m has no node within 10 m, and
+        the +y move from y = 990.2 m, clipped at y = 1000 m, arrives.
+        """
+        out: list[tuple[int, np.ndarray]] = []
+        for d, flat in wall_entries(self.axes, self.padded, centre, radius, self.world):
+            flat = flat[self.free[flat]]
+            if not len(flat):
+                continue
+            starts = self.points(flat)
+            ends = np.stack([self.clipped_end(int(v), d) for v in flat])
+            hit = segment_hits_boxes(starts, ends, np.repeat(self.cols, len(flat), 2)).any(axis=0)
+            if (~hit).any():
+                out.append((d, flat[~hit]))
+        return out
+
+    def clipped_end(self, node: int, direction: int) -> np.ndarray:
+        """Where move ``direction`` from ``node`` ends, clipped to the airspace as the simulator clips it."""
+        w = self.world
+        end = self.points(np.array([node]))[0] + DIRECTIONS[direction] * self.stride
+        return np.minimum(np.maximum(end, [0.0, 0.0, w.h_min_m]), [w.size_m, w.size_m, w.h_max_m])
 
     # ----------------------------------------------------------------- search
     def _layers(self, sources: np.ndarray, limit: int | None = None):

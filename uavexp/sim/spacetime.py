@@ -51,7 +51,7 @@ import numpy as np
 
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import PAD_HEIGHT, move_boxes, segment_hits_boxes
-from uavexp.sim.lattice import ball_nodes, lattice
+from uavexp.sim.lattice import ball_nodes, lattice, wall_entries
 from uavexp.sim.planner import DIRECTIONS, compiled
 
 #: How much the search widens every box on each side and at its roof (m): positions summed move by move
@@ -118,6 +118,7 @@ def _layered_search(
     costs: np.ndarray,
     interior: np.ndarray,
     goal: np.ndarray,
+    entry: np.ndarray,
     station: np.ndarray,
     padded: np.ndarray,
     start: int,
@@ -139,7 +140,8 @@ def _layered_search(
 
     ``ranges`` (T, N, 7, 6) are :func:`blocked_ranges` (row t: the boxes at step t), stamped into ``stamp``
     (7, nodes) int32 with the step they block. A move into a ``goal`` node ends the path (success whatever the
-    battery); one into a ``station`` node (where ``use_stations``) refills it, at once (``charge_j`` < 0) or by
+    battery), as does action k from node u where ``entry[k, u]`` (a move clipped at the airspace's wall into
+    the target's ball: the move off the lattice); one into a ``station`` node (where ``use_stations``) refills it, at once (``charge_j`` < 0) or by
     ``charge_j``; any other move must leave battery. With ``exhaustive`` the search goes on after the first
     arrival while a later one could leave more battery, else it stops at the first arrival's step. Writes the
     best arrival (step, node, action, battery left) into ``found`` and returns its step (0: none)."""
@@ -172,9 +174,11 @@ def _layered_search(
                 if stamp[k, u] == step:
                     continue
                 v = u + offsets[k]
-                if not interior[v]:
-                    continue
                 after = have - costs[k]
+                if not interior[v]:
+                    if entry[k, u] and after > best_val and (best_t == 0 or exhaustive or step == best_t):
+                        best_t, best_v, best_k, best_val = step, v, k, after
+                    continue
                 if goal[v]:
                     if after > best_val and (best_t == 0 or exhaustive or step == best_t):
                         best_t, best_v, best_k, best_val = step, v, k, after
@@ -251,6 +255,11 @@ def search(
     r = world.goal_radius_m - MARGIN  # a node on the ball's surface may lie just outside it, summed move by move
     goal = np.zeros(n, dtype=np.bool_)
     goal[ball_nodes(axes, padded, np.asarray(target, dtype=float), r)] = True
+    # The moves the simulator clips at a wall into the target's ball (the stride's full segment is tested
+    # against the boxes, which covers the clipped one; replay checks the plan with the simulator's arithmetic).
+    entry = np.zeros((N_KINDS, n), dtype=np.bool_)
+    for d, flat in wall_entries(axes, padded, np.asarray(target, dtype=float), r, world):
+        entry[d, flat] = True
     station = np.zeros(n, dtype=np.bool_)
     for c in np.asarray(stations, dtype=float).reshape(-1, 3):
         station[ball_nodes(axes, padded, c, r)] = True
@@ -261,7 +270,7 @@ def search(
     kernel = compiled(_layered_search)
     back = _buffer("back", (horizon + 1, n), np.int8)
     arrival = kernel(
-        ranges, offsets, np.asarray(costs, dtype=float), interior, goal, station, np.array(padded, dtype=np.int64),
+        ranges, offsets, np.asarray(costs, dtype=float), interior, goal, entry, station, np.array(padded, dtype=np.int64),
         start, float(battery), float(capacity), -1.0 if charge_j is None else float(charge_j),
         bool(len(np.asarray(stations).reshape(-1, 3))), exhaustive, int(horizon), _buffer("left", (n,), np.float64),
         _buffer("next", (n,), np.float64), _buffer("stamp", (N_KINDS, n), np.int32), back, found,
