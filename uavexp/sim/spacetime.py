@@ -141,10 +141,11 @@ def _layered_search(
     ``ranges`` (T, N, 7, 6) are :func:`blocked_ranges` (row t: the boxes at step t), stamped into ``stamp``
     (7, nodes) int32 with the step they block. A move into a ``goal`` node ends the path (success whatever the
     battery), as does action k from node u where ``entry[k, u]`` (a move clipped at the airspace's wall into
-    the target's ball: the move off the lattice); one into a ``station`` node (where ``use_stations``) refills it, at once (``charge_j`` < 0) or by
-    ``charge_j``; any other move must leave battery. With ``exhaustive`` the search goes on after the first
-    arrival while a later one could leave more battery, else it stops at the first arrival's step. Writes the
-    best arrival (step, node, action, battery left) into ``found`` and returns its step (0: none)."""
+    the target's ball: the move off the lattice); one into a ``station`` node (where ``use_stations``) refills
+    it, at once (``charge_j`` < 0) or by ``charge_j``; any other move must leave battery. With ``exhaustive``
+    the search goes on after the first arrival while a later one could leave more battery, else it stops at
+    the first arrival's step. Writes the best arrival (step, node, action, battery left) into ``found`` and
+    returns its step (0: none)."""
     n = len(interior)
     py, pz = padded[1], padded[2]
     n_boxes = ranges.shape[1]
@@ -270,10 +271,11 @@ def search(
     kernel = compiled(_layered_search)
     back = _buffer("back", (horizon + 1, n), np.int8)
     arrival = kernel(
-        ranges, offsets, np.asarray(costs, dtype=float), interior, goal, entry, station, np.array(padded, dtype=np.int64),
-        start, float(battery), float(capacity), -1.0 if charge_j is None else float(charge_j),
-        bool(len(np.asarray(stations).reshape(-1, 3))), exhaustive, int(horizon), _buffer("left", (n,), np.float64),
-        _buffer("next", (n,), np.float64), _buffer("stamp", (N_KINDS, n), np.int32), back, found,
+        ranges, offsets, np.asarray(costs, dtype=float), interior, goal, entry, station,
+        np.array(padded, dtype=np.int64), start, float(battery), float(capacity),
+        -1.0 if charge_j is None else float(charge_j), bool(len(np.asarray(stations).reshape(-1, 3))), exhaustive,
+        int(horizon), _buffer("left", (n,), np.float64), _buffer("next", (n,), np.float64),
+        _buffer("stamp", (N_KINDS, n), np.int32), back, found,
     )  # fmt: skip
     if not arrival:
         return None
