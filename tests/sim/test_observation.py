@@ -11,7 +11,7 @@ from conftest import as_boxes, assert_sensors_match_reference, make_env
 import uavexp.sim.core
 from uavexp.sim.config import OBSERVATIONS, WorldConfig, make_config
 from uavexp.sim.core import MOVES, BatchSim
-from uavexp.sim.observation import ObservationModel, observation_bounds, observation_layout
+from uavexp.sim.observation import LOOKAHEAD, ObservationModel, observation_bounds, observation_layout
 from uavexp.sim.world import Scenario, parse_scenario, sample_scenario
 
 # The selector tests' world (tests/sim/test_selector.py): start (500, 500, 50), target 400 m east, CS 400 m west.
@@ -211,6 +211,56 @@ def test_the_guided_block_survives_shrinking_the_batch():
     np.testing.assert_array_equal(sim.observe(), before[[4, 1]])
 
 
+def _memory(steps: int = 32) -> tuple[BatchSim, np.ndarray]:
+    cfg = make_config(n_obstacles=0, observation="memory", memory_steps=steps)
+    sim = BatchSim(cfg, 1)
+    scenario = parse_scenario({**SEL, "battery": 1.0}, cfg.world)
+    return sim, sim.reset_worlds([0], rngs=[np.random.default_rng(0)], scenarios=[scenario])
+
+
+def test_memory_is_the_lookahead_plus_the_visits_block_and_reads_no_map():
+    assert observation_layout("memory", 16) == [*observation_layout("lookahead", 16), ("visited_next", 6)]
+    sim, obs = _memory()
+    assert sim._paths is None  # no shortest paths: nothing reads the map
+    assert obs[0, -6:].tolist() == [0] * 6  # only the start was flown, and no move ends there
+
+
+def test_memory_counts_the_visits_where_each_move_ends():
+    sim, _ = _memory()
+    obs = sim.step(np.array([2])).obs  # +x: the start lies behind (-x)
+    assert obs[0, -6:].tolist() == pytest.approx([0, 0, 0, 1 / 3, 0, 0])
+    obs = sim.step(np.array([3])).obs  # back home: +x leads where it was once
+    assert obs[0, -6:].tolist() == pytest.approx([0, 0, 1 / 3, 0, 0, 0])
+    obs = sim.step(np.array([2])).obs  # a loop: home is behind, visited twice
+    assert obs[0, -6:].tolist() == pytest.approx([0, 0, 0, 2 / 3, 0, 0])
+    for _ in range(4):
+        obs = sim.step(np.array([2 + sim.steps[0] % 2])).obs  # on between home and 510
+    assert obs[0, -6:].max() == 1.0  # capped at 3 visits
+
+
+def test_memory_forgets_what_is_older_than_its_span_and_starts_afresh_each_episode():
+    sim, _ = _memory(steps=2)
+    sim.step(np.array([2]))
+    obs = sim.step(np.array([2])).obs  # at x = 520: remembers 510 and 520, no longer the start
+    assert obs[0, -6:].tolist() == pytest.approx([0, 0, 0, 1 / 3, 0, 0])
+    obs = sim.step(np.array([3])).obs  # at 510: 520 ahead remembered, 500 behind forgotten
+    assert obs[0, -6:].tolist() == pytest.approx([0, 0, 1 / 3, 0, 0, 0])
+    scenario = parse_scenario({**SEL, "start": [510.0, 500.0, 50.0], "battery": 1.0}, sim.world)
+    obs = sim.reset_worlds([0], rngs=[np.random.default_rng(0)], scenarios=[scenario])
+    assert obs[0, -6:].tolist() == [0] * 6  # a new episode remembers only its start
+
+
+def test_the_memory_block_survives_shrinking_the_batch():
+    cfg = make_config(world="urban10", observation="memory")
+    sim = BatchSim(cfg, 6)
+    sim.reset_worlds(range(6), rngs=[np.random.default_rng(s) for s in range(6)])
+    for a in (2, 3, 2):
+        before = sim.step(np.full(6, a)).obs
+    assert before[:, -6:].any()
+    sim.keep_worlds([4, 1])
+    np.testing.assert_array_equal(sim.observe(), before[[4, 1]])
+
+
 # -------------------------------------------------------- the model on arrays
 
 
@@ -239,10 +289,12 @@ def test_the_model_on_the_sim_arrays_gives_the_sims_observation(observation):
     sim.step(np.random.default_rng(0).integers(0, 7, n))
     model = ObservationModel(cfg.world, sim.energy.capacity_j, MOVES * cfg.world.stride_m, sim.low, sim.high)
     sensors, touch, ends = model.sense(sim.pos, sim.boxes)
-    assert (touch is None) == (ends is None) == (observation not in ("lookahead", "guided"))
+    assert (touch is None) == (ends is None) == (observation not in LOOKAHEAD)
     assert (sim._paths is not None) == (observation == "guided")  # the guided block reads the paths
+    trail = sim._trail if observation == "memory" else None  # the memory block reads the track
     obs = model.observe(
-        sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target, sensors, touch, ends, sim._paths, np.arange(n)
+        sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target, sensors, touch, ends, sim._paths, np.arange(n),
+        trail,
     )
     np.testing.assert_array_equal(obs, sim.observe())
 

@@ -27,7 +27,7 @@ from uavexp.sim.fields import Spec, check_fields, choice, finite_number, flag, i
 #: footprint may cover; above it non-overlapping placement can jam.
 MAX_GROUND_FILL = 0.3
 
-OBSERVATIONS = ("default", "paper", "extended", "lookahead", "guided")
+OBSERVATIONS = ("default", "paper", "extended", "lookahead", "guided", "memory")
 #: How the boxes are laid out: the paper's generator, or a Manhattan grid of building blocks.
 LAYOUTS = ("random", "grid")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
@@ -62,8 +62,12 @@ class WorldConfig:
     #: "guided": lookahead plus, per move action, −1 / 0 / +1 as it shortens / keeps / lengthens the shortest
     #: lattice path to the current goal (it reads the map, as the planner does; the boxes as they were at the
     #: episode's start, the fewest moves, not the least energy under wind).
+    #: "memory": lookahead plus, per move action, how often the UAV was where it would end in its last
+    #: ``memory_steps`` positions (capped at 3, over 3): its own track, no map.
     observation: str = choice("default", OBSERVATIONS)
     near_field_m: float = number(100.0, gt=0, unit="m")
+    #: The "memory" observation's span: the UAV's last positions it remembers (the current one included).
+    memory_steps: int = integer(32, ge=1)
     #: "random": ``n_obstacles`` non-overlapping boxes anywhere (the paper's generator); "grid": a Manhattan
     #: grid of square blocks of ``block_size_m`` between streets ``street_min_m``-``street_max_m`` wide, with a
     #: building on ``n_obstacles`` of the blocks (all of them when there are fewer).
@@ -345,7 +349,7 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
 
 #: The world fields of what the UAV senses: a mixture's families all take them from one world, so that one policy's
 #: observation fits every family.
-SENSOR_FIELDS: tuple[str, ...] = ("observation", "near_field_m", "n_rays", "r_fov_m")
+SENSOR_FIELDS: tuple[str, ...] = ("observation", "near_field_m", "n_rays", "r_fov_m", "memory_steps")
 
 
 def family_world(name: str, like: WorldConfig) -> WorldConfig:

@@ -172,6 +172,9 @@ class BatchSim(SimQueries):
         self._touch = np.zeros((b, N_ACTIONS), dtype=bool)
         self._touch_pos = np.full((b, 3), np.nan)
         self._touch_boxes: np.ndarray | None = None
+        #: The memory observation's track: each world's last positions (B, K, 3), NaN where not flown yet;
+        #: position j of an episode in row j mod K (K = 0 without that observation).
+        self._trail = np.full((b, self.observer.memory_steps, 3), np.nan)
         self._rows = np.arange(b)
 
     # ----------------------------------------------------------------- bounds
@@ -273,6 +276,9 @@ class BatchSim(SimQueries):
         self.task_target[idx] = task = self.selector.start(
             self.pos[idx], self.target[idx], self.cs[idx], self.boxes[:, :, idx], self.battery_j[idx]
         )
+        if self._trail.shape[1]:
+            self._trail[idx] = np.nan
+            self._trail[idx, 0] = self.pos[idx]
         if self._paths is not None:
             for i in idx:
                 self._paths.reset(int(i), self.pos[i], self.boxes[:, :, i : i + 1], self.target[i], self.cs[i])
@@ -295,7 +301,7 @@ class BatchSim(SimQueries):
     _WORLD_ARRAYS = (
         "pos", "target", "cs", "stations", "battery_j", "energy_used_j", "distance_m", "steps", "charges",
         "task_target", "in_cs", "outcome", "_d_goal", "_touch", "_touch_pos", "wind", "_drains",
-        "initial_battery", "_gusts",
+        "initial_battery", "_gusts", "_trail",
     )  # fmt: skip
 
     def keep_worlds(self, idx: Sequence[int] | np.ndarray) -> None:
@@ -335,7 +341,7 @@ class BatchSim(SimQueries):
         task = self.task_target[sel]
         obs = self.observer.observe(
             pos, self.target[sel], self.cs[sel], self.battery_j[sel], task, sensors_m, touch, ends, self._paths,
-            self._rows[sel],
+            self._rows[sel], self._trail[sel] if self._trail.shape[1] else None,
         )  # fmt: skip
         if touch is not None:  # the lookahead observation
             self._touch[sel] = touch
@@ -440,6 +446,8 @@ class BatchSim(SimQueries):
 
         # 8. step limit
         self.steps += 1
+        if self._trail.shape[1]:
+            self._trail[self._rows, self.steps % self._trail.shape[1]] = new
         truncated = (self.steps >= self.max_steps) & ~terminated
         # The four flags exclude each other: each world gets the code of the one it has, if any.
         outcome = np.where(success, np.int8(SUCCESS), np.int8(RUNNING))

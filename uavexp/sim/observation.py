@@ -7,7 +7,9 @@ the altitude; ``extended`` adds the current goal's offset at near-field scale,
 and ``lookahead`` per move action how far outside the goal sphere it would end
 (in strides) and whether its segment would touch a box; ``guided`` adds per move
 whether it follows the shortest lattice path to the current goal (from the
-map: the planner's distance field, :meth:`uavexp.sim.paths.GoalDistances.path_next`).
+map: the planner's distance field, :meth:`uavexp.sim.paths.GoalDistances.path_next`);
+``memory`` adds instead per move how often the UAV was where it would end, in its
+last ``memory_steps`` positions (its own track: a loop shows, without a map).
 The lookahead's touch
 bits of every action (hover too) are returned to the caller: they are the next
 step's collision test (:meth:`uavexp.sim.core.BatchSim.step`).
@@ -46,23 +48,32 @@ from uavexp.sim.paths import GoalDistances
 
 #: The move actions the lookahead reports on: the first rows of the action table; hover's row follows them.
 N_MOVES = 6
+#: The observations with the lookahead's per-move blocks.
+LOOKAHEAD = ("lookahead", "guided", "memory")
+#: The ``memory`` block's cap: visits counted up to this many (the entry is visits / cap).
+VISITS_CAP = 3
+#: How close a remembered position must be to a move's end to count as a visit there (m): positions on the
+#: lattice differ by rounding only, distinct ones by more than a metre (clipped ones included).
+VISIT_TOLERANCE_M = 0.5
 
 
 def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
     """Named blocks of the observation vector, in order: (name, length).
 
-    :param observation: the world's ``observation`` ("default", "paper", "extended", "lookahead" or "guided").
+    :param observation: the world's ``observation`` (one of :data:`uavexp.sim.config.OBSERVATIONS`).
     :param n_rays: the number of range sensors.
     """
     layout = [("sensors", n_rays), ("target_rel", 3), ("cs_rel", 3)]
     if observation != "paper":
         layout += [("battery", 1), ("task", 1), ("altitude", 1)]
-    if observation in ("extended", "lookahead", "guided"):
+    if observation == "extended" or observation in LOOKAHEAD:
         layout += [("goal_near", 3)]
-    if observation in ("lookahead", "guided"):
+    if observation in LOOKAHEAD:
         layout += [("goal_next", 6), ("blocked_next", 6)]
     if observation == "guided":
         layout += [("path_next", 6)]
+    if observation == "memory":
+        layout += [("visited_next", 6)]
     return layout
 
 
@@ -83,6 +94,7 @@ def observation_bounds(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
         "goal_next": ([-1.0] * 6, [1.0] * 6),
         "blocked_next": ([0.0] * 6, [1.0] * 6),
         "path_next": ([-1.0] * 6, [1.0] * 6),
+        "visited_next": ([0.0] * 6, [1.0] * 6),
     }
     layout = observation_layout(world.observation, world.n_rays)
     low = np.concatenate([parts[name][0] for name, _ in layout])
@@ -113,9 +125,11 @@ class ObservationModel:
         self.high = high
         self.layout = observation_layout(world.observation, world.n_rays)
         self.dim = sum(n for _, n in self.layout)
-        self.lookahead = world.observation in ("lookahead", "guided")
+        self.lookahead = world.observation in LOOKAHEAD
         #: Whether the observation ends with the shortest path's per-move block (``observe`` reads ``paths``).
         self.guided = world.observation == "guided"
+        #: How many of its last positions a UAV remembers (:meth:`observe` reads ``trail``): 0 without memory.
+        self.memory_steps = world.memory_steps if world.observation == "memory" else 0
         self.directions = ray_directions(world.n_rays)
         self._ray_inv = ray_inverse(self.directions)
 
@@ -152,6 +166,7 @@ class ObservationModel:
         ends: np.ndarray | None,
         paths: GoalDistances | None = None,
         worlds: np.ndarray | None = None,
+        trail: np.ndarray | None = None,
     ) -> np.ndarray:
         """The observation vectors (B', dim) float32 of B' worlds.
 
@@ -161,6 +176,8 @@ class ObservationModel:
         :param paths: the worlds' shortest lattice paths and ``worlds`` (B',) the rows of these worlds in
             it: the guided observation's block (:meth:`~uavexp.sim.paths.GoalDistances.path_next` of the
             moves to ``ends``); needed by it only.
+        :param trail: (B', K, 3) the UAVs' last K positions (NaN where not flown yet): the memory
+            observation's block; needed by it only.
         """
         w = self.world
         obs = np.empty((pos.shape[0], self.dim), dtype=np.float32)
@@ -172,7 +189,7 @@ class ObservationModel:
             obs[:, r + 6] = battery_j * (1.0 / self.capacity_j)
             obs[:, r + 7] = task_target
             obs[:, r + 8] = pos[:, 2] * (1.0 / w.h_max_m)
-        if w.observation in ("extended", "lookahead", "guided"):
+        if w.observation == "extended" or self.lookahead:
             # The current goal's offset resolved at metre scale near it: the last strides need it.
             goal = np.where(task_target[:, None], target, cs)
             # np.clip's value, without its Python wrapper's cost.
@@ -191,4 +208,23 @@ class ObservationModel:
                 raise ValueError("the guided observation needs paths and worlds (the shortest lattice paths)")
             assert touch is not None and ends is not None  # from sense()
             obs[:, r + 24 : r + 30] = paths.path_next(ends[:, :N_MOVES], pos, task_target, worlds, touch[:, :N_MOVES])
+        if self.memory_steps:
+            if trail is None:
+                raise ValueError("the memory observation needs trail (the UAVs' last positions)")
+            assert ends is not None  # from sense()
+            obs[:, r + 24 : r + 30] = visits(ends[:, :N_MOVES], trail)
         return obs
+
+
+def visits(ends: np.ndarray, trail: np.ndarray) -> np.ndarray:
+    """Per world and move, how often ``trail`` (B, K, 3; NaN rows never match) holds the move's end ``ends``
+    (B, M, 3), within :data:`VISIT_TOLERANCE_M` on each axis: visits up to :data:`VISITS_CAP`, over the cap.
+
+    Example:
+        >>> import numpy as np
+        >>> trail = np.array([[[0.0, 0, 50], [10, 0, 50], [0, 0, 50], [np.nan] * 3]])
+        >>> visits(np.array([[[0.0, 0, 50], [0, 10, 50]]]), trail).round(3).tolist()  # back home twice; new
+        [[0.667, 0.0]]
+    """
+    near = (np.abs(ends[:, :, None, :] - trail[:, None, :, :]) <= VISIT_TOLERANCE_M).all(axis=3)  # (B, M, K)
+    return np.minimum(near.sum(axis=2), VISITS_CAP) * (1.0 / VISITS_CAP)
