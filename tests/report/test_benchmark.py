@@ -205,3 +205,18 @@ def test_a_cell_run_again_in_the_store_replaces_the_part_s_row_and_the_other_row
     assert merged["completion"].tolist() == [0.97, 0.9]
     other = store.assign(eval_seed=6_000_000)  # another test range is another cell
     assert len(merge_parts(other, part)) == 3
+
+
+def test_a_training_run_that_sets_the_observation_on_its_command_line_is_its_own_method():
+    from types import SimpleNamespace
+
+    def run(run_id: str, overrides: str, kind: str = "train") -> SimpleNamespace:
+        tags = {"uavexp.kind": kind, "uavexp.overrides": overrides, "uavexp.choice.algo": "ppo_protocol",
+                "uavexp.choice.world": "grid_city", "uavexp.choice.setting": "map_free"}  # fmt: skip
+        return SimpleNamespace(run_id=run_id, name=run_id, tags=tags, params={"seed": "0", "eval.seed": "2000000"},
+                               metrics={"eval/obstacles_40/completion_rate": 0.8})  # fmt: skip
+
+    frame = benchmark.runs_frame(
+        [run("a", "seed=0"), run("b", "world.observation=memory seed=0"), run("c", "policy=heuristic", "eval")]
+    )
+    assert frame["method"].tolist() == ["PPO (tuned)", "PPO (tuned), memory", "heuristic"]

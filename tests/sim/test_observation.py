@@ -292,10 +292,8 @@ def test_the_model_on_the_sim_arrays_gives_the_sims_observation(observation):
     assert (touch is None) == (ends is None) == (observation not in LOOKAHEAD)
     assert (sim._paths is not None) == (observation == "guided")  # the guided block reads the paths
     trail = sim._trail if observation == "memory" else None  # the memory block reads the track
-    obs = model.observe(
-        sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target, sensors, touch, ends, sim._paths, np.arange(n),
-        trail,
-    )
+    state = (sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target)
+    obs = model.observe(*state, sensors, touch, ends, sim._paths, np.arange(n), trail)
     np.testing.assert_array_equal(obs, sim.observe())
 
 

@@ -112,6 +112,12 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
         policy = next((o.split("=", 1)[1] for o in overrides if o.startswith("policy=")), None)
         source = next((o.split("=", 1)[1] for o in overrides if o.startswith("run=")), "")
         key = policy or tags.get("uavexp.choice.algo", "")
+        method = METHODS.get(key, key)
+        # A training run whose command line sets the observation (a lever, experiments/levers.yaml) is its own
+        # method; its evaluations keep their policy's name.
+        observation = next((o.split("=", 1)[1] for o in overrides if o.startswith("world.observation=")), None)
+        if observation and kind == "train":
+            method = f"{method}, {observation}"
         counts = sorted(
             {int(k.split("/")[1].split("_")[1]) for k in metrics if k.startswith("eval/obstacles_")}, key=int
         )
@@ -124,7 +130,7 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
             "kind": kind,
             "setting": tags.get("uavexp.choice.setting", "recipe"),
             "world": tags.get("uavexp.choice.world", ""),
-            "method": METHODS.get(key, key),
+            "method": method,
             "source": source,
             "seed": int(run.params.get("seed", 0)),
             "eval_seed": int(run.params.get("eval.seed", -1)),
