@@ -207,7 +207,7 @@ def test_a_cell_run_again_in_the_store_replaces_the_part_s_row_and_the_other_row
     assert len(merge_parts(other, part)) == 3
 
 
-def test_a_training_run_that_sets_the_observation_on_its_command_line_is_its_own_method():
+def test_a_training_run_that_sets_a_lever_on_its_command_line_is_its_own_method():
     from types import SimpleNamespace
 
     def run(run_id: str, overrides: str, kind: str = "train") -> SimpleNamespace:
@@ -217,6 +217,12 @@ def test_a_training_run_that_sets_the_observation_on_its_command_line_is_its_own
                                metrics={"eval/obstacles_40/completion_rate": 0.8})  # fmt: skip
 
     frame = benchmark.runs_frame(
-        [run("a", "seed=0"), run("b", "world.observation=memory seed=0"), run("c", "policy=heuristic", "eval")]
+        [
+            run("a", "seed=0 render.episodes=2"),
+            run("b", "world.observation=memory seed=0"),
+            run("c", "world.observation=memory train.warm_start=heuristic seed=0"),
+            run("d", "policy=heuristic world.observation=memory", "eval"),
+        ]
     )
-    assert frame["method"].tolist() == ["PPO (tuned)", "PPO (tuned), memory", "heuristic"]
+    labels = ["PPO (tuned)", "PPO (tuned), memory", "PPO (tuned), memory, train.warm_start=heuristic", "heuristic"]
+    assert frame["method"].tolist() == labels

@@ -101,6 +101,33 @@ PART_COLUMNS = (
 )
 
 
+#: The keys that make a training run that sets them on its command line its own method: the levers of
+#: experiments/levers.yaml. The observation is labelled by its name, the others as ``key=value``.
+LEVERS = (
+    "world.observation",
+    "world.memory_steps",
+    "train.timesteps",
+    "train.warm_start",
+    "train.warm_start_steps",
+    "train.warm_start_critic_steps",
+    "train.warm_start_keep_steps",
+)
+
+
+def lever_labels(overrides: Sequence[str]) -> list[str]:
+    """The labels of the :data:`LEVERS` among a run's command-line ``overrides``, in the order given.
+
+    >>> lever_labels(["world.observation=memory", "seed=1", "train.warm_start=heuristic"])
+    ['memory', 'train.warm_start=heuristic']
+    """
+    labels = []
+    for override in overrides:
+        key, _, value = override.lstrip("+").partition("=")
+        if key in LEVERS:
+            labels.append(value if key == "world.observation" else f"{key}={value}")
+    return labels
+
+
 def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
     """One row per finished run (MLflow ``Run`` records): kind, world, method, source run, seed and the rates
     at its one obstacle count (a run evaluated on several counts gives its first)."""
@@ -113,11 +140,8 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
         source = next((o.split("=", 1)[1] for o in overrides if o.startswith("run=")), "")
         key = policy or tags.get("uavexp.choice.algo", "")
         method = METHODS.get(key, key)
-        # A training run whose command line sets the observation (a lever, experiments/levers.yaml) is its own
-        # method; its evaluations keep their policy's name.
-        observation = next((o.split("=", 1)[1] for o in overrides if o.startswith("world.observation=")), None)
-        if observation and kind == "train":
-            method = f"{method}, {observation}"
+        if kind == "train":
+            method = ", ".join([method, *lever_labels(overrides)])
         counts = sorted(
             {int(k.split("/")[1].split("_")[1]) for k in metrics if k.startswith("eval/obstacles_")}, key=int
         )
