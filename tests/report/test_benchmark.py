@@ -163,16 +163,6 @@ def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
     assert not (tmp_path / "none").exists()
 
 
-def test_a_part_given_twice_counts_its_runs_once(tmp_path):
-    from uavexp.report.study import read_parts
-
-    part = pd.DataFrame(_runs("urban5", "A2C", [0.9, 0.8])).assign(seed=[0, 1], eval_seed=8_000_000, obstacles=5)
-    part.assign(setting="map_free").to_csv(tmp_path / "part.csv", index=False)
-    assert read_parts([tmp_path / "part.csv", tmp_path / "part.csv"])["run_id"].tolist() == part["run_id"].tolist()
-    with pytest.raises(ValueError, match=r"invalid parts=.*no such file"):
-        read_parts([tmp_path / "missing.csv"])
-
-
 def test_a_generalist_counts_on_each_family_and_a_run_without_a_family_only_there():
     trained = _runs("urban5", "PPO (tuned)", [0.9, 0.8])
     trained[0].update(train_worlds="urban5 windy", leave_out="")  # the generalist
@@ -192,19 +182,6 @@ def test_a_generalist_counts_on_each_family_and_a_run_without_a_family_only_ther
     assert [benchmark.tested_on(r) for _, r in frame.iloc[:2].iterrows()] == [["urban5", "windy"], ["windy"]]
     text = benchmark.leave_one_out_markdown(benchmark.matrix(own).drop(columns="setting"))
     assert text.splitlines()[2].startswith("| windy | 60.0 [") and "| A2C (tuned)" not in text and "A2C: 95.0" in text
-
-
-def test_a_cell_run_again_in_the_store_replaces_the_part_s_row_and_the_other_rows_stay():
-    from uavexp.report.study import merge_parts
-
-    part = pd.DataFrame(_runs("multi_cs", "oracle", [0.966, 0.9])).assign(seed=0, eval_seed=8_000_000, obstacles=5)
-    part = part.assign(setting=["map_aware", "map_free"], kind="eval", source="")
-    store = part.iloc[:1].assign(run_id="rerun", completion=0.97)  # the oracle evaluated again after a fix
-    merged = merge_parts(store, part)
-    assert merged["run_id"].tolist() == ["rerun", part["run_id"].iloc[1]]
-    assert merged["completion"].tolist() == [0.97, 0.9]
-    other = store.assign(eval_seed=6_000_000)  # another test range is another cell
-    assert len(merge_parts(other, part)) == 3
 
 
 def test_a_training_run_that_sets_a_lever_on_its_command_line_is_its_own_method():

@@ -37,6 +37,7 @@ BAD_VALUES = [
     ("max_steps", "world", [0, -5, 10.5, "100"]),
     ("observation", "world", ["bogus", None, 3]),
     ("near_field_m", "world", [0, -10.0, float("inf"), "100"]),
+    ("memory_steps", "world", [0, -1, 2.5, "32"]),
     ("layout", "world", ["manhattan", None, 1]),
     ("block_size_m", "world", [0.0, -10.0, "big"]),
     ("street_min_m", "world", [0.0, -5.0, "narrow"]),

@@ -10,7 +10,8 @@ from scipy.sparse.csgraph import dijkstra
 from uavexp.sim import BatchSim, make_config, parse_scenario
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import columns, points_in_boxes, segment_hits_boxes, to_boxes
-from uavexp.sim.planner import DIRECTIONS, UNREACHED, Grid, moves_lower_bound, plan_task
+from uavexp.sim.planner import DIRECTIONS, UNREACHED, Grid
+from uavexp.sim.selector import moves_lower_bound, plan_task
 from uavexp.sim.world import sample_scenario
 
 # A small airspace keeps the reference graph cheap.

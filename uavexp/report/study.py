@@ -12,7 +12,7 @@ over ``shaped_charge`` and ``paper``, performance profiles) and the learning cur
 A benchmark (runs on several world families) gets :mod:`uavexp.report.benchmark`'s report instead; one run in
 parts on stores that did not survive (another machine, a session's scratch store) merges the parts' own
 ``runs.csv`` with ``parts=``: the store's runs first, then each part's rows of runs the store does not hold
-(nor a rerun of their cell: :func:`merge_parts`).
+(nor a rerun of their cell: :func:`uavexp.report.parts.merge_parts`).
 
 Example:
     uavexp-report experiment=reward_ablation
@@ -36,6 +36,7 @@ from matplotlib.figure import Figure
 from uavexp import tracking
 from uavexp.report.aggregate import across_seeds, group_of, interval_of
 from uavexp.report.heldout import collect, heldout_markdown, heldout_table
+from uavexp.report.parts import merge_parts, read_parts
 from uavexp.report.tables import PAPER_TABLE2, RATE_NAMES
 
 _KEYS = ("experiment", "tracking.uri", "out", "figures", "parts")
@@ -343,47 +344,6 @@ def spans_worlds(experiment: str, uri: str | None) -> bool:
         or (r.tags.get("uavexp.kind") == "eval" and "policy=" in r.tags.get("uavexp.overrides", ""))
     }
     return len(worlds) > 1
-
-
-def read_parts(paths: Sequence[Path]) -> pd.DataFrame:
-    """The rows of earlier parts' ``runs.csv`` (written by the benchmark report), one frame; a clear ValueError
-    naming ``parts=`` for a missing file or one without the benchmark's columns."""
-    from uavexp.report import benchmark
-
-    frames = []
-    for path in paths:
-        if not path.is_file():
-            raise ValueError(f"invalid parts={str(path)!r}: no such file (a runs.csv that uavexp-report wrote)")
-        part = pd.read_csv(path, dtype={"run_id": str, "source": str})
-        missing = [c for c in benchmark.PART_COLUMNS if c not in part]
-        if missing:
-            raise ValueError(f"invalid parts={str(path)!r}: not a benchmark runs.csv (no column {', '.join(missing)})")
-        blanks = {"source": "", "machine": "", "commit": "", "overrides": "", "train_worlds": "", "leave_out": ""}
-        frames.append(part.fillna({k: v for k, v in blanks.items() if k in part}))
-    # A run in two parts (the same file twice, or a part's rows copied into a later one) counts once.
-    return pd.concat(frames, ignore_index=True).drop_duplicates("run_id") if frames else pd.DataFrame()
-
-
-#: What makes two benchmark rows the same cell: a run of one in the store replaces a part's row of the other.
-CELL = ("kind", "setting", "world", "method", "source", "seed", "eval_seed", "obstacles")
-
-
-def merge_parts(frame: pd.DataFrame, earlier: pd.DataFrame) -> pd.DataFrame:
-    """The store's rows ``frame``, then the rows of earlier parts whose runs the store does not hold, nor a
-    rerun of their cell (:data:`CELL`: a baseline evaluated again after a fix replaces its earlier row).
-
-    Example:
-        >>> store = pd.DataFrame({"run_id": ["new"], **{c: ["x"] for c in CELL}})
-        >>> part = pd.DataFrame({"run_id": ["old", "other"], **{c: ["x", "y"] for c in CELL}})
-        >>> merge_parts(store, part)["run_id"].tolist()
-        ['new', 'other']
-    """
-    if frame.empty:
-        return earlier.reset_index(drop=True)
-    held = earlier["run_id"].isin(frame["run_id"])
-    cells = pd.MultiIndex.from_frame(frame[list(CELL)].astype(str))
-    rerun = pd.MultiIndex.from_frame(earlier[list(CELL)].astype(str)).isin(cells)
-    return pd.concat([frame, earlier[~(held | rerun)]], ignore_index=True)
 
 
 def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: Sequence[Path] = ()) -> str:

@@ -215,7 +215,7 @@ class SelectorConfig:
     """The task selector: eq. (9), go to the target iff d_b(b_u) > d_t(1 + δ[no LOS]) + d_CS, or the planner.
 
     ``metric="planner"`` decides at the episode's start from the shortest
-    lattice paths (:func:`uavexp.sim.planner.plan_task`): the target when its
+    lattice paths (:func:`uavexp.sim.selector.plan_task`): the target when its
     path, ``margin`` longer, fits in the battery, else the charging station;
     during the flight it switches to the charging station only when the target
     is provably out of reach (the L1 bound), and back to the target after

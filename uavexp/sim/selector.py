@@ -6,7 +6,7 @@ Two selectors (docs/model.md, 'Task selector'):
   d_b(b_u) > d_t·(1 + δ·[target not in line of sight]) + d_CS, re-evaluated
   every step; with the latch, charge -> target only after charging.
 * the planner (``metric="planner"``): at the episode's start the shortest
-  lattice paths decide (:func:`uavexp.sim.planner.plan_task`); during the
+  lattice paths decide (:func:`plan_task`); during the
   flight it switches to the charging station only when the target is out of
   reach on the battery left (the L1 bound), and back to the target after
   charging.
@@ -42,7 +42,7 @@ import numpy as np
 from uavexp.sim.config import SelectorConfig, WorldConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import segment_hits_boxes
-from uavexp.sim.planner import UNREACHED, Grid, moves_lower_bound, plan_task
+from uavexp.sim.planner import UNREACHED, Grid
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
@@ -106,7 +106,7 @@ class TaskSelector:
     def plan(
         self, pos: np.ndarray, target: np.ndarray, cs: np.ndarray, cols: np.ndarray, battery_j: np.ndarray
     ) -> np.ndarray:
-        """The planner's decision at the episode's start (:func:`~uavexp.sim.planner.plan_task`), per world."""
+        """The planner's decision at the episode's start (:func:`plan_task`), per world."""
         moves = battery_j / self.energy.move_energy_j
         margin = self.config.margin
         return np.array(
@@ -187,3 +187,75 @@ class TaskSelector:
             return charging | (task_before & ~self.out_of_reach(pos, target, battery_j))
         rule = self.rule(pos, target, cs, cols, battery_j, d_t, d_cs, blocked)
         return (rule & (task_before | charging)) if self.config.latch else rule
+
+
+def moves_lower_bound(pos: np.ndarray, goal: np.ndarray, radius: float, stride: float) -> np.ndarray:
+    """Fewest moves any policy needs from ``pos`` (B, 3) into the ball around ``goal``: an L1 bound.
+
+    A move covers at most one stride along one axis, and the ball reaches at
+    most ``radius·√3`` closer in L1 distance.
+    """
+    l1 = np.abs(goal - pos).sum(axis=-1)
+    return np.maximum(np.ceil((l1 - radius * np.sqrt(3.0)) / stride - 1e-9), 0.0)
+
+
+def over_the_top_moves(pos: np.ndarray, goal: np.ndarray, world: WorldConfig) -> float:
+    """Moves of the path up to the ceiling, across at the ceiling and down onto the goal.
+
+    At exactly roof height the UAV flies over a box, so when no box is taller
+    than ``h_max`` this path touches none (up and down in the clear columns of
+    the start and the goal): an upper bound that needs no search.
+    """
+    s = world.stride_m
+    up = np.ceil((world.h_max_m - pos[2]) / s - 1e-9)
+    across = np.ceil(np.abs(goal[0] - pos[0]) / s - 1e-9) + np.ceil(np.abs(goal[1] - pos[1]) / s - 1e-9)
+    down = np.ceil(max(world.h_max_m - goal[2] - world.goal_radius_m, 0.0) / s - 1e-9)
+    return float(up + across + down)
+
+
+def plan_task(
+    pos: np.ndarray,
+    target: np.ndarray,
+    cs: np.ndarray,
+    cols: np.ndarray,
+    world: WorldConfig,
+    battery_moves: float,
+    margin: float,
+    shortcut: bool = True,
+) -> bool:
+    """The planner's task decision: True (target) or False (charging station first).
+
+    Go to the target when its shortest lattice path, lengthened by ``margin``,
+    fits in the battery; else to the charging station when that path (with the
+    margin) fits; else to whichever of the two fits without the margin, the
+    target first (also when neither fits). ``battery_moves`` is the battery over
+    one move's energy. When even the over-the-top path fits with the margin, no
+    search runs; nor does one where a path of straight legs fits
+    (:meth:`Grid.straight_path_fits`, unless ``shortcut`` is False: the
+    decision is the same either way, only slower without).
+    """
+
+    def longest(m: float) -> int:
+        """The most moves that fit in the battery with margin ``m``: n·(1 + m) − 1 < battery_moves."""
+        n = int(np.floor((battery_moves + 1.0) / (1.0 + m)))
+        while n > 0 and n * (1.0 + m) - 1.0 >= battery_moves:  # the same float test as the feasibility check
+            n -= 1
+        while (n + 1) * (1.0 + m) - 1.0 < battery_moves:
+            n += 1
+        return n
+
+    if (cols[4, :, 0] <= world.h_max_m).all() and over_the_top_moves(pos, target, world) <= longest(margin):
+        return True
+    r = world.goal_radius_m
+    grid: Grid | None = None
+    # Cheapest first: each search stops at the first goal node or at the longest path that would fit,
+    # and none runs where the L1 bound already says the path cannot fit.
+    for goal, go_to_target, m in ((target, True, margin), (cs, False, margin), (target, True, 0.0), (cs, False, 0.0)):
+        limit = longest(m)
+        if moves_lower_bound(pos, goal, r, world.stride_m) > limit:
+            continue
+        grid = grid or Grid(pos, cols, world)
+        goals = grid.goal_nodes(goal, r)
+        if (shortcut and grid.straight_path_fits(goals, limit)) or grid.search([goals], limit=limit)[0] != UNREACHED:
+            return go_to_target
+    return True
