@@ -215,3 +215,14 @@ def test_a_warm_start_names_its_teacher_fits_the_budget_and_trains_a_feed_forwar
     assert (
         to_typed(compose("config", ["train.warm_start_steps=4096", "train.timesteps=2048"])).train.warm_start == "none"
     )
+
+
+def test_a_model_tested_in_another_world_keeps_the_observation_it_was_trained_on():
+    from uavexp import api
+
+    trained = api.config(["setting=map_free", "world=urban5", "world.observation=memory", "world.memory_steps=16"])
+    here = api.config(["setting=map_free", "world=grid_city"])
+    tested = here.in_env_of(trained, keep={"world"})
+    assert (tested.world.layout, tested.world.n_obstacles) == ("grid", 40)  # the world the command names
+    assert (tested.world.observation, tested.world.memory_steps) == ("memory", 16)  # the model's inputs
+    assert here.in_env_of(trained).world == trained.world  # without a world named: the run's own

@@ -33,6 +33,7 @@ from uavexp.sim import presets
 from uavexp.sim.config import (
     GROUP_TYPES,
     MAX_GROUND_FILL,
+    SENSOR_FIELDS,
     SIM_GROUPS,
     EnergyConfig,
     RewardConfig,
@@ -320,9 +321,15 @@ class ExperimentConfig:
     def in_env_of(self, trained: ExperimentConfig, keep: Collection[str] = ()) -> ExperimentConfig:
         """This experiment's protocol (seed, ``eval``, ``tracking``, ...) in the env and algorithm that a model
         was trained with (``trained``: its run's config): how a stored model is evaluated. The sim groups in
-        ``keep`` stay this experiment's: a model tested zero-shot in another world (``run=ID world=NAME``)."""
+        ``keep`` stay this experiment's: a model tested zero-shot in another world (``run=ID world=NAME``),
+        sensed as it was trained to sense (the world's :data:`~uavexp.sim.config.SENSOR_FIELDS`, its
+        observation among them, stay the trained run's: they are the model's inputs)."""
         taken = [name for name in (*SIM_GROUPS, "algo") if name == "algo" or name not in keep]
-        return dataclasses.replace(self, **{name: getattr(trained, name) for name in taken})
+        out = dataclasses.replace(self, **{name: getattr(trained, name) for name in taken})
+        if "world" in keep:
+            sensed = {f: getattr(trained.world, f) for f in SENSOR_FIELDS}
+            out = dataclasses.replace(out, world=dataclasses.replace(self.world, **sensed))
+        return out
 
 
 BASELINES = ("random", "heuristic", "oracle")
