@@ -9,9 +9,11 @@ import pytest
 from conftest import as_boxes, assert_sensors_match_reference, make_env
 
 import uavexp.sim.core
+from uavexp.agents import ClimbCruisePolicy
 from uavexp.sim.config import OBSERVATIONS, WorldConfig, make_config
 from uavexp.sim.core import MOVES, BatchSim
-from uavexp.sim.observation import LOOKAHEAD, ObservationModel, observation_bounds, observation_layout
+from uavexp.sim.observation import LOOKAHEAD, MEMORY, ObservationModel, observation_bounds, observation_layout
+from uavexp.sim.rule import HOVER
 from uavexp.sim.world import Scenario, parse_scenario, sample_scenario
 
 # The selector tests' world (tests/sim/test_selector.py): start (500, 500, 50), target 400 m east, CS 400 m west.
@@ -261,6 +263,40 @@ def test_the_memory_block_survives_shrinking_the_batch():
     np.testing.assert_array_equal(sim.observe(), before[[4, 1]])
 
 
+def test_hinted_is_the_memory_plus_the_heuristic_s_move_and_reads_no_map():
+    assert observation_layout("hinted", 16) == [*observation_layout("memory", 16), ("hint_next", 6)]
+    cfg = make_config(world="grid_city", observation="hinted")
+    n = 32
+    sim = BatchSim(cfg, n)
+    obs = sim.reset_worlds(range(n), rngs=[np.random.default_rng(s) for s in range(n)])
+    assert sim._paths is None  # no shortest paths: nothing reads the map
+    heuristic = ClimbCruisePolicy(cfg)
+    rng = np.random.default_rng(0)
+    seen = set()
+    for step in range(120):
+        action = heuristic.predict(obs)[0]
+        hint = obs[:, -6:]
+        assert set(np.unique(hint)) <= {0.0, 1.0} and (hint.sum(axis=1) <= 1).all()  # one-hot, or none
+        np.testing.assert_array_equal(np.where(hint.any(axis=1), hint.argmax(axis=1), HOVER), action)
+        seen.update(action.tolist())
+        # Half the worlds follow the hint, half fly at random: the hint is the rule's on any state.
+        act = np.where(np.arange(n) % 2 == 0, action, rng.integers(0, 7, n))
+        result = sim.step(act)
+        obs = result.obs
+        if (result.terminated | result.truncated).any():
+            done = np.flatnonzero(result.terminated | result.truncated)
+            obs[done] = sim.reset_worlds(done, rngs=[np.random.default_rng(1000 + step + i) for i in done])
+    assert {0, 2, 3, 4, 5} <= seen  # climbs and all four horizontal moves were hinted
+    # The memory entries are the memory observation's on the same flight.
+    mem = BatchSim(make_config(world="grid_city", observation="memory"), 2)
+    obs_m = mem.reset_worlds(range(2), rngs=[np.random.default_rng(s) for s in range(2)])
+    hin = BatchSim(cfg, 2)
+    obs_h = hin.reset_worlds(range(2), rngs=[np.random.default_rng(s) for s in range(2)])
+    for a in (0, 2, 3, 2, 4, 5):
+        np.testing.assert_array_equal(obs_h[:, :-6], obs_m)
+        obs_m, obs_h = mem.step(np.full(2, a)).obs, hin.step(np.full(2, a)).obs
+
+
 # -------------------------------------------------------- the model on arrays
 
 
@@ -291,7 +327,7 @@ def test_the_model_on_the_sim_arrays_gives_the_sims_observation(observation):
     sensors, touch, ends = model.sense(sim.pos, sim.boxes)
     assert (touch is None) == (ends is None) == (observation not in LOOKAHEAD)
     assert (sim._paths is not None) == (observation == "guided")  # the guided block reads the paths
-    trail = sim._trail if observation == "memory" else None  # the memory block reads the track
+    trail = sim._trail if observation in MEMORY else None  # the memory block reads the track
     state = (sim.pos, sim.target, sim.cs, sim.battery_j, sim.task_target)
     obs = model.observe(*state, sensors, touch, ends, sim._paths, np.arange(n), trail)
     np.testing.assert_array_equal(obs, sim.observe())

@@ -212,9 +212,10 @@ def test_reach_goes_to_the_target_iff_its_l1_path_fits_in_the_battery():
     ]  # 600 m, 10% longer: 660 m do not fit in 650
 
 
-def test_reach_never_reads_the_map(monkeypatch):
+@pytest.mark.parametrize("observation", ["default", "lookahead", "memory", "hinted"])
+def test_reach_never_reads_the_map(monkeypatch, observation):
     """No lattice (the planner, its distance fields, the oracle) and no line of sight (eq. 9's rule) is built
-    for an env with the reach selector: either fails the test."""
+    for an env with the reach selector and a map-free observation: either fails the test."""
     import uavexp.sim.planner as planner
     import uavexp.sim.selector as selector_module
 
@@ -224,7 +225,7 @@ def test_reach_never_reads_the_map(monkeypatch):
     monkeypatch.setattr(planner.Grid, "__init__", refuse)
     monkeypatch.setattr(selector_module, "plan_task", refuse)
     monkeypatch.setattr(TaskSelector, "rule", refuse)
-    cfg = make_config(n_obstacles=10, metric="reach")
+    cfg = make_config(n_obstacles=10, metric="reach", observation=observation)
     sim = BatchSim(cfg, 16)
     sim.reset_worlds(range(16), rngs=[np.random.default_rng(i) for i in range(16)])
     rng = np.random.default_rng(0)
@@ -233,5 +234,9 @@ def test_reach_never_reads_the_map(monkeypatch):
     assert 0 < sim.task_target.sum() <= 16
     with pytest.raises(AssertionError, match="asked for the map"):  # the guard works: the planner trips it
         BatchSim(make_config(n_obstacles=10, metric="planner"), 2).reset_worlds(
+            range(2), rngs=[np.random.default_rng(i) for i in range(2)]
+        )
+    with pytest.raises(AssertionError, match="asked for the map"):  # and so does the map-reading observation
+        BatchSim(make_config(n_obstacles=10, metric="reach", observation="guided"), 2).reset_worlds(
             range(2), rngs=[np.random.default_rng(i) for i in range(2)]
         )

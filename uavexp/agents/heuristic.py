@@ -21,8 +21,7 @@ from typing import Any
 import numpy as np
 
 from uavexp.sim.config import SimConfig
-
-UP, DOWN, FORWARD, BACKWARD, LEFT, RIGHT, HOVER = range(7)
+from uavexp.sim.rule import ClimbCruise
 
 
 class RandomPolicy:
@@ -40,21 +39,11 @@ class RandomPolicy:
 
 
 class ClimbCruisePolicy:
-    """Climb, cruise along the longer axis to the goal, descend. Vectorised over a batch."""
+    """Climb, cruise along the longer axis to the goal, descend (:class:`uavexp.sim.rule.ClimbCruise`).
+    Vectorised over a batch."""
 
     def __init__(self, config: SimConfig) -> None:
-        w = config.world
-        if w.observation == "paper":
-            raise ValueError(
-                "ClimbCruisePolicy needs the battery, task flag and altitude: world.observation='paper' lacks them"
-            )
-        self.n_rays = w.n_rays
-        self.size = w.size_m
-        self.h_max = w.h_max_m
-        self.half_stride = w.stride_m / 2.0
-        self.clearance = 1.5 * w.stride_m / w.r_fov_m  # sensor reading (fraction of r_FOV) that blocks
-        # Rays pointing along +x, +y, -x, -y.
-        self.ray_of = {FORWARD: 0, LEFT: w.n_rays // 4, BACKWARD: w.n_rays // 2, RIGHT: 3 * w.n_rays // 4}
+        self.rule = ClimbCruise(config.world)
 
     @classmethod
     def for_env(cls, env: Any) -> ClimbCruisePolicy:
@@ -63,30 +52,5 @@ class ClimbCruisePolicy:
     def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         """Actions for a batch (B, D) of observations, or one action for a single (D,) observation."""
         single = np.ndim(obs) == 1
-        obs = np.atleast_2d(np.asarray(obs, dtype=float))
-        r = self.n_rays
-        task_target = obs[:, r + 7] > 0.5
-        goal = np.where(task_target[:, None], obs[:, r : r + 3], obs[:, r + 3 : r + 6]) * self.size
-        altitude = obs[:, r + 8] * self.h_max
-        dx, dy, dz = goal[:, 0], goal[:, 1], goal[:, 2]
-        aligned = (np.abs(dx) <= self.half_stride) & (np.abs(dy) <= self.half_stride)
-        action = np.full(len(obs), HOVER)
-        # Over the goal: match its altitude.
-        action[aligned & (dz > self.half_stride)] = UP
-        action[aligned & (dz < -self.half_stride)] = DOWN
-        cruising = ~aligned
-        climb = cruising & (altitude < self.h_max - self.half_stride)
-        x_first = np.abs(dx) >= np.abs(dy)
-        ax_x = np.where(dx > 0, FORWARD, BACKWARD)
-        ax_y = np.where(dy > 0, LEFT, RIGHT)
-        first = np.where(x_first, ax_x, ax_y)
-        second = np.where(x_first, ax_y, ax_x)
-        second_useful = np.where(x_first, np.abs(dy) > self.half_stride, np.abs(dx) > self.half_stride)
-        blocked = self._blocked(obs, first)
-        move = np.where(blocked & second_useful, second, first)
-        action[cruising] = np.where(climb, UP, move)[cruising]
+        action = self.rule.actions(np.atleast_2d(obs))
         return (action[0] if single else action), state
-
-    def _blocked(self, obs: np.ndarray, direction: np.ndarray) -> np.ndarray:
-        rays = np.vectorize(self.ray_of.get)(direction)
-        return obs[np.arange(len(obs)), rays] < self.clearance

@@ -51,16 +51,20 @@ class UAVNavEnv(gym.Env[np.ndarray, np.int64]):
     - ``target_rel``, ``cs_rel`` (3 each): the target's and the CS's offsets / ``world.size_m``;
     - ``battery``, ``task``, ``altitude`` (1 each; not with ``"paper"``): charge / capacity, 1 when the task
       is the target (0: charge first), altitude / ``world.h_max_m``;
-    - ``goal_near`` (3; ``"extended"``, ``"lookahead"``, ``"guided"``, ``"memory"``): the current goal's offset at
+    - ``goal_near`` (3; ``"extended"`` and the lookahead's): the current goal's offset at
       ``world.near_field_m`` scale, clipped to [−1, 1];
-    - ``goal_next``, ``blocked_next`` (6 each; ``"lookahead"``, ``"guided"``, ``"memory"``): per move action, how far
-      outside the goal sphere it would end (in strides, clipped) and whether its segment touches a box;
+    - ``goal_next``, ``blocked_next`` (6 each; ``"lookahead"``, ``"guided"``, ``"memory"``, ``"hinted"``): per
+      move action, how far outside the goal sphere it would end (in strides, clipped) and whether its segment
+      touches a box;
     - ``path_next`` (6; ``"guided"``, which reads the map): per move, −1 / 0 / +1 as it shortens / keeps /
       lengthens the shortest lattice path to the current goal;
-    - ``visited_next`` (6; ``"memory"``, no map): per move, how often the UAV was where it would end in its
-      last ``world.memory_steps`` positions, up to 3 visits, over 3.
+    - ``visited_next`` (6; ``"memory"``, ``"hinted"``, no map): per move, how often the UAV was where it
+      would end in its last ``world.memory_steps`` positions, up to 3 visits, over 3.
+    - ``hint_next`` (6; ``"hinted"``, no map): the climb-and-cruise heuristic's move on this observation,
+      one-hot (all zeros when it hovers).
 
-    Sizes: ``"default"`` 25, ``"paper"`` 22, ``"extended"`` 28, ``"lookahead"`` 40, ``"guided"`` 46, ``"memory"`` 46.
+    Sizes: ``"default"`` 25, ``"paper"`` 22, ``"extended"`` 28, ``"lookahead"`` 40, ``"guided"`` 46,
+    ``"memory"`` 46, ``"hinted"`` 52.
 
     The actions and the sizes above, as the code has them:
 
@@ -69,8 +73,8 @@ class UAVNavEnv(gym.Env[np.ndarray, np.int64]):
     >>> dict(enumerate(ACTION_NAMES))
     {0: 'up', 1: 'down', 2: 'forward', 3: 'backward', 4: 'left', 5: 'right', 6: 'hover'}
     >>> from uavexp.sim.config import OBSERVATIONS
-    >>> {name: sum(n for _, n in observation_layout(name, 16)) for name in OBSERVATIONS}
-    {'default': 25, 'paper': 22, 'extended': 28, 'lookahead': 40, 'guided': 46, 'memory': 46}
+    >>> [sum(n for _, n in observation_layout(name, 16)) for name in OBSERVATIONS]
+    [25, 22, 28, 40, 46, 46, 52]
     >>> import gymnasium as gym
     >>> env = gym.make("uavexp/UAVNav-v0", observation="guided")
     >>> env.observation_space.shape, env.action_space

@@ -27,7 +27,7 @@ from uavexp.sim.fields import Spec, check_fields, choice, finite_number, flag, i
 #: footprint may cover; above it non-overlapping placement can jam.
 MAX_GROUND_FILL = 0.3
 
-OBSERVATIONS = ("default", "paper", "extended", "lookahead", "guided", "memory")
+OBSERVATIONS = ("default", "paper", "extended", "lookahead", "guided", "memory", "hinted")
 #: How the boxes are laid out: the paper's generator, or a Manhattan grid of building blocks.
 LAYOUTS = ("random", "grid")
 BATTERY_PRESETS = ("paper", "lipo4s", "literal")
@@ -64,9 +64,11 @@ class WorldConfig:
     #: episode's start, the fewest moves, not the least energy under wind).
     #: "memory": lookahead plus, per move action, how often the UAV was where it would end in its last
     #: ``memory_steps`` positions (capped at 3, over 3): its own track, no map.
+    #: "hinted": memory plus the climb-and-cruise heuristic's move (one-hot, per move action; all zeros when
+    #: it hovers), computed from the same observation: no map either.
     observation: str = choice("default", OBSERVATIONS)
     near_field_m: float = number(100.0, gt=0, unit="m")
-    #: The "memory" observation's span: the UAV's last positions it remembers (the current one included).
+    #: The "memory" and "hinted" observations' span: the UAV's last positions it remembers (the current one included).
     memory_steps: int = integer(32, ge=1)
     #: "random": ``n_obstacles`` non-overlapping boxes anywhere (the paper's generator); "grid": a Manhattan
     #: grid of square blocks of ``block_size_m`` between streets ``street_min_m``-``street_max_m`` wide, with a

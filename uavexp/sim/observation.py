@@ -9,7 +9,9 @@ and ``lookahead`` per move action how far outside the goal sphere it would end
 whether it follows the shortest lattice path to the current goal (from the
 map: the planner's distance field, :meth:`uavexp.sim.paths.GoalDistances.path_next`);
 ``memory`` adds instead per move how often the UAV was where it would end, in its
-last ``memory_steps`` positions (its own track: a loop shows, without a map).
+last ``memory_steps`` positions (its own track: a loop shows, without a map);
+``hinted`` is ``memory`` plus the climb-and-cruise rule's move as a one-hot block
+(:mod:`uavexp.sim.rule`, computed from the same vector: no map either).
 The lookahead's touch
 bits of every action (hover too) are returned to the caller: they are the next
 step's collision test (:meth:`uavexp.sim.core.BatchSim.step`).
@@ -45,11 +47,14 @@ import numpy as np
 from uavexp.sim.config import WorldConfig
 from uavexp.sim.geometry import ray_directions, ray_inverse, sensors_and_touches
 from uavexp.sim.paths import GoalDistances
+from uavexp.sim.rule import ClimbCruise
 
 #: The move actions the lookahead reports on: the first rows of the action table; hover's row follows them.
 N_MOVES = 6
 #: The observations with the lookahead's per-move blocks.
-LOOKAHEAD = ("lookahead", "guided", "memory")
+LOOKAHEAD = ("lookahead", "guided", "memory", "hinted")
+#: The observations with the memory block (they read the UAV's track).
+MEMORY = ("memory", "hinted")
 #: The ``memory`` block's cap: visits counted up to this many (the entry is visits / cap).
 VISITS_CAP = 3
 #: How close a remembered position must be to a move's end to count as a visit there (m): positions on the
@@ -72,8 +77,10 @@ def observation_layout(observation: str, n_rays: int) -> list[tuple[str, int]]:
         layout += [("goal_next", 6), ("blocked_next", 6)]
     if observation == "guided":
         layout += [("path_next", 6)]
-    if observation == "memory":
+    if observation in MEMORY:
         layout += [("visited_next", 6)]
+    if observation == "hinted":
+        layout += [("hint_next", 6)]
     return layout
 
 
@@ -95,6 +102,7 @@ def observation_bounds(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
         "blocked_next": ([0.0] * 6, [1.0] * 6),
         "path_next": ([-1.0] * 6, [1.0] * 6),
         "visited_next": ([0.0] * 6, [1.0] * 6),
+        "hint_next": ([0.0] * 6, [1.0] * 6),
     }
     layout = observation_layout(world.observation, world.n_rays)
     low = np.concatenate([parts[name][0] for name, _ in layout])
@@ -129,7 +137,9 @@ class ObservationModel:
         #: Whether the observation ends with the shortest path's per-move block (``observe`` reads ``paths``).
         self.guided = world.observation == "guided"
         #: How many of its last positions a UAV remembers (:meth:`observe` reads ``trail``): 0 without memory.
-        self.memory_steps = world.memory_steps if world.observation == "memory" else 0
+        self.memory_steps = world.memory_steps if world.observation in MEMORY else 0
+        #: The climb-and-cruise rule whose move the ``hinted`` observation appends (None for the others).
+        self.rule = ClimbCruise(world) if world.observation == "hinted" else None
         self.directions = ray_directions(world.n_rays)
         self._ray_inv = ray_inverse(self.directions)
 
@@ -213,6 +223,10 @@ class ObservationModel:
                 raise ValueError("the memory observation needs trail (the UAVs' last positions)")
             assert ends is not None  # from sense()
             obs[:, r + 24 : r + 30] = visits(ends[:, :N_MOVES], trail)
+        if self.rule is not None:
+            # The rule reads entries before the lookahead's: the hint is the heuristic's move on this vector.
+            move = self.rule.actions(obs[:, : r + 9])
+            obs[:, r + 30 : r + 36] = move[:, None] == np.arange(N_MOVES)  # hover: all zeros
         return obs
 
 
