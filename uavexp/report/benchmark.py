@@ -102,7 +102,8 @@ PART_COLUMNS = (
 
 
 #: The keys that make a training run that sets them on its command line its own method: the levers of
-#: experiments/levers.yaml. The observation is labelled by its name, the others as ``key=value``.
+#: experiments/levers.yaml, and any key under :data:`LEVER_PREFIXES`. The observation is labelled by its name,
+#: the others as ``key=value``.
 LEVERS = (
     "world.observation",
     "world.memory_steps",
@@ -112,18 +113,20 @@ LEVERS = (
     "train.warm_start_critic_steps",
     "train.warm_start_keep_steps",
 )
+#: Key prefixes whose every key is a lever: an algorithm's hyperparameter set on the command line.
+LEVER_PREFIXES = ("algo.kwargs.",)
 
 
 def lever_labels(overrides: Sequence[str]) -> list[str]:
     """The labels of the :data:`LEVERS` among a run's command-line ``overrides``, in the order given.
 
-    >>> lever_labels(["world.observation=memory", "seed=1", "train.warm_start=heuristic"])
-    ['memory', 'train.warm_start=heuristic']
+    >>> lever_labels(["world.observation=memory", "seed=1", "train.warm_start=heuristic", "algo.kwargs.gamma=0.995"])
+    ['memory', 'train.warm_start=heuristic', 'algo.kwargs.gamma=0.995']
     """
     labels = []
     for override in overrides:
         key, _, value = override.lstrip("+").partition("=")
-        if key in LEVERS:
+        if key in LEVERS or key.startswith(LEVER_PREFIXES):
             labels.append(value if key == "world.observation" else f"{key}={value}")
     return labels
 
