@@ -200,8 +200,15 @@ def test_a_training_run_that_sets_a_lever_on_its_command_line_is_its_own_method(
             run("c", "world.observation=memory train.warm_start=heuristic seed=0"),
             run("d", "policy=heuristic world.observation=memory", "eval"),
             run("e", "world.observation=memory algo.kwargs.gamma=0.995 seed=0"),
+            run("f", "world.observation=memory reward.progress_gamma=0.98 seed=0"),
         ]
     )
-    labels = ["PPO (tuned)", "PPO (tuned), memory", "PPO (tuned), memory, train.warm_start=heuristic", "heuristic",
-              "PPO (tuned), memory, algo.kwargs.gamma=0.995"]  # fmt: skip
+    labels = [
+        "PPO (tuned)",
+        "PPO (tuned), memory",
+        "PPO (tuned), memory, train.warm_start=heuristic",
+        "heuristic",
+        "PPO (tuned), memory, algo.kwargs.gamma=0.995",
+        "PPO (tuned), memory, reward.progress_gamma=0.98",
+    ]
     assert frame["method"].tolist() == labels

@@ -113,8 +113,9 @@ LEVERS = (
     "train.warm_start_critic_steps",
     "train.warm_start_keep_steps",
 )
-#: Key prefixes whose every key is a lever: an algorithm's hyperparameter set on the command line.
-LEVER_PREFIXES = ("algo.kwargs.",)
+#: Key prefixes whose every key is a lever: an algorithm's hyperparameter or a reward's value set on the
+#: command line.
+LEVER_PREFIXES = ("algo.kwargs.", "reward.")
 
 
 def lever_labels(overrides: Sequence[str]) -> list[str]:
