@@ -186,7 +186,7 @@ def test_the_generalist_study_sweeps_the_generalist_and_each_family_left_out():
     left_out = set()
     for job in (j for j in jobs if "seed=0" in j):  # the seed changes no other value: one seed's nine jobs
         cfg = to_typed(compose("config", job))
-        assert cfg.algo.name == "ppo" and cfg.world.observation == "lookahead" and cfg.eval.seed == 8_000_000
+        assert cfg.algo.name == "ppo" and cfg.world.observation == "memory" and cfg.eval.seed == 8_000_000
         assert len(cfg.train.families) == len(cfg.train.worlds) - (cfg.train.leave_out is not None)
         left_out.add(cfg.train.leave_out)
     assert left_out == {None, *study.train.worlds}

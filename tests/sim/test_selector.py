@@ -214,8 +214,9 @@ def test_reach_goes_to_the_target_iff_its_l1_path_fits_in_the_battery():
 
 @pytest.mark.parametrize("observation", ["default", "lookahead", "memory", "hinted"])
 def test_reach_never_reads_the_map(monkeypatch, observation):
-    """No lattice (the planner, its distance fields, the oracle) and no line of sight (eq. 9's rule) is built
-    for an env with the reach selector and a map-free observation: either fails the test."""
+    """No lattice (the planner, its distance fields, the oracle, the shortest paths) and no line of sight (eq. 9's
+    rule) is built for an env with the reach selector and a map-free observation: either fails the test."""
+    import uavexp.sim.paths as paths
     import uavexp.sim.planner as planner
     import uavexp.sim.selector as selector_module
 
@@ -223,6 +224,7 @@ def test_reach_never_reads_the_map(monkeypatch, observation):
         raise AssertionError("the reach selector asked for the map")
 
     monkeypatch.setattr(planner.Grid, "__init__", refuse)
+    monkeypatch.setattr(paths.GoalDistances, "__init__", refuse)  # the guided block's and geodesic reward's paths
     monkeypatch.setattr(selector_module, "plan_task", refuse)
     monkeypatch.setattr(TaskSelector, "rule", refuse)
     cfg = make_config(n_obstacles=10, metric="reach", observation=observation)
