@@ -2,7 +2,10 @@
 # One policy for every world family (issue: learning beyond the hand rule, goal 3), in the benchmark's
 # MLflow experiment and on its test worlds (experiments/benchmark.yaml: 8,000,000+, 600k steps): PPO with the
 # tuning protocol's values (ppo_protocol, chosen on this same mixture of the eight families) trained in the
-# map-free setting on the mixture (64 worlds, 8 of each, sensed alike: train.worlds), 3 training seeds;
+# map-free setting on the mixture (64 worlds, 8 of each, sensed alike: train.worlds), 3 training seeds, with
+# the memory observation (world.observation=memory: the lookahead plus the UAV's own track, no map), which
+# completed more than the lookahead alone on each of the four families measured on their tuning worlds
+# (experiments/levers.yaml, experiments/results/levers/);
 # and the leave-one-family-out runs, trained on the mixture less one family (train.leave_out) and tested on
 # that family only. The job's own world (urban5) is where each run is tested at the end of its training;
 # experiments/benchmark_retest.py tests the generalist on every family of its mixture and each
@@ -18,6 +21,9 @@ defaults:
   - override /setting: map_free
   - override /algo: ppo_protocol
   - override /world: urban5
+
+world:
+  observation: memory
 
 train:
   worlds: {urban5: 1, urban10: 1, grid_city: 1, dense30: 1, dynamic: 1, windy: 1, gusty: 1, multi_cs: 1}
