@@ -14,7 +14,7 @@ import sys
 import time
 
 from uavexp import api, tracking
-from uavexp.report import benchmark
+from uavexp.report import benchmark, mixtures
 
 
 def main(uri: str, extra: list[str]) -> None:
@@ -26,7 +26,7 @@ def main(uri: str, extra: list[str]) -> None:
     todo = [
         (run, world)
         for _, run in frame[frame["kind"] == "train"].iterrows()
-        for world in benchmark.tested_on(run)
+        for world in mixtures.tested_on(run)
         if (run["run_id"], world) not in done
     ]
     print(f"{len(todo)} tests to run on worlds from {seed:,} ({len(done)} there)", flush=True)

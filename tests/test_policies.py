@@ -77,7 +77,7 @@ def test_the_shipped_policy_completes_easy_scenarios(policy, scenario, monkeypat
     env = gym.make("uavexp/UAVNav-v0", **policy.env_kwargs)
     obs, info = env.reset(seed=0, options={"scenario": scenario})
     for _ in range(env.unwrapped.sim.max_steps):
-        action, _ = policy.predict(obs, deterministic=True)
+        action, _ = policy.predict(obs, deterministic=True, action_masks=env.unwrapped.action_masks())
         obs, _, terminated, truncated, info = env.step(int(action))
         if terminated or truncated:
             break

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from runner_helpers import run_cli, uri_of
 
-from uavexp.report import benchmark
+from uavexp.report import benchmark, mixtures
 
 
 def _runs(world: str, method: str, rates: list[float], source: str = "") -> list[dict]:
@@ -174,14 +174,15 @@ def test_a_generalist_counts_on_each_family_and_a_run_without_a_family_only_ther
     specialist = _runs("windy", "A2C", [0.95])
     frame = pd.DataFrame(trained + tests + specialist).fillna({"train_worlds": "", "leave_out": ""})
     frame = frame.assign(seed=[3, 4, 0, 0, 0], setting="map_free")
-    own, zero = benchmark.split_zero_shot(benchmark.place_mixtures(frame))
+    own, zero = benchmark.split_zero_shot(mixtures.place_mixtures(frame))
     cells = benchmark.matrix(own).set_index(["world", "method"])["completion"]
-    assert cells[("urban5", benchmark.GENERALIST)] == 0.9 and cells[("windy", benchmark.GENERALIST)] == 0.7
-    assert cells[("windy", benchmark.LEFT_OUT)] == 0.6 and ("urban5", benchmark.LEFT_OUT) not in cells
-    assert zero.empty and set(own.loc[own["method"] == benchmark.GENERALIST, "seed"]) == {3}
-    assert [benchmark.tested_on(r) for _, r in frame.iloc[:2].iterrows()] == [["urban5", "windy"], ["windy"]]
+    assert cells[("urban5", mixtures.GENERALIST)] == 0.9 and cells[("windy", mixtures.GENERALIST)] == 0.7
+    assert cells[("windy", mixtures.LEFT_OUT)] == 0.6 and ("urban5", mixtures.LEFT_OUT) not in cells
+    assert zero.empty and set(own.loc[own["method"] == mixtures.GENERALIST, "seed"]) == {3}
+    assert [mixtures.tested_on(r) for _, r in frame.iloc[:2].iterrows()] == [["urban5", "windy"], ["windy"]]
     text = benchmark.leave_one_out_markdown(benchmark.matrix(own).drop(columns="setting"))
-    assert text.splitlines()[2].startswith("| windy | 60.0 [") and "| A2C (tuned)" not in text and "A2C: 95.0" in text
+    assert text.splitlines()[2].startswith("| windy | the experiment file's | 60.0 [")
+    assert "| A2C (tuned)" not in text and "A2C: 95.0" in text
 
 
 def test_a_training_run_that_sets_a_lever_on_its_command_line_is_its_own_method():

@@ -160,6 +160,11 @@ class UAVNavEnv(gym.Env[np.ndarray, np.int64]):
             self.sim.info(0),
         )
 
+    def action_masks(self) -> np.ndarray:
+        """(7,) bool: the moves allowed now, for MaskablePPO (sb3-contrib's ``get_action_masks(env)``): those whose
+        box-touch bit is clear, and hover (:meth:`uavexp.sim.core.BatchSim.action_masks`); no map."""
+        return self.sim.action_masks()[0]
+
     def render(self):
         if self.render_mode != "rgb_array":
             return None

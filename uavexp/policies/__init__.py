@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import json
 import shutil
 from dataclasses import dataclass
@@ -62,9 +63,24 @@ class ShippedPolicy:
     info: dict[str, Any]
 
     def predict(
-        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+        action_masks: np.ndarray | None = None,
     ) -> tuple[np.ndarray, Any]:
-        return self.model.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
+        """SB3's ``predict``; ``action_masks`` (the env's ``action_masks()``) reach a masked model (MaskablePPO's)
+        and are ignored by the others."""
+        kwargs = {"action_masks": action_masks} if action_masks is not None and self.masked else {}
+        return self.model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic, **kwargs
+        )
+
+    @property
+    def masked(self) -> bool:
+        """Whether the model takes action masks (MaskablePPO): then give ``predict`` the env's ``action_masks()``."""
+        return "action_masks" in inspect.signature(self.model.predict).parameters
 
 
 def paths(name: str = DEFAULT) -> tuple[Path, Path, Path]:

@@ -2,7 +2,10 @@
 
 Copies the run's ``model/model.zip`` and ``config.yaml`` into ``uavexp/policies``
 and writes ``NAME.json`` with the run id, the command, its commit and its
-evaluation (completion per obstacle count, and the world seed it started from).
+evaluation (completion per obstacle count, and the world seed it started from),
+and its tests on other worlds (``uavexp-eval run=RUN_ID world=FAMILY``, e.g. a
+generalist's on each family: completion, obstacle count and first world seed
+per family).
 """
 
 from __future__ import annotations
@@ -42,6 +45,18 @@ def main(argv: list[str]) -> int:
             "eval_seed": int(run.params.get("eval.seed", 1_000_000)),
             "train_wall_time_s": metrics.get("train/wall_time_s"),
         }
+        tests = {}
+        for test in sorted(tracking.evaluations_of(client, run), key=lambda r: r.start_time):
+            for key, value in sorted(test.metrics.items()):  # its one obstacle count (the family's)
+                if key.startswith("eval/obstacles_") and key.endswith("/completion_rate"):
+                    tests[test.tags.get("uavexp.choice.world", "")] = {
+                        "completion": round(value, 4),
+                        "obstacles": int(key.split("/")[1].split("_")[1]),
+                        "eval_seed": int(test.params.get("eval.seed", 1_000_000)),
+                    }
+                    break
+        if tests:
+            info["tests"] = tests
         path = ship(model, config, info, name)
     print(f"shipped {run_id} as {path}")
     return 0

@@ -36,6 +36,7 @@ from matplotlib.figure import Figure
 
 from uavexp.report import aggregate
 from uavexp.report.aggregate import interval_of
+from uavexp.report.mixtures import GENERALIST, LEFT_OUT, label, plain, variant_of
 
 #: The rows, in this order; other families follow, sorted.
 WORLDS = ("urban5", "urban10", "grid_city", "dense30", "dynamic", "windy", "gusty", "multi_cs")
@@ -57,9 +58,6 @@ METHODS = {
     "heuristic": "heuristic",
     "oracle": "oracle",
 }
-#: The columns of a run trained on a mixture of families (``train.worlds``, :func:`place_mixtures`): on all of
-#: them, and on all but the family it is tested on (``train.leave_out``).
-GENERALIST, LEFT_OUT = "generalist", "generalist (family left out)"
 #: The tables' columns, in order: the learned methods, the mixtures' two, then the baselines.
 COLUMNS = [
     *(m for m in METHODS.values() if m not in ("heuristic", "oracle")),
@@ -136,6 +134,7 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
         source = next((o.split("=", 1)[1] for o in overrides if o.startswith("run=")), "")
         key = policy or tags.get("uavexp.choice.algo", "")
         method = METHODS.get(key, key)
+        chosen = any(o.lstrip("+").startswith("algo=") for o in overrides) or lever_labels(overrides)
         if kind == "train":
             method = ", ".join([method, *lever_labels(overrides)])
         counts = sorted(
@@ -162,75 +161,14 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
             # A training run on a mixture of families: its families, and the one it left out.
             "train_worlds": " ".join(sorted(k.split(".", 2)[2] for k in run.params if k.startswith("train.worlds."))),
             "leave_out": "" if run.params.get("train.leave_out") in (None, "None") else run.params["train.leave_out"],
+            # Its training method where its command line chose the algorithm or a lever: a mixture run's column.
+            "variant": method if kind == "train" and chosen else "",
         }
         for rate in RATES:
             for suffix in ("", "_lo", "_hi"):
                 row[f"{rate}{suffix}"] = metrics.get(f"{prefix}/{rate}_rate{suffix}")
         rows.append(row)
     return pd.DataFrame(rows)
-
-
-def place_mixtures(frame: pd.DataFrame) -> pd.DataFrame:
-    """The rows of runs trained on a mixture of families (``train_worlds``) and of their evaluations, placed as
-    the tables count them: a run on the whole mixture is the :data:`GENERALIST` on each family of it it was
-    tested on (at the end of its training, or re-tested there: ``uavexp-eval run=ID world=FAMILY``); a run that
-    left a family out (``leave_out``) counts only on that family, as :data:`LEFT_OUT`. Each such row takes
-    its training run's seed and setting and no ``source`` (it is that run's own result on its family); other
-    rows are unchanged. The rows of a leave-one-out run on the families it trained on are dropped.
-
-    >>> frame = pd.DataFrame({"run_id": ["g", "e", "l", "f"], "kind": ["train", "eval", "train", "eval"],
-    ...     "world": ["urban5", "windy", "urban5", "windy"], "method": ["PPO (tuned)", "x", "PPO (tuned)", "x"],
-    ...     "source": ["", "g", "", "l"], "seed": [1, 0, 2, 0], "setting": ["map_free"] * 4,
-    ...     "train_worlds": ["urban5 windy", "", "urban5 windy", ""], "leave_out": ["", "", "windy", ""]})
-    >>> placed = place_mixtures(frame)
-    >>> for row in placed[["run_id", "world", "method", "seed", "source"]].values.tolist():
-    ...     print(row)
-    ['g', 'urban5', 'generalist', 1, '']
-    ['e', 'windy', 'generalist', 1, '']
-    ['f', 'windy', 'generalist (family left out)', 2, '']
-    """
-    if frame.empty or "train_worlds" not in frame:
-        return frame
-    frame = frame.assign(
-        train_worlds=frame["train_worlds"].fillna(""),
-        leave_out=frame["leave_out"].fillna("") if "leave_out" in frame else "",
-    )
-    mixtures = frame[(frame["kind"] == "train") & (frame["train_worlds"] != "")].set_index("run_id")
-    if mixtures.empty:
-        return frame
-    rows, dropped = [], []
-    for i, r in frame.iterrows():
-        m_id = r["run_id"] if r["run_id"] in mixtures.index else r["source"]
-        if m_id not in mixtures.index:
-            continue
-        m = mixtures.loc[m_id]
-        left_out = str(m["leave_out"] or "")
-        if left_out and r["world"] != left_out:
-            dropped.append(i)
-            continue
-        rows.append((i, LEFT_OUT if left_out else GENERALIST, m["seed"], m["setting"]))
-    placed = frame.drop(index=dropped).copy()
-    for i, method, seed, setting in rows:
-        placed.loc[i, ["method", "seed", "setting", "source"]] = [method, seed, setting, ""]
-    return placed
-
-
-def tested_on(run: pd.Series) -> list[str]:
-    """The families a training run (a row of :func:`runs_frame`) is tested on in the benchmark: its own, each
-    of its mixture's (a generalist), or the one it left out (:func:`place_mixtures`).
-
-    >>> tested_on(pd.Series({"world": "urban5", "train_worlds": "", "leave_out": ""}))
-    ['urban5']
-    >>> tested_on(pd.Series({"world": "urban5", "train_worlds": "urban5 windy", "leave_out": ""}))
-    ['urban5', 'windy']
-    >>> tested_on(pd.Series({"world": "urban5", "train_worlds": "urban5 windy", "leave_out": "windy"}))
-    ['windy']
-    """
-    if run.get("leave_out"):
-        return [str(run["leave_out"])]
-    if run.get("train_worlds"):
-        return str(run["train_worlds"]).split()
-    return [str(run["world"])]
 
 
 def split_zero_shot(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -278,8 +216,16 @@ def freshest_range(runs: pd.DataFrame) -> tuple[pd.DataFrame, int | None]:
 
 
 def _order(values: Sequence[str], first: Sequence[str]) -> list[str]:
+    """``values`` once each: those in ``first`` in its order, a mixture column's variant right after its plain
+    column (:mod:`uavexp.report.mixtures`), then the rest sorted.
+
+    >>> _order(["b", "generalist, A2C", "x", "generalist"], ["a", "generalist", "b"])
+    ['generalist', 'generalist, A2C', 'b', 'x']
+    """
     present = list(dict.fromkeys(values))
-    return [v for v in first if v in present] + sorted(v for v in present if v not in first)
+    rank = {v: (first.index(v), "") for v in present if v in first}
+    rank |= {v: (first.index(plain(v)), v) for v in present if v not in rank and plain(v) in first}
+    return sorted(rank, key=rank.__getitem__) + sorted(v for v in present if v not in rank)
 
 
 def matrix(runs: pd.DataFrame) -> pd.DataFrame:
@@ -463,32 +409,31 @@ def aggregates_markdown(table: pd.DataFrame, families: Sequence[str]) -> str:
 
 
 def leave_one_out_markdown(table: pd.DataFrame) -> str:
-    """Per family of one setting's table with :data:`LEFT_OUT` cells: the run trained without the family and
-    tested on it, beside the :data:`GENERALIST` (trained on it too) and the best per-family learned method
-    (its specialist: the highest mean of the columns trained on that family alone); "" without such cells."""
-    if table.empty or LEFT_OUT not in set(table["method"]):
+    """Per family and mixture recipe of one setting's table with :data:`LEFT_OUT` cells: the run trained without
+    the family and tested on it, beside the :data:`GENERALIST` of the same recipe (trained on it too) and the
+    best per-family learned method (its specialist: the highest mean of the columns trained on that family
+    alone); "" without such cells."""
+    if table.empty or not any(plain(m) == LEFT_OUT for m in table["method"]):
         return ""
-    learned = [m for m in COLUMNS if m not in (GENERALIST, LEFT_OUT, "heuristic", "oracle")]
+    baselines = ("heuristic", "oracle")
     lines = [
-        "| world | trained without it | generalist | best specialist |",
-        "|---|---:|---:|---:|",
+        "| world | recipe | trained without it | generalist | best specialist |",
+        "|---|---|---:|---:|---:|",
     ]
     for world in _order(list(table["world"]), WORLDS):
         rows = table[table["world"] == world].set_index("method")
-        if LEFT_OUT not in rows.index:
-            continue
-        cells = []
-        for method in (LEFT_OUT, GENERALIST):
-            cells.append(
-                f"{_cell(rows.loc[method])} ({int(rows.loc[method, 'seeds'])})"
-                if method in rows.index
-                else "not run yet"
-            )
-        specialists = rows[rows.index.isin(learned)]
+        specialists = rows[[not plain(m) and m not in baselines for m in rows.index]]
         if specialists.empty:
-            cells.append("not run yet")
+            best_cell = "not run yet"
         else:
             best = specialists["completion"].idxmax()
-            cells.append(f"{best}: {_cell(specialists.loc[best])} ({int(specialists.loc[best, 'seeds'])})")
-        lines.append(f"| {world} | " + " | ".join(cells) + " |")
+            best_cell = f"{best}: {_cell(specialists.loc[best])} ({int(specialists.loc[best, 'seeds'])})"
+        for left_out in (m for m in _order(list(rows.index), COLUMNS) if plain(m) == LEFT_OUT):
+            variant = variant_of(left_out)
+            cells = [
+                f"{_cell(rows.loc[m])} ({int(rows.loc[m, 'seeds'])})" if m in rows.index else "not run yet"
+                for m in (left_out, label(GENERALIST, variant))
+            ]
+            recipe = variant or "the experiment file's"
+            lines.append(f"| {world} | {recipe} | " + " | ".join([*cells, best_cell]) + " |")
     return "\n".join(lines) + "\n"

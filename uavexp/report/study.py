@@ -352,7 +352,7 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: S
     families, the failure breakdown, the zero-shot table), ``heatmap.png``, ``zero_shot.png`` and ``runs.csv``
     in ``out``; the markdown. Without ``parts`` the experiment must be in the store; with them it may be absent
     (a report from the committed parts alone)."""
-    from uavexp.report import aggregate, benchmark
+    from uavexp.report import aggregate, benchmark, mixtures
 
     client = tracking.connect(uri)
     try:
@@ -363,7 +363,7 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: S
         frame = pd.DataFrame()
     if parts:
         frame = merge_parts(frame, read_parts(parts))
-    own, zero = benchmark.split_zero_shot(benchmark.place_mixtures(frame))
+    own, zero = benchmark.split_zero_shot(mixtures.place_mixtures(frame))
     tested, first_seed = benchmark.freshest_range(own)
     table = benchmark.matrix(tested)
     out.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 from uavexp.tracking.dead import mark_dead_runs_failed
 from uavexp.tracking.provenance import flatten, git_commit, machine, process_tags, provenance_tags, versions
-from uavexp.tracking.records import RunRecord, download, get_run, metric_history, search_runs
+from uavexp.tracking.records import RunRecord, download, evaluations_of, get_run, metric_history, search_runs
 from uavexp.tracking.runs import (
     Run,
     RunLogger,
@@ -67,6 +67,7 @@ __all__ = [
     "dashboard_url",
     "default_uri",
     "download",
+    "evaluations_of",
     "experiment_id",
     "flatten",
     "fluent_run_id",

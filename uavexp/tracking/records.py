@@ -71,6 +71,14 @@ def search_runs(client: MlflowClient, experiment: str, filter_string: str = "") 
     return [_record(r) for r in runs]
 
 
+def evaluations_of(client: MlflowClient, run: RunRecord) -> list[RunRecord]:
+    """The finished evaluation runs of ``run``'s model (``uavexp-eval run=ID ...``) in its experiment, such as a
+    generalist's tests on each family (experiments/benchmark_retest.py)."""
+    query = f"attributes.status = 'FINISHED' and tags.`uavexp.overrides` LIKE '%run={run.run_id}%'"
+    found = client.search_runs([run.experiment_id], filter_string=query, max_results=10_000)
+    return [_record(r) for r in found]
+
+
 def metric_history(client: MlflowClient, run_id: str, key: str) -> list[tuple[int, float]]:
     """Every logged value of metric ``key`` of run ``run_id`` as ``(step, value)``, by step."""
     return sorted((int(m.step), float(m.value)) for m in client.get_metric_history(run_id, key))
