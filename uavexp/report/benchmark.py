@@ -216,15 +216,16 @@ def freshest_range(runs: pd.DataFrame) -> tuple[pd.DataFrame, int | None]:
 
 
 def _order(values: Sequence[str], first: Sequence[str]) -> list[str]:
-    """``values`` once each: those in ``first`` in its order, a mixture column's variant right after its plain
-    column (:mod:`uavexp.report.mixtures`), then the rest sorted.
+    """``values`` once each: those in ``first`` in its order, a variant of one ("NAME, levers": a method with
+    levers, a mixture column's recipe, :mod:`uavexp.report.mixtures`) right after it, then the rest sorted.
 
-    >>> _order(["b", "generalist, A2C", "x", "generalist"], ["a", "generalist", "b"])
-    ['generalist', 'generalist, A2C', 'b', 'x']
+    >>> _order(["b", "generalist, A2C", "x", "b, memory", "generalist"], ["a", "generalist", "b"])
+    ['generalist', 'generalist, A2C', 'b', 'b, memory', 'x']
     """
     present = list(dict.fromkeys(values))
     rank = {v: (first.index(v), "") for v in present if v in first}
-    rank |= {v: (first.index(plain(v)), v) for v in present if v not in rank and plain(v) in first}
+    base = {v: v.split(", ", 1)[0] for v in present if v not in rank}
+    rank |= {v: (first.index(b), v) for v, b in base.items() if b in first}
     return sorted(rank, key=rank.__getitem__) + sorted(v for v in present if v not in rank)
 
 
