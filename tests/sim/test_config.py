@@ -38,6 +38,7 @@ BAD_VALUES = [
     ("observation", "world", ["bogus", None, 3]),
     ("near_field_m", "world", [0, -10.0, float("inf"), "100"]),
     ("memory_steps", "world", [0, -1, 2.5, "32"]),
+    ("mask_margin_m", "world", [-1.0, float("inf"), "5"]),
     ("layout", "world", ["manhattan", None, 1]),
     ("block_size_m", "world", [0.0, -10.0, "big"]),
     ("street_min_m", "world", [0.0, -5.0, "narrow"]),

@@ -102,7 +102,7 @@ PART_COLUMNS = (
 #: The keys that make a training run that sets them on its command line its own method: the levers of
 #: experiments/levers.yaml, and any key under :data:`LEVER_PREFIXES`. The observation is labelled by its name,
 #: the others as ``key=value``.
-LEVERS = ("world.observation", "world.memory_steps", "train.timesteps")
+LEVERS = ("world.observation", "world.memory_steps", "world.mask_margin_m", "train.timesteps")
 #: Key prefixes whose every key is a lever: the warm start's keys, an algorithm's hyperparameter or a reward's
 #: value set on the command line.
 LEVER_PREFIXES = ("train.warm_start", "algo.kwargs.", "reward.")

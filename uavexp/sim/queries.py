@@ -23,6 +23,7 @@ from typing import cast
 
 import numpy as np
 
+from uavexp.sim.config import SimConfig
 from uavexp.sim.energy import EnergyModel
 from uavexp.sim.geometry import PAD_HEIGHT, segment_hits_boxes
 from uavexp.sim.world import Scenario
@@ -34,6 +35,7 @@ _HOVER = 6
 class SimQueries:
     """Queries on the state of B worlds (the attributes are :class:`~uavexp.sim.core.BatchSim`'s)."""
 
+    config: SimConfig
     num_worlds: int
     pos: np.ndarray
     target: np.ndarray
@@ -76,8 +78,17 @@ class SimQueries:
         return cast(np.ndarray, segment_hits_boxes(self.pos, ends, self.boxes).any(axis=0)).T.copy()
 
     def action_masks(self) -> np.ndarray:
-        """(B, A) the actions that touch no box (hover always allowed, so that every world has one)."""
-        mask = ~self.blocked_actions()
+        """(B, A) the actions that touch no box, or pass no nearer to one than the world's ``mask_margin_m``
+        (hover always allowed, so that every world has one)."""
+        margin = self.config.world.mask_margin_m
+        if margin > 0:
+            inflated = self.boxes.copy()  # (5, N, B): x0, y0, x1, y1, height
+            inflated[:2] -= margin
+            inflated[2:4] += margin
+            ends = np.minimum(np.maximum(self.pos[None] + self._moves[:, None, :], self.low), self.high)
+            mask = ~cast(np.ndarray, segment_hits_boxes(self.pos, ends, inflated).any(axis=0)).T
+        else:
+            mask = ~self.blocked_actions()
         mask[:, _HOVER] = True
         return mask
 
