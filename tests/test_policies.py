@@ -1,5 +1,6 @@
 """The shipped policies: each loads, builds the env it expects for any obstacle count, and flies; the
-``paper_inputs`` one decides when to charge without the map."""
+``paper_inputs`` one decides when to charge without the map, and the ``generalist`` flies every family without
+it."""
 
 from __future__ import annotations
 
@@ -16,18 +17,23 @@ from uavexp.policies import env_kwargs_of, load_policy
 from uavexp.sim.config import RewardConfig, WorldConfig
 
 
-@pytest.fixture(scope="module", params=["default", "paper_inputs"])
+@pytest.fixture(scope="module", params=["default", "generalist", "paper_inputs"])
 def policy(request):
     return uavexp.load_policy(request.param)
 
 
-def test_both_policies_are_listed():
-    assert uavexp.policies.available() == ["default", "paper_inputs"]
+def test_the_shipped_policies_are_listed():
+    assert uavexp.policies.available() == ["default", "generalist", "paper_inputs"]
     assert load_policy("paper_inputs").env_kwargs["selector"]["metric"] == "reach"
     # The default reads the map twice: its charge decision (the planner) and its moves (the guided block).
     assert load_policy().config.selector.metric == "planner"
     assert load_policy().config.world.observation == "guided"
     assert load_policy("paper_inputs").config.world.observation == "lookahead"  # what it senses, no map
+    # The generalist: MaskablePPO on the mixture of the families, its own track as memory, no map either.
+    generalist = load_policy("generalist")
+    assert generalist.masked and generalist.config.selector.metric == "reach"
+    assert generalist.config.world.observation == "memory" and len(generalist.config.train.worlds) == 8
+    assert set(generalist.info["tests"]) == set(generalist.config.train.worlds) - {"urban5"}  # its own: urban5
 
 
 def test_the_default_env_needs_no_kwargs_and_a_changed_one_gets_only_its_changes():
@@ -64,12 +70,12 @@ def test_env_kwargs_build_the_env_the_policy_expects(policy, n_obstacles):
     ids=["direct", "charge-first"],
 )  # fmt: skip
 def test_the_shipped_policy_completes_easy_scenarios(policy, scenario, monkeypatch):
-    if policy.config.selector.metric != "planner":  # paper_inputs: its env must not read the map
+    if policy.config.selector.metric != "planner":  # paper_inputs and the generalist: their env must not read the map
         import uavexp.sim.planner as planner
         import uavexp.sim.selector as selector
 
         def refuse(*args, **kwargs):
-            raise AssertionError("the paper_inputs env asked for the map")
+            raise AssertionError("a map-free env asked for the map")
 
         monkeypatch.setattr(planner.Grid, "__init__", refuse)
         monkeypatch.setattr(selector, "plan_task", refuse)
