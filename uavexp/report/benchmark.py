@@ -103,9 +103,9 @@ PART_COLUMNS = (
 #: experiments/levers.yaml, and any key under :data:`LEVER_PREFIXES`. The observation is labelled by its name,
 #: the others as ``key=value``.
 LEVERS = ("world.observation", "world.memory_steps", "world.mask_margin_m", "train.timesteps")
-#: Key prefixes whose every key is a lever: the warm start's keys, an algorithm's hyperparameter or a reward's
-#: value set on the command line.
-LEVER_PREFIXES = ("train.warm_start", "algo.kwargs.", "reward.")
+#: Key prefixes whose every key is a lever: the warm start's keys, a mixture's weight, an algorithm's
+#: hyperparameter or a reward's value set on the command line.
+LEVER_PREFIXES = ("train.warm_start", "train.worlds.", "algo.kwargs.", "reward.")
 
 
 def lever_labels(overrides: Sequence[str]) -> list[str]:
@@ -113,6 +113,8 @@ def lever_labels(overrides: Sequence[str]) -> list[str]:
 
     >>> lever_labels(["world.observation=memory", "seed=1", "train.warm_start=heuristic", "algo.kwargs.gamma=0.995"])
     ['memory', 'train.warm_start=heuristic', 'algo.kwargs.gamma=0.995']
+    >>> lever_labels(["train.worlds.grid_city=3", "world.mask_margin_m=5"])
+    ['train.worlds.grid_city=3', 'world.mask_margin_m=5']
     """
     labels = []
     for override in overrides:
