@@ -36,6 +36,51 @@ def test_the_margin_keeps_a_masked_move_clear_of_a_box_that_moves_into_its_path(
     assert not env.action_masks()[FORWARD] and env.step(HOVER)[4]["outcome"] is None
 
 
+def test_with_a_margin_hover_is_masked_beside_a_box_and_the_uav_may_move_away():
+    masks = _env(5.0, 3.0).action_masks()  # the box's face 3 m ahead: a box moving 5 m per step would reach it
+    assert not masks[HOVER] and not masks[FORWARD]
+    assert masks[BACKWARD]  # away: its second half (90-95 m) is clear by the margin
+
+
+def test_a_world_where_no_action_is_clear_by_the_margin_falls_back_to_the_touch_bits():
+    env = _env(2000.0, 13.0)  # every point of the airspace is within 2 km of the box
+    exact = ~env.sim.blocked_actions()[0]
+    exact[HOVER] = True
+    assert (env.action_masks() == exact).all()
+
+
 def test_without_a_margin_the_masks_are_the_box_touch_bits():
     env = _env(0.0, 9.0)
     assert (env.action_masks()[:6] == ~env.sim.blocked_actions()[0, :6]).all()
+
+
+def _collisions_of_a_random_masked_policy(margin: float, worlds: int = 512, steps: int = 150) -> int:
+    """Collisions of uniformly random allowed actions on ``worlds`` dynamic worlds (half the boxes moving at
+    1-5 m/s) in ``steps`` steps, each world's first episode only."""
+    import numpy as np
+    import yaml
+
+    from uavexp.sim.config import make_config
+    from uavexp.sim.core import BatchSim
+    from uavexp.tracking import project_root
+
+    family = yaml.safe_load((project_root() / "conf" / "world" / "dynamic.yaml").read_text())
+    sim = BatchSim(make_config(mask_margin_m=margin, **family), worlds)
+    sim.reset_worlds(list(range(worlds)), rngs=[np.random.default_rng(i) for i in range(worlds)])
+    rng, flying, collisions = np.random.default_rng(0), np.ones(worlds, dtype=bool), 0
+    for _ in range(steps):
+        masks = sim.action_masks()
+        actions = (rng.random(masks.shape) * masks).argmax(axis=1)  # uniform among the allowed ones
+        result = sim.step(actions)
+        ended = flying & result.terminated
+        collisions += sum(sim.info(int(i))["outcome"] == "collision" for i in np.flatnonzero(ended))
+        flying &= ~(result.terminated | result.truncated)
+    return collisions
+
+
+def test_a_margin_of_two_box_steps_keeps_a_random_masked_policy_clear_of_moving_boxes():
+    # The touch bits alone let boxes that move during the step hit the UAV; 10 m, twice a box's fastest step,
+    # keeps it clear of nearly all (on the AMD EPYC: 44 collisions with the touch bits, 14 with a 5 m margin,
+    # 4 with 10 m).
+    touch, margin = _collisions_of_a_random_masked_policy(0.0), _collisions_of_a_random_masked_policy(10.0)
+    assert touch >= 10 and margin <= touch / 4, (touch, margin)

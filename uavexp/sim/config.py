@@ -70,10 +70,11 @@ class WorldConfig:
     near_field_m: float = number(100.0, gt=0, unit="m")
     #: The "memory" and "hinted" observations' span: the UAV's last positions it remembers (the current one included).
     memory_steps: int = integer(32, ge=1)
-    #: The action masks' clearance (MaskablePPO's, :meth:`uavexp.sim.core.BatchSim.action_masks`): a move is
-    #: masked when its segment passes within this horizontal distance of a box (0: when it touches one, the
-    #: lookahead's box-touch bits). A proximity sense of the boxes near the UAV, no map; on a world whose
-    #: boxes move, the distance a box may move in one step keeps the masked policy clear of it.
+    #: The action masks' clearance (MaskablePPO's, :meth:`uavexp.sim.core.BatchSim.action_masks`): an action,
+    #: hover included, is masked when its segment passes within this horizontal distance of a box (0: a move
+    #: when it touches one, the lookahead's box-touch bits, and never hover). A proximity sense of the boxes
+    #: near the UAV, no map; on a world whose boxes move, the distance a box may move in one step keeps the
+    #: masked policy clear of it.
     mask_margin_m: float = number(0.0, ge=0, unit="m")
     #: "random": ``n_obstacles`` non-overlapping boxes anywhere (the paper's generator); "grid": a Manhattan
     #: grid of square blocks of ``block_size_m`` between streets ``street_min_m``-``street_max_m`` wide, with a

@@ -78,19 +78,27 @@ class SimQueries:
         return cast(np.ndarray, segment_hits_boxes(self.pos, ends, self.boxes).any(axis=0)).T.copy()
 
     def action_masks(self) -> np.ndarray:
-        """(B, A) the actions that touch no box, or pass no nearer to one than the world's ``mask_margin_m``
-        (hover always allowed, so that every world has one)."""
+        """(B, A) the actions allowed now. Without a margin (the world's ``mask_margin_m``, 0): the moves that
+        touch no box, and hover, so that every world has one. With one: the actions, hover included, that pass
+        no nearer to a box than the margin, so that a box moving up to the margin per step can reach none of
+        them; a world where none is clear falls back to the first rule."""
+        exact = ~self.blocked_actions()
+        exact[:, _HOVER] = True
         margin = self.config.world.mask_margin_m
-        if margin > 0:
-            inflated = self.boxes.copy()  # (5, N, B): x0, y0, x1, y1, height
-            inflated[:2] -= margin
-            inflated[2:4] += margin
-            ends = np.minimum(np.maximum(self.pos[None] + self._moves[:, None, :], self.low), self.high)
-            mask = ~cast(np.ndarray, segment_hits_boxes(self.pos, ends, inflated).any(axis=0)).T
-        else:
-            mask = ~self.blocked_actions()
-        mask[:, _HOVER] = True
-        return mask
+        if margin <= 0:
+            return exact
+        inflated = self.boxes.copy()  # (5, N, B): x0, y0, x1, y1, height
+        inflated[:2] -= margin
+        inflated[2:4] += margin
+        ends = np.minimum(np.maximum(self.pos[None] + self._moves[:, None, :], self.low), self.high)  # (A, B, 3)
+        # The segment's second half: a UAV within the margin of a box now may still move away from it.
+        mids = (self.pos[None] + ends) / 2
+        a, b = len(ends), self.num_worlds
+        near = segment_hits_boxes(mids.reshape(-1, 3), ends.reshape(-1, 3), np.tile(inflated, (1, 1, a)))
+        clear = exact & ~near.any(axis=0).reshape(a, b).T
+        cornered = ~clear.any(axis=1)
+        clear[cornered] = exact[cornered]
+        return clear
 
     def move_hits(
         self, actions: np.ndarray, boxes: np.ndarray, worlds: Sequence[int] | np.ndarray | None = None
