@@ -33,7 +33,8 @@ def test_the_shipped_policies_are_listed():
     generalist = load_policy("generalist")
     assert generalist.masked and generalist.config.selector.metric == "reach"
     assert generalist.config.world.observation == "memory" and len(generalist.config.train.worlds) == 8
-    assert set(generalist.info["tests"]) == set(generalist.config.train.worlds) - {"urban5"}  # its own: urban5
+    on_test_worlds = {t["world"] for t in generalist.info["tests"] if t["eval_seed"] == generalist.info["eval_seed"]}
+    assert on_test_worlds == set(generalist.config.train.worlds) - {"urban5"}  # its own world's is "completion"
 
 
 def test_the_default_env_needs_no_kwargs_and_a_changed_one_gets_only_its_changes():

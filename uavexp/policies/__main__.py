@@ -4,8 +4,8 @@ Copies the run's ``model/model.zip`` and ``config.yaml`` into ``uavexp/policies`
 and writes ``NAME.json`` with the run id, the command, its commit and its
 evaluation (completion per obstacle count, and the world seed it started from),
 and its tests on other worlds (``uavexp-eval run=RUN_ID world=FAMILY``, e.g. a
-generalist's on each family: completion, obstacle count and first world seed
-per family).
+generalist's on each family: per test its world, first world seed, episodes,
+obstacle count and completion).
 """
 
 from __future__ import annotations
@@ -45,18 +45,20 @@ def main(argv: list[str]) -> int:
             "eval_seed": int(run.params.get("eval.seed", 1_000_000)),
             "train_wall_time_s": metrics.get("train/wall_time_s"),
         }
-        tests = {}
-        for test in sorted(tracking.evaluations_of(client, run), key=lambda r: r.start_time):
+        tests = []
+        for test in tracking.evaluations_of(client, run):
             for key, value in sorted(test.metrics.items()):  # its one obstacle count (the family's)
                 if key.startswith("eval/obstacles_") and key.endswith("/completion_rate"):
-                    tests[test.tags.get("uavexp.choice.world", "")] = {
-                        "completion": round(value, 4),
-                        "obstacles": int(key.split("/")[1].split("_")[1]),
+                    tests.append({
+                        "world": test.tags.get("uavexp.choice.world", ""),
                         "eval_seed": int(test.params.get("eval.seed", 1_000_000)),
-                    }
+                        "episodes": int(test.params.get("eval.episodes", 0)),
+                        "obstacles": int(key.split("/")[1].split("_")[1]),
+                        "completion": round(value, 4),
+                    })  # fmt: skip
                     break
         if tests:
-            info["tests"] = tests
+            info["tests"] = sorted(tests, key=lambda t: (t["eval_seed"], t["world"]))
         path = ship(model, config, info, name)
     print(f"shipped {run_id} as {path}")
     return 0

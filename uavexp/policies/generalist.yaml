@@ -17,6 +17,7 @@ world:
   observation: memory
   near_field_m: 30.0
   memory_steps: 32
+  mask_margin_m: 0.0
   layout: random
   block_size_m: 100.0
   street_min_m: 30.0
@@ -76,15 +77,15 @@ algo:
       - 128
       - 128
 train:
-  timesteps: 1200000
+  timesteps: 2400000
   n_envs: 64
   obstacles: null
   worlds:
     urban5: 1.0
     urban10: 1.0
-    grid_city: 1.0
+    grid_city: 3.0
     dense30: 1.0
-    dynamic: 1.0
+    dynamic: 2.0
     windy: 1.0
     gusty: 1.0
     multi_cs: 1.0
