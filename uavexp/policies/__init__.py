@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import json
 import shutil
@@ -77,7 +78,7 @@ class ShippedPolicy:
             observation, state=state, episode_start=episode_start, deterministic=deterministic, **kwargs
         )
 
-    @property
+    @functools.cached_property
     def masked(self) -> bool:
         """Whether the model takes action masks (MaskablePPO): then give ``predict`` the env's ``action_masks()``."""
         return "action_masks" in inspect.signature(self.model.predict).parameters

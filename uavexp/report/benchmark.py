@@ -136,9 +136,10 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
         source = next((o.split("=", 1)[1] for o in overrides if o.startswith("run=")), "")
         key = policy or tags.get("uavexp.choice.algo", "")
         method = METHODS.get(key, key)
-        chosen = any(o.lstrip("+").startswith("algo=") for o in overrides) or lever_labels(overrides)
+        levers = lever_labels(overrides)
+        chosen = bool(levers) or any(o.lstrip("+").startswith("algo=") for o in overrides)
         if kind == "train":
-            method = ", ".join([method, *lever_labels(overrides)])
+            method = ", ".join([method, *levers])
         counts = sorted(
             {int(k.split("/")[1].split("_")[1]) for k in metrics if k.startswith("eval/obstacles_")}, key=int
         )

@@ -73,9 +73,12 @@ class SimQueries:
         MaskablePPO's mask is its negation (:meth:`uavexp.envs.sb3.UAVNavVecEnv.action_masks`)."""
         if self._touch_boxes is self.boxes and (self._touch_pos == self.pos).all():
             return self._touch.copy()
-        ends = self.pos[None] + self._moves[:, None, :]  # (A, B, 3)
-        ends = np.minimum(np.maximum(ends, self.low), self.high)
+        ends = self._every_move_end()
         return cast(np.ndarray, segment_hits_boxes(self.pos, ends, self.boxes).any(axis=0)).T.copy()
+
+    def _every_move_end(self) -> np.ndarray:
+        """(A, B, 3) where each action would end from where each UAV is, clipped to the airspace."""
+        return np.minimum(np.maximum(self.pos[None] + self._moves[:, None, :], self.low), self.high)
 
     def action_masks(self) -> np.ndarray:
         """(B, A) the actions allowed now. Without a margin (the world's ``mask_margin_m``, 0): the moves that
@@ -90,7 +93,7 @@ class SimQueries:
         inflated = self.boxes.copy()  # (5, N, B): x0, y0, x1, y1, height
         inflated[:2] -= margin
         inflated[2:4] += margin
-        ends = np.minimum(np.maximum(self.pos[None] + self._moves[:, None, :], self.low), self.high)  # (A, B, 3)
+        ends = self._every_move_end()
         # The segment's second half: a UAV within the margin of a box now may still move away from it.
         mids = (self.pos[None] + ends) / 2
         a, b = len(ends), self.num_worlds
