@@ -57,6 +57,34 @@ def test_each_slot_flies_its_family_s_world_as_a_batch_of_that_family_alone_woul
     assert mix.action_masks().shape == (8, 7)
 
 
+def test_the_job_s_mask_margin_reaches_every_family_and_masks_as_a_batch_of_that_family_alone_would():
+    cfg = make_config(setting="map_free", world="urban5")
+    cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, mask_margin_m=10.0))
+    weights = {"grid_city": 1.0, "dynamic": 1.0}
+    mix, plain = MixtureVecEnv(8, weights, cfg), MixtureVecEnv(8, weights, make_config(setting="map_free"))
+    alone = [
+        UAVNavVecEnv(k, config=dataclasses.replace(cfg, world=family_world(family, cfg.world)))
+        for family, k in zip(weights, deal(8, weights))
+    ]
+    assert {env.sim.config.world.mask_margin_m for env in (*mix.envs, *alone)} == {10.0}
+    for env in (mix, plain):
+        env.seed(7)
+        env.reset()
+    for env, start in zip(alone, (0, 4)):
+        env.seed(7 + start)
+        env.reset()
+    differs = 0
+    for a in np.random.default_rng(1).integers(0, 7, size=(30, 8)):
+        masks = mix.action_masks()
+        np.testing.assert_array_equal(masks, np.concatenate([env.action_masks() for env in alone]))
+        differs += int((masks != plain.action_masks()).any())
+        for env in (mix, plain):
+            env.step(a)
+        for env, start in zip(alone, (0, 4)):
+            env.step(a[start : start + 4])
+    assert differs > 0  # the margin masked where the touch bits alone did not
+
+
 @pytest.mark.e2e  # the run records its git commit
 def test_a_mixture_trains_a_model_end_to_end(tmp_path):
     from uavexp import api

@@ -355,9 +355,10 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
     return SimConfig(**groups)
 
 
-#: The world fields of what the UAV senses: a mixture's families all take them from one world, so that one policy's
-#: observation fits every family.
-SENSOR_FIELDS: tuple[str, ...] = ("observation", "near_field_m", "n_rays", "r_fov_m", "memory_steps")
+#: The world fields of what the UAV senses and how its action masks read the senses (``mask_margin_m``): a
+#: mixture's families all take them from one world, so that one policy's inputs fit every family, and a model
+#: tested in another world keeps them.
+SENSOR_FIELDS: tuple[str, ...] = ("observation", "near_field_m", "n_rays", "r_fov_m", "memory_steps", "mask_margin_m")
 
 
 def family_world(name: str, like: WorldConfig) -> WorldConfig:
