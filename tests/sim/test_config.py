@@ -73,6 +73,7 @@ BAD_VALUES = [
     ("metric", "selector", ["chebyshev", None]),
     ("latch", "selector", ["no", 0, None]),
     ("margin", "selector", [-0.1, "ten", float("inf")]),
+    ("wind_aware", "selector", ["no", 1, None]),
 ]
 
 
@@ -113,6 +114,14 @@ def test_bad_value_raises_at_env_build_naming_the_key(name, group, value):
 def test_inconsistent_values_raise(kwargs, named):
     with pytest.raises(ValueError, match=named):
         gym.make(ENV_ID, **kwargs)
+
+
+def test_a_wind_aware_selector_other_than_reach_names_the_key_and_the_metric():
+    with pytest.raises(
+        ValueError, match=r"invalid selector.wind_aware=True: .*metric=reach only \(metric is planner\)"
+    ):
+        make_config(selector={"metric": "planner", "wind_aware": True})
+    assert make_config(selector={"metric": "reach", "wind_aware": True}).selector.wind_aware
 
 
 def test_empty_size_range_message_says_so():

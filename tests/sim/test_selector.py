@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import FORWARD, HOVER, make_env
+from conftest import FORWARD, HOVER, make_env, ref_rotor_power, reset_to
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -210,6 +210,29 @@ def test_reach_goes_to_the_target_iff_its_l1_path_fits_in_the_battery():
     assert wide.start(pos[:1], level[:1], pos[:1], np.zeros((5, 0, 1)), np.array([650.0 * range_m])).tolist() == [
         False
     ]  # 600 m, 10% longer: 660 m do not fit in 650
+
+
+@pytest.mark.parametrize("wind_aware", [False, True])
+def test_a_wind_aware_reach_counts_the_headwind_and_its_target_is_one_the_uav_reaches(wind_aware):
+    """40 moves into an 8 m/s headwind (18 m/s of air, P(18) per move by the reference formula). On 105 % of that
+    energy both selectors say target, and flying there arrives; on 90 % flying there runs dry: the wind-aware one
+    says charge, the still-air one (which counts P(10) per move) still says target."""
+    headwind = 40 * ref_rotor_power(18.0)  # joules, Δt = 1 s
+    env = make_env(metric="reach", margin=0.0, wind_aware=wind_aware, battery_preset="paper")
+    capacity = env.sim.energy.capacity_j
+    assert ref_rotor_power(18.0) > ref_rotor_power(10.0) / 0.9  # the headwind costs more than 90 % can pay
+    for share, says_target in ((1.05, True), (0.9, not wind_aware)):
+        b = share * headwind / capacity
+        _, info = reset_to(env, target=[900.0, 500.0, 80.0], wind=[-8.0, 0.0, 0.0], battery=b)
+        assert (info["task"] == "target") is says_target, (share, info["task"])
+        outcome = None
+        while outcome is None:
+            _, _, _, _, info = env.step(FORWARD)
+            outcome = info["outcome"]
+        assert outcome == ("success" if share > 1 else "low_battery"), (share, outcome)
+    for share in (0.95, 1.05):  # in still air both count P(10) per move: 400 m of a 3000 m battery
+        _, info = reset_to(env, target=[900.0, 500.0, 80.0], wind=[0.0, 0.0, 0.0], battery=share * 400 / 3000)
+        assert (info["task"] == "target") is (share > 1), share
 
 
 @pytest.mark.parametrize("observation", ["default", "lookahead", "memory", "hinted"])

@@ -241,9 +241,18 @@ class SelectorConfig:
     latch: bool = flag(True)
     #: The planner's (and ``reach``'s) safety margin on path length (0.1: the path is taken as 10% longer).
     margin: float = number(0.1, ge=0)
+    #: ``reach`` only: count each leg of the axis-aligned path at its energy in the episode's steady wind (the
+    #: airspeed the UAV senses; no map) instead of at the still-air P(V̄). The gusts stay unseen.
+    wind_aware: bool = flag(False)
 
     def __post_init__(self) -> None:
         check_fields(self, "selector")
+        if self.wind_aware and self.metric != "reach":
+            invalid(
+                "selector.wind_aware",
+                self.wind_aware,
+                f"counts the wind for metric=reach only (metric is {self.metric})",
+            )
 
 
 @dataclass(frozen=True)

@@ -274,7 +274,7 @@ class BatchSim(SimQueries):
             ]
         self.in_cs[idx] = self._at_station(self.pos[idx], idx)
         self.task_target[idx] = task = self.selector.start(
-            self.pos[idx], self.target[idx], self.cs[idx], self.boxes[:, :, idx], self.battery_j[idx]
+            self.pos[idx], self.target[idx], self.cs[idx], self.boxes[:, :, idx], self.battery_j[idx], self.wind[idx]
         )
         if self._trail.shape[1]:
             self._trail[idx] = np.nan

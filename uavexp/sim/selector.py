@@ -117,10 +117,34 @@ class TaskSelector:
             dtype=bool,
         )
 
-    def reaches(self, pos: np.ndarray, target: np.ndarray, battery_j: np.ndarray) -> np.ndarray:
+    def reaches(
+        self, pos: np.ndarray, target: np.ndarray, battery_j: np.ndarray, wind: np.ndarray | None = None
+    ) -> np.ndarray:
         """``reach``'s decision at the start: True (target) iff the L1 path to it, climbs counted at their
-        energy and ``margin`` longer, fits in the range of the battery. No boxes: it reads no map."""
+        energy and ``margin`` longer, fits in the range of the battery. No boxes: it reads no map. With
+        ``selector.wind_aware``, each axis's leg costs its moves' energy in the worlds' steady ``wind`` (B', 3).
+
+        Example:
+            >>> import dataclasses
+            >>> from uavexp.sim import make_config
+            >>> from uavexp.sim.energy import EnergyModel
+            >>> cfg = make_config(selector="reach")
+            >>> energy = EnergyModel.from_config(cfg.energy, speed_mps=cfg.world.stride_m)
+            >>> windy = TaskSelector(dataclasses.replace(cfg.selector, wind_aware=True), cfg.world, energy)
+            >>> pos, target = np.zeros((2, 3)), np.array([[2000.0, 0, 0], [2000.0, 0, 0]])
+            >>> headwind = np.array([[0.0, 0, 0], [-8.0, 0, 0]])
+            >>> windy.reaches(pos, target, np.full(2, 0.7 * energy.capacity_j), headwind).tolist()
+            [True, False]
+        """
         d = target - pos
+        if self.config.wind_aware and wind is not None:
+            legs = np.abs(d) / self.world.stride_m  # moves along each axis, each toward the target
+            joules = sum(
+                legs[:, k]
+                * self.energy.step_energy_j(wind, np.eye(3)[k] * np.sign(d[:, k, None]), (k == 2) & (d[:, 2] > 0))
+                for k in range(3)
+            )
+            return battery_j > joules * (1.0 + self.config.margin)
         level = np.abs(d[:, 0]) + np.abs(d[:, 1]) + np.where(d[:, 2] < 0, -d[:, 2], 0.0)
         need = (level + np.maximum(d[:, 2], 0.0) * self.climb_factor) * (1.0 + self.config.margin)
         return battery_j * self.range_per_joule > need
@@ -154,13 +178,20 @@ class TaskSelector:
         return battery_j <= (lb - 1.0) * self.energy.move_energy_j
 
     def start(
-        self, pos: np.ndarray, target: np.ndarray, cs: np.ndarray, cols: np.ndarray, battery_j: np.ndarray
+        self,
+        pos: np.ndarray,
+        target: np.ndarray,
+        cs: np.ndarray,
+        cols: np.ndarray,
+        battery_j: np.ndarray,
+        wind: np.ndarray | None = None,
     ) -> np.ndarray:
-        """The task at an episode's start: the planner's decision, reach's, or eq. (9)."""
+        """The task at an episode's start: the planner's decision, reach's (in ``wind``, (B', 3), where
+        ``selector.wind_aware``), or eq. (9)."""
         if self.planner:
             return self.plan(pos, target, cs, cols, battery_j)
         if self.reach:
-            return self.reaches(pos, target, battery_j)
+            return self.reaches(pos, target, battery_j, wind)
         return self.rule(pos, target, cs, cols, battery_j)
 
     def update(
