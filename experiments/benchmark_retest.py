@@ -21,7 +21,7 @@ def main(uri: str, extra: list[str]) -> None:
     seed = api.config(["+experiment=benchmark", *extra]).eval.seed
     client = tracking.connect(uri)
     frame = benchmark.runs_frame(tracking.search_runs(client, "benchmark", "attributes.status = 'FINISHED'"))
-    fresh = frame[frame["eval_seed"] == seed]
+    fresh = frame[(frame["eval_seed"] == seed) & (frame["test_levers"] == "")]  # a test with levers is another
     done = {(r.source or r.run_id, r.world) for r in fresh.itertuples()}  # (trained run, family) tested there
     todo = [
         (run, world)

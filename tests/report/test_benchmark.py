@@ -120,6 +120,21 @@ def test_aggregates_normalize_by_the_oracle_and_leave_out_a_family_still_running
     assert "no aggregates" in benchmark.aggregates_markdown(*benchmark.aggregates(runs[runs["method"] != "oracle"]))
 
 
+def test_a_lever_run_on_one_family_is_left_out_of_the_aggregates_and_named_instead_of_shrinking_them():
+    runs = _setting(
+        {
+            "urban5": {"oracle": [0.8], "heuristic": [0.6], "A2C": [0.4, 0.8, 0.8]},
+            "windy": {"oracle": [1.0], "heuristic": [0.5], "A2C": [0.9, 0.9, 0.2], "A2C, lever": [1.0] * 3},
+        }
+    )
+    scores, families = benchmark.normalized_scores(runs)
+    assert families == ["urban5", "windy"] and sorted(scores) == ["A2C", "heuristic"]
+    assert benchmark.partial_methods(runs) == ["A2C, lever"]
+    table, families = benchmark.aggregates(runs, reps=200)
+    text = benchmark.aggregates_markdown(table, families, benchmark.partial_methods(runs))
+    assert "Families: urban5, windy. Left out, run on fewer families: A2C, lever." in text
+
+
 @pytest.mark.e2e
 @pytest.mark.slow
 def test_uavexp_report_writes_the_benchmark_of_runs_on_two_families(tmp_path):
@@ -202,6 +217,9 @@ def test_a_training_run_that_sets_a_lever_on_its_command_line_is_its_own_method(
             run("d", "policy=heuristic world.observation=memory", "eval"),
             run("e", "world.observation=memory algo.kwargs.gamma=0.995 seed=0"),
             run("f", "world.observation=memory reward.progress_gamma=0.98 seed=0"),
+            run("g", "policy=heuristic selector=reach selector.wind_aware=true world.observation=memory", "eval"),
+            run("h", "run=b world=grid_city selector.wind_aware=true", "eval"),
+            run("i", "run=b world=grid_city", "eval"),
         ]
     )
     labels = [
@@ -211,5 +229,13 @@ def test_a_training_run_that_sets_a_lever_on_its_command_line_is_its_own_method(
         "heuristic",
         "PPO (tuned), memory, algo.kwargs.gamma=0.995",
         "PPO (tuned), memory, reward.progress_gamma=0.98",
+        "heuristic, selector.wind_aware=true",
+        "PPO (tuned)",
+        "PPO (tuned)",
     ]
     assert frame["method"].tolist() == labels
+    # A re-test with a lever of its own (the charge decision's) is its run's method with that lever, beside
+    # the plain re-test of the same run on the same worlds.
+    own, _ = benchmark.split_zero_shot(frame.assign(world="grid_city"))
+    retests = own.set_index("run_id").loc[["h", "i"], "method"].tolist()
+    assert retests == ["PPO (tuned), memory, selector.wind_aware=true", "PPO (tuned), memory"]

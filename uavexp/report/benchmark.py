@@ -105,11 +105,15 @@ PART_COLUMNS = (
 LEVERS = ("world.observation", "world.memory_steps", "world.mask_margin_m", "train.timesteps")
 #: Key prefixes whose every key is a lever: the warm start's keys, a mixture's weight, an algorithm's
 #: hyperparameter or a reward's value set on the command line.
-LEVER_PREFIXES = ("train.warm_start", "train.worlds.", "algo.kwargs.", "reward.")
+LEVER_PREFIXES = ("train.warm_start", "train.worlds.", "algo.kwargs.", "reward.", "selector.")
+#: The levers that act when a policy is tested, not only in its training: the charge decision. A test's own
+#: (``uavexp-eval run=ID selector.wind_aware=true``, a baseline's too) labels its row "METHOD, LEVER".
+TEST_LEVER_PREFIXES = ("selector.",)
 
 
-def lever_labels(overrides: Sequence[str]) -> list[str]:
-    """The labels of the :data:`LEVERS` among a run's command-line ``overrides``, in the order given.
+def lever_labels(overrides: Sequence[str], prefixes: Sequence[str] | None = None) -> list[str]:
+    """The labels of the :data:`LEVERS` among a run's command-line ``overrides``, in the order given (with
+    ``prefixes``: only the keys under those).
 
     >>> lever_labels(["world.observation=memory", "seed=1", "train.warm_start=heuristic", "algo.kwargs.gamma=0.995"])
     ['memory', 'train.warm_start=heuristic', 'algo.kwargs.gamma=0.995']
@@ -119,7 +123,7 @@ def lever_labels(overrides: Sequence[str]) -> list[str]:
     labels = []
     for override in overrides:
         key, _, value = override.lstrip("+").partition("=")
-        if key in LEVERS or key.startswith(LEVER_PREFIXES):
+        if (key in LEVERS or key.startswith(LEVER_PREFIXES)) and (prefixes is None or key.startswith(tuple(prefixes))):
             labels.append(value if key == "world.observation" else f"{key}={value}")
     return labels
 
@@ -138,8 +142,11 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
         method = METHODS.get(key, key)
         levers = lever_labels(overrides)
         chosen = bool(levers) or any(o.lstrip("+").startswith("algo=") for o in overrides)
+        tested_with = lever_labels(overrides, TEST_LEVER_PREFIXES) if kind != "train" else []
         if kind == "train":
             method = ", ".join([method, *levers])
+        elif policy:  # a baseline tested with a lever of its own
+            method = ", ".join([method, *tested_with])
         counts = sorted(
             {int(k.split("/")[1].split("_")[1]) for k in metrics if k.startswith("eval/obstacles_")}, key=int
         )
@@ -166,6 +173,8 @@ def runs_frame(runs: Sequence[Any]) -> pd.DataFrame:
             "leave_out": "" if run.params.get("train.leave_out") in (None, "None") else run.params["train.leave_out"],
             # Its training method where its command line chose the algorithm or a lever: a mixture run's column.
             "variant": method if kind == "train" and chosen else "",
+            # A re-test's own levers (:data:`TEST_LEVER_PREFIXES`): its row is "its run's method, these".
+            "test_levers": ", ".join(tested_with),
         }
         for rate in RATES:
             for suffix in ("", "_lo", "_hi"):
@@ -192,6 +201,9 @@ def split_zero_shot(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     of_run = {c: dict(zip(frame["run_id"], frame[c])) for c in ("world", "method", "setting", "seed") if c in frame}
     retest = frame[(frame["source"] != "") & (frame["source"].map(of_run["world"]) == frame["world"])]
     retest = retest.assign(**{c: retest["source"].map(v) for c, v in of_run.items() if c != "world"})
+    if "test_levers" in retest:
+        extra = retest["test_levers"].fillna("")
+        retest = retest.assign(method=[f"{m}, {x}" if x else m for m, x in zip(retest["method"], extra)])
     frame = frame.drop(index=retest.index)
     zero = frame[frame["source"] != ""]
     zero = zero.assign(method=[trained.get(s, f"run {s[:8]}") for s in zero["source"]])
@@ -337,25 +349,28 @@ def heatmap_figure(table: pd.DataFrame, title: str = "completion %") -> Figure:
 
 def normalized_scores(runs: pd.DataFrame) -> tuple[dict[str, np.ndarray], list[str]]:
     """Per method of one setting's runs (the oracle's own left out): the (seeds, families) matrix of each run's
-    completion divided by the oracle's on that family, and those families, in the rows' order: the ones
-    where the oracle has a run and every other method has as many runs as on its best-covered family (a
-    family still running is left out rather than mixing seed counts).
+    completion divided by the oracle's on that family, and those families, in the rows' order.
 
-    >>> runs = pd.DataFrame({"world": ["a", "a", "b", "b", "a", "b", "b", "c"],
-    ...                      "method": ["PPO", "PPO", "PPO", "PPO", "oracle", "oracle", "heuristic", "oracle"],
-    ...                      "seed": [0, 1, 0, 1, 0, 0, 0, 0],
-    ...                      "completion": [0.4, 0.6, 0.9, 0.7, 0.8, 1.0, 0.5, 0.9]})
-    >>> scores, families = normalized_scores(runs)  # a: no heuristic run yet; c: no PPO run yet
-    >>> families, scores["PPO"].tolist(), scores["heuristic"].tolist()
-    (['b'], [[0.9], [0.7]], [[0.5]])
+    The methods are those run on the most of the oracle's families: a lever tried on one family (a column of
+    its own, :func:`lever_labels`) is left out (:func:`partial_methods` names them) rather than shrinking the
+    aggregate to that family. The families are those where each of them has as many runs as on its
+    best-covered family: a family still running is left out rather than mixing seed counts.
+
+    >>> runs = pd.DataFrame({"world": ["a", "a", "b", "b", "a", "b", "b", "a", "b", "c"],
+    ...     "method": ["PPO"] * 4 + ["oracle", "oracle", "heuristic", "heuristic", "PPO, lever", "oracle"],
+    ...     "seed": [0, 1, 0, 1, 0, 0, 0, 0, 0, 0],
+    ...     "completion": [0.4, 0.6, 0.9, 0.7, 0.8, 1.0, 0.5, 0.4, 0.95, 0.9]})
+    >>> scores, families = normalized_scores(runs)  # c: no PPO run yet; "PPO, lever": on b only
+    >>> families, scores["PPO"].round(2).tolist(), scores["heuristic"].tolist(), partial_methods(runs)
+    (['a', 'b'], [[0.5, 0.9], [0.75, 0.7]], [[0.5, 0.5]], ['PPO, lever'])
     """
     oracle = runs[runs["method"] == "oracle"].groupby("world")["completion"].first()
-    others = runs[runs["method"] != "oracle"]
+    others = runs[(runs["method"] != "oracle") & runs["world"].isin(oracle.index)]
+    broad = set(others["method"]) - set(partial_methods(runs))
+    others = others[others["method"].isin(broad)]
     counts = others.groupby(["method", "world"]).size().unstack(fill_value=0)
     full = counts.max(axis=1)
-    families = [
-        w for w in _order(list(counts.columns), WORLDS) if w in oracle.index and bool((counts[w] == full).all())
-    ]
+    families = [w for w in _order(list(counts.columns), WORLDS) if bool((counts[w] == full).all())]
     scores: dict[str, np.ndarray] = {}
     for method in _order(list(counts.index), COLUMNS):
         if not families:
@@ -364,6 +379,17 @@ def normalized_scores(runs: pd.DataFrame) -> tuple[dict[str, np.ndarray], list[s
         columns = [own.loc[own["world"] == w, "completion"].to_numpy(dtype=float) / oracle[w] for w in families]
         scores[method] = np.stack(columns, axis=1)
     return scores, families
+
+
+def partial_methods(runs: pd.DataFrame) -> list[str]:
+    """The methods of one setting's runs that were run on fewer of the oracle's families than the best-covered
+    method: left out of the aggregates (:func:`normalized_scores`)."""
+    oracle = set(runs.loc[runs["method"] == "oracle", "world"])
+    others = runs[(runs["method"] != "oracle") & runs["world"].isin(oracle)]
+    if others.empty:
+        return []
+    covered = others.groupby("method")["world"].nunique()
+    return _order([m for m, n in covered.items() if n < covered.max()], COLUMNS)
 
 
 def aggregates(runs: pd.DataFrame, reps: int = aggregate.REPS) -> tuple[pd.DataFrame, list[str]]:
@@ -387,10 +413,12 @@ def aggregates(runs: pd.DataFrame, reps: int = aggregate.REPS) -> tuple[pd.DataF
     return table.rename(columns={"group": "method", "tasks": "families"}), families
 
 
-def aggregates_markdown(table: pd.DataFrame, families: Sequence[str]) -> str:
-    """The aggregates of :func:`aggregates` as a report section: one row per method."""
+def aggregates_markdown(table: pd.DataFrame, families: Sequence[str], partial: Sequence[str] = ()) -> str:
+    """The aggregates of :func:`aggregates` as a report section: one row per method, then the ``partial``
+    methods left out (:func:`partial_methods`)."""
     if table.empty:
         return "No family has the oracle and every method's runs yet: no aggregates.\n"
+    left_out = f" Left out, run on fewer families: {'; '.join(partial)}." if partial else ""
     lines = [
         "Normalized score: a run's completion divided by the oracle's on its family. IQM over families x training "
         "seeds, and the probability that a run of the method completes more than the heuristic on a family "
@@ -398,7 +426,7 @@ def aggregates_markdown(table: pd.DataFrame, families: Sequence[str]) -> str:
         "within each family, the test worlds fixed (the interval covers training seeds only). A probability "
         "is resolved when its interval excludes 0.5.",
         "",
-        f"Families: {', '.join(families)}.",
+        f"Families: {', '.join(families)}.{left_out}",
         "",
         "| method | runs | families | IQM normalized score | P(method > heuristic) |",
         "|---|---:|---:|---:|---:|",

@@ -403,7 +403,8 @@ def write_benchmark_report(experiment: str, out: Path, uri: str | None, parts: S
         benchmark.heatmap_figure(part, f"completion %, setting {setting}").savefig(out / f"heatmap_{setting}.png")
         summary, families = benchmark.aggregates(tested[tested["setting"] == setting])
         markdown += [f"### Aggregates across families, setting `{setting}`", ""]
-        markdown += [benchmark.aggregates_markdown(summary, families)]
+        partial = benchmark.partial_methods(tested[tested["setting"] == setting])
+        markdown += [benchmark.aggregates_markdown(summary, families, partial)]
         if not summary.empty:
             summary.to_csv(out / f"aggregate_{setting}.csv", index=False)
             scores, _ = benchmark.normalized_scores(tested[tested["setting"] == setting])
