@@ -167,11 +167,18 @@ def test_a_server_that_never_returns_fails_the_job_in_one_line_and_keeps_its_rec
 
 
 def killed_sweep_resumes(
-    cwd: Path, uri: str, sweep: list[str], jobs: int, kill: Callable[[int], None], refusal: bool = False
+    cwd: Path,
+    uri: str,
+    sweep: list[str],
+    jobs: int,
+    kill: Callable[[int], None],
+    refusal: bool = False,
+    jobs_end: str = "",
 ) -> None:
     """Sweep ``sweep`` (``-m ...``, ending in ``tracking.uri={uri}``, ``jobs`` jobs) killed by ``kill(driver's
     pid)`` once a job finished and another checkpointed: no process trains on; the next start on the store finds
-    the dead runs FAILED; with ``refusal``, ``resume=<parent>`` with other overrides is refused (the driver's
+    the dead runs FAILED (with ``jobs_end``, the killed jobs ended their runs so themselves, the driver's run
+    is found FAILED); with ``refusal``, ``resume=<parent>`` with other overrides is refused (the driver's
     check before it launches anything, the same for every launcher: one caller checks it); with the same ones
     it finishes the sweep: each job FINISHED once, the finished ones not rerun, the killed ones from their
     checkpoint."""
@@ -192,13 +199,14 @@ def killed_sweep_resumes(
     _wait_for("the killed jobs' processes to end", lambda: not any(alive(p) for p in pids), 60)
     client = MlflowClient(uri)
     parent = next(r for r in runs_of(uri) if r.data.tags.get(KIND) == "sweep")
-    assert parent.info.status == "RUNNING" and client.get_run(killed[0].info.run_id).info.status == "RUNNING"
+    assert parent.info.status == "RUNNING"
+    assert client.get_run(killed[0].info.run_id).info.status == (jobs_end or "RUNNING")
 
     # Another start on the store finds the dead driver's runs.
     probe = run_cli("uavexp-eval", ["policy=random", "eval=quick", "eval.episodes=2", f"tracking.uri={uri}"], cwd)
     assert probe.returncode == 0, probe.stderr[-2000:]
     assert client.get_run(parent.info.run_id).info.status == "FAILED"
-    assert {client.get_run(k.info.run_id).info.status for k in killed} == {"FAILED"}
+    assert {client.get_run(k.info.run_id).info.status for k in killed} == {jobs_end or "FAILED"}
 
     if refusal:  # other overrides than the sweep's: refused in one line
         refused = run_cli("uavexp-train", [*sweep, "seed=7", f"resume={parent.info.run_id}"], cwd)
@@ -243,11 +251,19 @@ def test_a_killed_sweep_is_found_dead_and_resumes_without_rerunning_finished_job
     """A short job, a long one and a short one: the first finishes while the second trains, which is killed
     after its checkpoint; the third has not started (one job at a time) or is running or done (two at once).
     One job at a time starts the long one after the first's end, so 8192 steps outlast its first checkpoint;
-    two at once start both together, and the long one must outlast the short one's end (12288)."""
+    two at once start both together, and the long one must outlast the short one's end (12288).
+
+    One job at a time: SIGKILL to the command's process group. Two at once (joblib): SIGTERM to the driver
+    alone (``kill PID``), whose loky workers are left; each sees its driver gone, checkpoints, ends its run
+    KILLED and exits (runtime.driver_watched) instead of training on."""
     uri = uri_of(tmp_path)
     long = 12288 if launcher else 8192
     sweep = ["-m", *JOB, f"train.timesteps=2048,{long},1024", "train.checkpoint_freq=2048", *launcher]
-    killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 3, _kill_group, refusal=not launcher)
+    if launcher:
+        term = lambda pid: os.kill(pid, signal.SIGTERM)  # noqa: E731
+        killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 3, term, jobs_end="KILLED")
+    else:
+        killed_sweep_resumes(tmp_path, uri, [*sweep, f"tracking.uri={uri}"], 3, _kill_group, refusal=True)
 
 
 @pytest.mark.slow

@@ -25,12 +25,14 @@ Examples:
 from __future__ import annotations
 
 import gc
+import os
 import sys
 from collections.abc import Callable, Sequence
 
 import hydra
 from omegaconf import DictConfig
 
+from uavexp import runtime
 from uavexp.cli.compose import (
     CONFIG_MODULE,
     CONFIG_NAME,
@@ -106,7 +108,9 @@ def _entry(prog: str, job: Callable[[DictConfig, Job, JobRun], JobResult]) -> Ca
     def app(dcfg: DictConfig) -> float:
         context = Job.from_hydra()  # Hydra's job context, read once: every layer below gets this object
         run = JobRun()  # the job's run once it starts: guarded ends it if the job fails
-        return float(guarded(prog, lambda: _print_result(job(dcfg, context, run)), context, run))
+        # A job in a worker of the sweep's driver stops when the driver is gone.
+        with runtime.driver_watched(os.environ.get(runtime.DRIVER_ENV) if context.multirun else None):
+            return float(guarded(prog, lambda: _print_result(job(dcfg, context, run)), context, run))
 
     def main() -> None:
         check_command_line(prog, CONFIG_NAME, sys.argv[1:])

@@ -24,7 +24,7 @@ from hydra.core.utils import JobReturn
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, read_write
 
-from uavexp import tracking
+from uavexp import runtime, tracking
 from uavexp.config import ExperimentConfig, to_typed
 
 
@@ -72,9 +72,11 @@ class SweepCallback(Callback):
                 },
                 description=cfg.tracking.description,
             )
-        # Every job's config is composed from these overrides (Hydra's load_sweep_config).
+        # Every job's config is composed from these overrides (Hydra's load_sweep_config). The driver's id lets
+        # a job in a worker of this process stop once this process is gone (runtime.stop_when_orphaned).
         with read_write(config.hydra.overrides):
             config.hydra.overrides.hydra.append(f"++hydra.job.env_set.{tracking.PARENT_ENV}={self.parent.run_id}")
+            config.hydra.overrides.hydra.append(f"++hydra.job.env_set.{runtime.DRIVER_ENV}='{runtime.driver_id()}'")
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if self.parent is None:

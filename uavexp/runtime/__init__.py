@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
+import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -62,6 +65,59 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
+
+
+#: A sweep's driver, "PID@HOST", in each of its jobs' environment (:func:`stop_when_orphaned`).
+DRIVER_ENV = "UAVEXP_SWEEP_DRIVER"
+
+
+def driver_id() -> str:
+    """This process as a sweep's driver: "PID@HOST" (:data:`DRIVER_ENV`)."""
+    return f"{os.getpid()}@{socket.gethostname()}"
+
+
+#: Set while no job of this process runs (:func:`driver_watched`).
+_IDLE = threading.Event()
+_IDLE.set()
+_WATCHED: list[str] = []  # the driver this process watches, once started
+
+
+@contextmanager
+def driver_watched(driver: str | None, poll_s: float = 0.5) -> Iterator[bool]:
+    """Run a sweep's job so that it stops once its driver is gone, where a worker process of the driver runs it
+    (Hydra's joblib launcher: loky's workers are the driver's children). A driver stopped alone (``kill PID``,
+    SIGTERM or SIGKILL) leaves its workers, which would train on for a sweep that nobody drives. Once this
+    process is re-parented, a daemon thread (one per process) sends it SIGTERM: the job checkpoints and ends
+    its run KILLED (:func:`interrupts_as_keyboard_interrupt`); when no job runs any more, the process exits.
+    Yields whether this process is watched: not the driver's own process, nor one on another host or a
+    grandchild (Ray's and submitit's jobs, which their own tools end).
+
+    ``driver`` is the driver's :func:`driver_id` (``os.environ[DRIVER_ENV]`` in a sweep's job), or None.
+
+    Example:
+        >>> with driver_watched(None) as a, driver_watched(driver_id()) as b, driver_watched("1@elsewhere") as c:
+        ...     a, b, c
+        (False, False, False)
+    """
+    pid, _, host = (driver or "").partition("@")
+    watched = pid.isdigit() and host == socket.gethostname() and int(pid) == os.getppid()
+    if watched and not _WATCHED:
+        _WATCHED.append(str(driver))
+
+        def watch() -> None:
+            while os.getppid() == int(pid):
+                time.sleep(poll_s)
+            if not _IDLE.is_set():
+                os.kill(os.getpid(), signal.SIGTERM)  # the job checkpoints and ends its run
+                _IDLE.wait()
+            os._exit(128 + signal.SIGTERM)
+
+        threading.Thread(target=watch, name="uavexp-driver-watch", daemon=True).start()
+    _IDLE.clear()
+    try:
+        yield watched
+    finally:
+        _IDLE.set()
 
 
 @contextmanager
@@ -118,10 +174,13 @@ from uavexp.runtime.workers import (  # noqa: E402
 )
 
 __all__ = [
+    "DRIVER_ENV",
     "ChildError",
     "Workers",
     "alive",
     "available_cores",
+    "driver_id",
+    "driver_watched",
     "importing_main",
     "interrupts_as_keyboard_interrupt",
     "prestart",
