@@ -39,6 +39,7 @@ BAD_VALUES = [
     ("near_field_m", "world", [0, -10.0, float("inf"), "100"]),
     ("memory_steps", "world", [0, -1, 2.5, "32"]),
     ("mask_margin_m", "world", [-1.0, float("inf"), "5"]),
+    ("mask_margin_moving_only", "world", ["no", 1, None]),
     ("layout", "world", ["manhattan", None, 1]),
     ("block_size_m", "world", [0.0, -10.0, "big"]),
     ("street_min_m", "world", [0.0, -5.0, "narrow"]),

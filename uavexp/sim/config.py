@@ -76,6 +76,10 @@ class WorldConfig:
     #: near the UAV, no map; on a world whose boxes move, the distance a box may move in one step keeps the
     #: masked policy clear of it.
     mask_margin_m: float = number(0.0, ge=0, unit="m")
+    #: The margin around the boxes that move only (their velocity is not zero: what a radar's Doppler tells);
+    #: a box at rest is masked where the touch bits see it, so a family without moving boxes flies as with no
+    #: margin (one policy for static and moving cities).
+    mask_margin_moving_only: bool = flag(False)
     #: "random": ``n_obstacles`` non-overlapping boxes anywhere (the paper's generator); "grid": a Manhattan
     #: grid of square blocks of ``block_size_m`` between streets ``street_min_m``-``street_max_m`` wide, with a
     #: building on ``n_obstacles`` of the blocks (all of them when there are fewer).
@@ -367,7 +371,15 @@ def make_config(config: SimConfig | Mapping[str, Any] | None = None, **kwargs: A
 #: The world fields of what the UAV senses and how its action masks read the senses (``mask_margin_m``): a
 #: mixture's families all take them from one world, so that one policy's inputs fit every family, and a model
 #: tested in another world keeps them.
-SENSOR_FIELDS: tuple[str, ...] = ("observation", "near_field_m", "n_rays", "r_fov_m", "memory_steps", "mask_margin_m")
+SENSOR_FIELDS: tuple[str, ...] = (
+    "observation",
+    "near_field_m",
+    "n_rays",
+    "r_fov_m",
+    "memory_steps",
+    "mask_margin_m",
+    "mask_margin_moving_only",
+)
 
 
 def family_world(name: str, like: WorldConfig) -> WorldConfig:

@@ -84,12 +84,15 @@ class SimQueries:
         """(B, A) the actions allowed now. Without a margin (the world's ``mask_margin_m``, 0): the moves that
         touch no box, and hover, so that every world has one. With one: the actions, hover included, that pass
         no nearer to a box than the margin, so that a box moving up to the margin per step can reach none of
-        them; a world where none is clear falls back to the first rule."""
+        them (with ``mask_margin_moving_only``, to a box that moves); a world where none is clear falls back to
+        the first rule."""
         exact = ~self.blocked_actions()
         exact[:, _HOVER] = True
         margin = self.config.world.mask_margin_m
         if margin <= 0:
             return exact
+        if self.config.world.mask_margin_moving_only:  # (N, B): 0 around a box at rest
+            margin = margin * (self.box_vel != 0).any(axis=0)
         inflated = self.boxes.copy()  # (5, N, B): x0, y0, x1, y1, height
         inflated[:2] -= margin
         inflated[2:4] += margin
