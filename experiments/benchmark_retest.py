@@ -6,6 +6,10 @@ there (the run's own at the end of its training, or an earlier re-test) is skipp
 where it stopped. ``uavexp-report experiment=benchmark`` then counts each as its run's result.
 
     python experiments/benchmark_retest.py sqlite:///outputs/benchmark/mlflow.db [more overrides ...]
+    python experiments/benchmark_retest.py URI --only RUN_ID,RUN_ID [more overrides ...]
+
+``--only`` re-tests those training runs only (the ones a decision on the tuning worlds chose), not every run of
+the store.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from uavexp import api, tracking
 from uavexp.report import benchmark, mixtures
 
 
-def main(uri: str, extra: list[str]) -> None:
+def main(uri: str, extra: list[str], only: set[str] | None = None) -> None:
     seed = api.config(["+experiment=benchmark", *extra]).eval.seed
     client = tracking.connect(uri)
     frame = benchmark.runs_frame(tracking.search_runs(client, "benchmark", "attributes.status = 'FINISHED'"))
@@ -26,6 +30,7 @@ def main(uri: str, extra: list[str]) -> None:
     todo = [
         (run, world)
         for _, run in frame[frame["kind"] == "train"].iterrows()
+        if only is None or run["run_id"] in only
         for world in mixtures.tested_on(run)
         if (run["run_id"], world) not in done
     ]
@@ -39,4 +44,10 @@ def main(uri: str, extra: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2:])
+    args = sys.argv[2:]
+    chosen = None
+    if "--only" in args:
+        at = args.index("--only")
+        chosen = set(args[at + 1].split(","))
+        del args[at : at + 2]
+    main(sys.argv[1], args, chosen)
