@@ -102,7 +102,13 @@ PART_COLUMNS = (
 #: The keys that make a training run that sets them on its command line its own method: the levers of
 #: experiments/levers.yaml, and any key under :data:`LEVER_PREFIXES`. The observation is labelled by its name,
 #: the others as ``key=value``.
-LEVERS = ("world.observation", "world.memory_steps", "world.mask_margin_m", "train.timesteps")
+LEVERS = (
+    "world.observation",
+    "world.memory_steps",
+    "world.mask_margin_m",
+    "world.mask_margin_moving_only",
+    "train.timesteps",
+)
 #: Key prefixes whose every key is a lever: the warm start's keys, a mixture's weight, an algorithm's
 #: hyperparameter or a reward's value set on the command line.
 LEVER_PREFIXES = ("train.warm_start", "train.worlds.", "algo.kwargs.", "reward.", "selector.")
