@@ -17,7 +17,8 @@ world:
   observation: memory
   near_field_m: 30.0
   memory_steps: 32
-  mask_margin_m: 0.0
+  mask_margin_m: 10.0
+  mask_margin_moving_only: true
   layout: random
   block_size_m: 100.0
   street_min_m: 30.0
@@ -60,6 +61,7 @@ selector:
   metric: reach
   latch: true
   margin: 0.0
+  wind_aware: false
 algo:
   name: maskable_ppo
   policy: MlpPolicy
@@ -83,7 +85,7 @@ train:
   worlds:
     urban5: 1.0
     urban10: 1.0
-    grid_city: 3.0
+    grid_city: 5.0
     dense30: 1.0
     dynamic: 2.0
     windy: 1.0
@@ -124,7 +126,7 @@ tracking:
     of its family from seeds 8,000,000+.'
   outage_limit_s: 300.0
 render:
-  episodes: 0
+  episodes: 2
 resources:
   cpus_per_job: 1
   torch_threads: null
