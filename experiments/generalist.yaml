@@ -13,10 +13,11 @@
 # "generalist (family left out)", and the leave-one-out table).
 #   uavexp-train -m +experiment=generalist hydra/launcher=joblib hydra.launcher.n_jobs=2 train.torch_threads=1
 #   uavexp-train -m +experiment=generalist train.leave_out=null    (the generalist only: 3 runs)
-# The shipped generalist (uavexp.load_policy("generalist")) is the map-free recipe on a weighted mixture, its
-# own column in the report (weights chosen on the tuning worlds, experiments/README.md):
+# The shipped generalist (uavexp.load_policy("generalist")) is the map-free recipe on a weighted mixture with
+# the masks' margin around the moving boxes, its own column in the report (weights and margin chosen on the
+# tuning worlds, experiments/README.md):
 #   uavexp-train -m +experiment=generalist train.leave_out=null algo=maskable_ppo_tuned train.timesteps=2400000
-#     train.worlds.grid_city=3 train.worlds.dynamic=2
+#     train.worlds.grid_city=5 train.worlds.dynamic=2 world.mask_margin_m=10 world.mask_margin_moving_only=true
 #   python experiments/benchmark_retest.py sqlite:///outputs/benchmark/mlflow.db
 #   uavexp-report experiment=benchmark out=experiments/results/benchmark
 # The families are the benchmark's (experiments/benchmark.yaml's sweep, experiments/tuning.yaml's mixture).
