@@ -73,7 +73,7 @@ class SweepCallback(Callback):
                 description=cfg.tracking.description,
             )
         # Every job's config is composed from these overrides (Hydra's load_sweep_config). The driver's id lets
-        # a job in a worker of this process stop once this process is gone (runtime.stop_when_orphaned).
+        # a job in a worker of this process stop once this process is gone (runtime.driver_watched).
         with read_write(config.hydra.overrides):
             config.hydra.overrides.hydra.append(f"++hydra.job.env_set.{tracking.PARENT_ENV}={self.parent.run_id}")
             config.hydra.overrides.hydra.append(f"++hydra.job.env_set.{runtime.DRIVER_ENV}='{runtime.driver_id()}'")

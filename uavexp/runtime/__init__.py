@@ -67,7 +67,7 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
             signal.signal(sig, old)
 
 
-#: A sweep's driver, "PID@HOST", in each of its jobs' environment (:func:`stop_when_orphaned`).
+#: A sweep's driver, "PID@HOST", in each of its jobs' environment (:func:`driver_watched`).
 DRIVER_ENV = "UAVEXP_SWEEP_DRIVER"
 
 
@@ -79,7 +79,8 @@ def driver_id() -> str:
 #: Set while no job of this process runs (:func:`driver_watched`).
 _IDLE = threading.Event()
 _IDLE.set()
-_WATCHED: list[str] = []  # the driver this process watches, once started
+#: Set once this process's watch of its driver has started (one per process).
+_WATCHING = threading.Event()
 
 
 @contextmanager
@@ -101,8 +102,8 @@ def driver_watched(driver: str | None, poll_s: float = 0.5) -> Iterator[bool]:
     """
     pid, _, host = (driver or "").partition("@")
     watched = pid.isdigit() and host == socket.gethostname() and int(pid) == os.getppid()
-    if watched and not _WATCHED:
-        _WATCHED.append(str(driver))
+    if watched and not _WATCHING.is_set():
+        _WATCHING.set()
 
         def watch() -> None:
             while os.getppid() == int(pid):
