@@ -39,7 +39,23 @@ def pytest_configure(config: pytest.Config) -> None:
         cores, index = sorted(os.sched_getaffinity(0)), int(worker[2:])
         os.sched_setaffinity(0, cores[index::count] if len(cores) >= count else [cores[index % len(cores)]])
     if not worker:
-        _compile_the_searches()
+        _start_compiling_the_searches(config)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The longest tests first, so that the short ones fill the cores at the end: the modules holding ``slow``
+    tests (clusters, servers, browsers, killed sweeps), then those holding ``e2e`` ones, then the rest, each
+    module kept whole (its module-scoped fixtures set up once per worker) and in its own order. pytest-xdist
+    hands the tests out in this order as workers free up; in the collection order the killed sweeps came last
+    and left one core idle for the suite's last minute."""
+
+    def weight(item: pytest.Item) -> int:
+        return 0 if item.get_closest_marker("slow") else 1 if item.get_closest_marker("e2e") else 2
+
+    rank: dict[Path, int] = {}
+    for item in items:
+        rank[item.path] = min(rank.get(item.path, 2), weight(item))
+    items.sort(key=lambda item: rank[item.path])  # stable: each module's own order kept
 
 
 #: Runs each search compiled with numba once: the guided observation's (uavexp.experiment.warm) and the
@@ -55,12 +71,59 @@ search(np.array([100.0, 100.0, 50.0]), wall, np.zeros((2, 1, 1)), WorldConfig(n_
 """
 
 
-def _compile_the_searches() -> None:
+#: The lock file that the searches' compilation holds (:func:`_start_compiling_the_searches`), in the
+#: environment of pytest-xdist's workers.
+COMPILE_LOCK_ENV = "UAVEXP_TESTS_COMPILE_LOCK"
+
+
+def _start_compiling_the_searches(config: pytest.Config) -> None:
     """Before any worker starts (in the controller of ``-n N``, or the one process): numba's on-disk cache of
     the searches filled once. In a fresh clone every process that needs a search compiled it until one had
-    written the cache, 12 s of CPU each on two cores; with the cache there, this costs a second and a half."""
+    written the cache, 12 s of CPU each on two cores; with the cache there, this costs a second and a half.
+
+    The compilation runs beside the workers' collection (their imports), not before it: it holds an exclusive
+    lock on a file until it ends, and each process waits for that lock before its first test
+    (:func:`_the_searches_are_compiled`). A compilation that fails fails the session
+    (:func:`pytest_sessionfinish`)."""
+    import fcntl
+    import tempfile
+
     root = Path(__file__).resolve().parents[1]
-    subprocess.run([sys.executable, "-c", _SEARCHES], cwd=root, check=True, env={**os.environ, "PYTHONPATH": str(root)})
+    fd, lock = tempfile.mkstemp(prefix="uavexp-tests-compile-", suffix=".lock")
+    fcntl.flock(fd, fcntl.LOCK_EX)  # the child inherits the locked file: the lock lasts until it exits
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SEARCHES], cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, pass_fds=(fd,)
+    )
+    os.close(fd)
+    os.environ[COMPILE_LOCK_ENV] = lock
+    config.stash[_COMPILING] = proc
+
+
+_COMPILING = pytest.StashKey[subprocess.Popen]()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _the_searches_are_compiled() -> None:
+    """Each test process's first test waits for the searches' compilation to end (an event: its lock)."""
+    lock = os.environ.get(COMPILE_LOCK_ENV)
+    if lock is None or not os.path.exists(lock):
+        return
+    import fcntl
+
+    with open(lock) as f:
+        fcntl.flock(f, fcntl.LOCK_SH)
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """The compilation's end checked in the process that started it: a failure fails the session."""
+    proc = session.config.stash.get(_COMPILING, None)
+    if proc is None:
+        return
+    code = proc.wait()
+    os.unlink(os.environ.pop(COMPILE_LOCK_ENV))
+    if code != 0:
+        print(f"\nthe searches' compilation (tests/conftest.py) failed with exit {code}", file=sys.stderr)
+        session.exitstatus = pytest.ExitCode.INTERNAL_ERROR
 
 
 @pytest.fixture(autouse=True)
