@@ -75,6 +75,7 @@ BAD_VALUES = [
     ("latch", "selector", ["no", 0, None]),
     ("margin", "selector", [-0.1, "ten", float("inf")]),
     ("wind_aware", "selector", ["no", 1, None]),
+    ("replan", "selector", ["no", 1, None]),
 ]
 
 
@@ -115,6 +116,12 @@ def test_bad_value_raises_at_env_build_naming_the_key(name, group, value):
 def test_inconsistent_values_raise(kwargs, named):
     with pytest.raises(ValueError, match=named):
         gym.make(ENV_ID, **kwargs)
+
+
+def test_a_replanning_selector_other_than_the_planner_names_the_key_and_the_metric():
+    with pytest.raises(ValueError, match=r"invalid selector.replan=True: .*metric=planner only \(metric is reach\)"):
+        make_config(selector={"metric": "reach", "replan": True})
+    assert make_config(selector={"metric": "planner", "replan": True}).selector.replan
 
 
 def test_a_wind_aware_selector_other_than_reach_names_the_key_and_the_metric():

@@ -195,6 +195,40 @@ def test_planner_update_switches_to_charge_only_when_the_target_is_out_of_reach(
     assert task.tolist() == [False, True, True]  # charging sends it back to the target
 
 
+@pytest.mark.parametrize("replan", [False, True])
+def test_a_replanning_planner_switches_to_charge_once_the_target_s_path_no_longer_fits(replan):
+    """Target 400 m east (at least 39 moves), station 100 m west; 41 moves of battery left: the L1 bound still
+    says reachable, but the target's path 10 % longer does not fit and the station's does."""
+    cfg = make_config(metric="planner", replan=replan)
+    selector = TaskSelector(cfg.selector, cfg.world, BatchSim(cfg, 1).energy)
+    pos, target = np.array([[500.0, 500, 50]] * 3), np.array([[900.0, 500, 50]] * 3)
+    cs, cols, unused = np.array([[400.0, 500, 50]] * 3), np.zeros((5, 0, 3)), np.zeros(3)
+    move = selector.energy.move_energy_j
+    battery = np.array([41.0, 60.0, 70.0]) * move  # tight; the target's path fits; even the path over the top
+    assert not selector.out_of_reach(pos, target, battery).any()
+    task = selector.update(np.ones(3, bool), np.zeros(3, bool), pos, target, cs, cols, battery, unused, unused, None)
+    assert task.tolist() == [not replan, True, True]
+    np.testing.assert_array_equal(selector.plan(pos, target, cs, cols, battery), [False, True, True])
+
+
+def test_replan_is_the_planner_s_decision_on_the_battery_left_and_the_boxes_as_they_are():
+    """On random worlds (moving boxes, some above the ceiling) and batteries: the in-flight switch is the
+    planner's start decision taken again, whatever the path over the top's shortcut skips."""
+    cfg = make_config(n_obstacles=15, metric="planner", replan=True, moving_share=0.5, obstacle_height_max_m=190.0)
+    n = 48
+    sim = BatchSim(cfg, n)
+    sim.reset_worlds(range(n), rngs=[np.random.default_rng(i) for i in range(n)])
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        sim.step(rng.integers(0, 7, n))
+        battery = rng.uniform(0.05, 0.6, n) * sim.energy.capacity_j
+        heading = rng.random(n) < 0.8
+        got = sim.selector.replans_to_charge(heading, sim.pos, sim.target, sim.cs, sim.boxes, battery)
+        plan = sim.selector.plan(sim.pos, sim.target, sim.cs, sim.boxes, battery)
+        np.testing.assert_array_equal(got, heading & ~plan)
+        assert got.any() and (heading & plan).any()  # both decisions occur
+
+
 # ------------------------------------------------------- reach: the planner's decision without the map
 def test_reach_goes_to_the_target_iff_its_l1_path_fits_in_the_battery():
     cfg = make_config(metric="reach", margin=0.0, climb_power=True)  # a climb costs W·V̄ more than a level move

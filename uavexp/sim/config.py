@@ -248,9 +248,18 @@ class SelectorConfig:
     #: ``reach`` only: count each leg of the axis-aligned path at its energy in the episode's steady wind (the
     #: airspeed the UAV senses; no map) instead of at the still-air P(V̄). The gusts stay unseen.
     wind_aware: bool = flag(False)
+    #: ``planner`` only: in flight, the planner's decision again at every step on the boxes as they are then
+    #: (:func:`uavexp.sim.selector.plan_task` on the battery left): to the charging station once the target's
+    #: path, ``margin`` longer, no longer fits and the station's does, where the L1 bound alone waits until no
+    #: path can reach the target. It reads the map, as the planner does.
+    replan: bool = flag(False)
 
     def __post_init__(self) -> None:
         check_fields(self, "selector")
+        if self.replan and self.metric != "planner":
+            invalid(
+                "selector.replan", self.replan, f"replans on the map for metric=planner only (metric is {self.metric})"
+            )
         if self.wind_aware and self.metric != "reach":
             invalid(
                 "selector.wind_aware",

@@ -172,6 +172,28 @@ class TaskSelector:
             return np.abs(off).sum(axis=2).argmin(axis=1)
         return np.einsum("bkj,bkj->bk", off, off).argmin(axis=1)
 
+    def replans_to_charge(
+        self,
+        heading: np.ndarray,
+        pos: np.ndarray,
+        target: np.ndarray,
+        cs: np.ndarray,
+        cols: np.ndarray,
+        battery_j: np.ndarray,
+    ) -> np.ndarray:
+        """``selector.replan``: the worlds of ``heading`` (B',) bool whose planner's decision on the battery left
+        and the boxes as they are now (:meth:`plan`) is the charging station. No search runs where the path over
+        the top, the margin longer, fits (:func:`plan_task`'s own first test, on all worlds at once)."""
+        out = np.zeros(len(pos), dtype=bool)
+        k = np.flatnonzero(heading)
+        over = np.array([over_the_top_moves(pos[i], target[i], self.world) for i in k])
+        low = (cols[4] <= self.world.h_max_m).all(axis=0)[k]  # no box above the ceiling: that path is clear
+        fits = low & (over * (1.0 + self.config.margin) - 1.0 < battery_j[k] / self.energy.move_energy_j)
+        tight = k[~fits]
+        if len(tight):
+            out[tight] = ~self.plan(pos[tight], target[tight], cs[tight], cols[:, :, tight], battery_j[tight])
+        return out
+
     def out_of_reach(self, pos: np.ndarray, target: np.ndarray, battery_j: np.ndarray) -> np.ndarray:
         """Worlds whose target no path can reach on the battery left (the L1 bound)."""
         lb = moves_lower_bound(pos, target, self.world.goal_radius_m, self.world.stride_m)
@@ -215,7 +237,10 @@ class TaskSelector:
             computed here; the planner does not need it).
         """
         if self.planner or self.reach:
-            return charging | (task_before & ~self.out_of_reach(pos, target, battery_j))
+            lost = self.out_of_reach(pos, target, battery_j)
+            if self.config.replan:
+                lost |= self.replans_to_charge(task_before & ~lost & ~charging, pos, target, cs, cols, battery_j)
+            return charging | (task_before & ~lost)
         rule = self.rule(pos, target, cs, cols, battery_j, d_t, d_cs, blocked)
         return (rule & (task_before | charging)) if self.config.latch else rule
 
