@@ -42,23 +42,6 @@ def pytest_configure(config: pytest.Config) -> None:
         _start_compiling_the_searches(config)
 
 
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The longest tests first, so that the short ones fill the cores at the end: the modules holding ``slow``
-    tests (clusters, servers, browsers, killed sweeps), then those holding ``e2e`` ones, then the rest, each
-    module kept whole (its module-scoped fixtures set up once per worker) and in its own order. pytest-xdist
-    hands the tests out in this order as workers free up. In the collection order the killed sweeps came last
-    and left one core idle for the suite's last minute (the full suite's cores busy 95 % of its time, 98 %
-    in this order, vmstat every 5 s; its wall time the same within the machine's noise: 850 and 863 s)."""
-
-    def weight(item: pytest.Item) -> int:
-        return 0 if item.get_closest_marker("slow") else 1 if item.get_closest_marker("e2e") else 2
-
-    rank: dict[Path, int] = {}
-    for item in items:
-        rank[item.path] = min(rank.get(item.path, 2), weight(item))
-    items.sort(key=lambda item: rank[item.path])  # stable: each module's own order kept
-
-
 #: Runs each search compiled with numba once: the guided observation's (uavexp.experiment.warm) and the
 #: space-time oracle's (the doctest of uavexp.sim.spacetime).
 _SEARCHES = """
