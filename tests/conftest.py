@@ -66,9 +66,9 @@ def _start_compiling_the_searches(config: pytest.Config) -> None:
     written the cache, 12 s of CPU each on two cores; with the cache there, this costs a second and a half.
 
     The compilation runs beside the workers' collection (their imports), not before it: it holds an exclusive
-    lock on a file until it ends, and each process waits for that lock before its first test
-    (:func:`_the_searches_are_compiled`). A compilation that fails fails the session
-    (:func:`pytest_sessionfinish`)."""
+    lock on a file until it ends, and each process waits for that lock before its first test of tests/
+    (:func:`_the_searches_are_compiled`; the package's doctests, which this conftest's fixtures do not reach,
+    are collected after them). A compilation that fails fails the session (:func:`pytest_sessionfinish`)."""
     import fcntl
     import tempfile
 
