@@ -183,13 +183,11 @@ class TaskSelector:
     ) -> np.ndarray:
         """``selector.replan``: the worlds of ``heading`` (B',) bool whose planner's decision on the battery left
         and the boxes as they are now (:meth:`plan`) is the charging station. No search runs where the path over
-        the top, the margin longer, fits (:func:`plan_task`'s own first test, on all worlds at once)."""
+        the top fits (:func:`over_the_top_fits`, :func:`plan_task`'s first test, here on all worlds at once)."""
         out = np.zeros(len(pos), dtype=bool)
-        k = np.flatnonzero(heading)
-        over = np.array([over_the_top_moves(pos[i], target[i], self.world) for i in k])
-        low = (cols[4] <= self.world.h_max_m).all(axis=0)[k]  # no box above the ceiling: that path is clear
-        fits = low & (over * (1.0 + self.config.margin) - 1.0 < battery_j[k] / self.energy.move_energy_j)
-        tight = k[~fits]
+        moves = battery_j / self.energy.move_energy_j
+        fits = over_the_top_fits(pos, target, cols, self.world, moves, self.config.margin)
+        tight = np.flatnonzero(heading & ~fits)
         if len(tight):
             out[tight] = ~self.plan(pos[tight], target[tight], cs[tight], cols[:, :, tight], battery_j[tight])
         return out
@@ -255,18 +253,31 @@ def moves_lower_bound(pos: np.ndarray, goal: np.ndarray, radius: float, stride: 
     return np.maximum(np.ceil((l1 - radius * np.sqrt(3.0)) / stride - 1e-9), 0.0)
 
 
-def over_the_top_moves(pos: np.ndarray, goal: np.ndarray, world: WorldConfig) -> float:
-    """Moves of the path up to the ceiling, across at the ceiling and down onto the goal.
+def over_the_top_moves(pos: np.ndarray, goal: np.ndarray, world: WorldConfig) -> np.ndarray:
+    """Moves of the path up to the ceiling, across at the ceiling and down onto the goal, from each ``pos`` to
+    its ``goal`` (..., 3).
 
     At exactly roof height the UAV flies over a box, so when no box is taller
     than ``h_max`` this path touches none (up and down in the clear columns of
     the start and the goal): an upper bound that needs no search.
     """
     s = world.stride_m
-    up = np.ceil((world.h_max_m - pos[2]) / s - 1e-9)
-    across = np.ceil(np.abs(goal[0] - pos[0]) / s - 1e-9) + np.ceil(np.abs(goal[1] - pos[1]) / s - 1e-9)
-    down = np.ceil(max(world.h_max_m - goal[2] - world.goal_radius_m, 0.0) / s - 1e-9)
-    return float(up + across + down)
+    up = np.ceil((world.h_max_m - pos[..., 2]) / s - 1e-9)
+    across = np.ceil(np.abs(goal[..., 0] - pos[..., 0]) / s - 1e-9) + np.ceil(
+        np.abs(goal[..., 1] - pos[..., 1]) / s - 1e-9
+    )
+    down = np.ceil(np.maximum(world.h_max_m - goal[..., 2] - world.goal_radius_m, 0.0) / s - 1e-9)
+    return np.asarray(up + across + down)
+
+
+def over_the_top_fits(
+    pos: np.ndarray, goal: np.ndarray, cols: np.ndarray, world: WorldConfig, battery_moves: np.ndarray, margin: float
+) -> np.ndarray:
+    """Per world (B',): whether the path over the top (:func:`over_the_top_moves`), ``margin`` longer, fits in
+    ``battery_moves`` (n moves with n·(1 + margin) − 1 < battery_moves), where no box of ``cols`` (5, N, B') is
+    above the ceiling (else that path may touch one): the planner's decision without a search."""
+    clear = (cols[4] <= world.h_max_m).all(axis=0)
+    return clear & (over_the_top_moves(pos, goal, world) * (1.0 + margin) - 1.0 < battery_moves)
 
 
 def plan_task(
@@ -300,7 +311,7 @@ def plan_task(
             n += 1
         return n
 
-    if (cols[4, :, 0] <= world.h_max_m).all() and over_the_top_moves(pos, target, world) <= longest(margin):
+    if over_the_top_fits(pos, target, cols, world, np.asarray(battery_moves), margin)[0]:
         return True
     r = world.goal_radius_m
     grid: Grid | None = None
